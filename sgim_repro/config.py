@@ -1,0 +1,204 @@
+"""Frozen, documented, hashable configs.
+
+Every value the paper does not fix is a field of a frozen dataclass, declared with :func:`option`, which
+records its documentation and its provenance tag:
+
+* ``paper``: stated in the paper (Nguyen & Oudeyer 2012);
+* ``lineage``: standard in the SAGG-RIAC / SGIM family;
+* ``ours``: a choice of this project.
+
+Configs serialise to plain dicts (JSON / TOML), are validated when built (a bad value raises
+:class:`ConfigError` naming the field and what was expected) and are hashed (sha256 of canonical JSON)
+to name the data they produce.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import types
+import typing
+from collections.abc import Callable, Mapping
+from typing import Any, Literal, get_args, get_origin
+
+TAGS = ("paper", "lineage", "ours")
+
+
+class ConfigError(ValueError):
+    """A config field has a value of the wrong type or range, or is unknown."""
+
+
+def option(
+    default: Any,
+    doc: str,
+    tag: Literal["paper", "lineage", "ours"],
+    *,
+    check: Callable[[Any], bool] | None = None,
+    expect: str = "",
+) -> Any:
+    """Declare a config field.
+
+    Args:
+        default: the default value (immutable: a number, string, bool or tuple).
+        doc: one or two sentences with units; becomes ``--help`` and docs text.
+        tag: provenance, one of ``paper``, ``lineage``, ``ours``.
+        check: optional predicate on the (type-checked) value.
+        expect: what ``check`` requires, in words, for the error message.
+    """
+    if tag not in TAGS:
+        raise ValueError(f"tag must be one of {TAGS}, got {tag!r}")
+    return dataclasses.field(
+        default=default, metadata={"doc": doc, "tag": tag, "check": check, "expect": expect}
+    )
+
+
+def _type_ok(value: Any, tp: Any) -> bool:
+    origin = get_origin(tp)
+    if tp is Any:
+        return True
+    if origin is Literal:
+        return value in get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        return any(_type_ok(value, a) for a in get_args(tp))
+    if tp is type(None):
+        return value is None
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, tuple):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_type_ok(v, args[0]) for v in value)
+        return len(args) == len(value) and all(_type_ok(v, a) for v, a in zip(value, args, strict=True))
+    if tp is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if tp is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp is str:
+        return isinstance(value, str)
+    if dataclasses.is_dataclass(tp):
+        return isinstance(value, tp)
+    return isinstance(value, tp)
+
+
+def _coerce(value: Any, tp: Any) -> Any:
+    """Lists from JSON/TOML become tuples; ints become floats where a float is expected."""
+    origin = get_origin(tp)
+    if origin is tuple and isinstance(value, list):
+        value = tuple(value)
+    if origin is tuple and isinstance(value, tuple):
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0]) for v in value)
+        if len(args) == len(value):
+            return tuple(_coerce(v, a) for v, a in zip(value, args, strict=True))
+    if tp is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
+        return from_dict(tp, value)
+    return value
+
+
+def _type_name(tp: Any) -> str:
+    if get_origin(tp) is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def validate(cfg: Any) -> None:
+    """Check every field of a config dataclass instance; raise :class:`ConfigError` naming the first bad one."""
+    hints = typing.get_type_hints(type(cfg))
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        tp = hints[f.name]
+        where = f"{type(cfg).__name__}.{f.name}"
+        if not _type_ok(value, tp):
+            raise ConfigError(f"{where} = {value!r}: expected {_type_name(tp)}")
+        check = f.metadata.get("check")
+        if check is not None and not check(value):
+            raise ConfigError(f"{where} = {value!r}: expected {f.metadata.get('expect') or 'a valid value'}")
+
+
+class Config:
+    """Mixin for frozen config dataclasses: coercion and validation on construction."""
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            object.__setattr__(self, f.name, _coerce(getattr(self, f.name), hints[f.name]))
+        validate(self)
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """A config as a plain dict of JSON-able values (tuples become lists, nested configs dicts)."""
+
+    def conv(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        if isinstance(v, tuple):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(cfg)
+
+
+def from_dict(cls: type, data: Mapping[str, Any], *, source: str = "") -> Any:
+    """Build a config of class ``cls`` from a mapping; unknown keys raise :class:`ConfigError`."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    where = f" in {source}" if source else ""
+    if unknown:
+        raise ConfigError(
+            f"unknown field(s) {', '.join(unknown)}{where} for {cls.__name__}; known: {', '.join(sorted(names))}"
+        )
+    try:
+        return cls(**dict(data))
+    except ConfigError as exc:
+        raise ConfigError(f"{exc}{where}") from None
+
+
+def canonical_json(obj: Any) -> str:
+    """Deterministic JSON: sorted keys, no spaces, floats as shortest round-trip repr."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def config_hash(cfg: Any, length: int = 16) -> str:
+    """sha256 of the canonical JSON of a config (or of a dict of configs), truncated to ``length`` hex digits."""
+    data = to_dict(cfg) if dataclasses.is_dataclass(cfg) else cfg
+    return hashlib.sha256(canonical_json(data).encode()).hexdigest()[:length]
+
+
+def describe(cls: type) -> list[dict[str, Any]]:
+    """One row per field: name, type, default, tag and doc (for docs pages and ``--help``)."""
+    hints = typing.get_type_hints(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        rows.append(
+            {
+                "name": f.name,
+                "type": _type_name(hints[f.name]),
+                "default": f.default,
+                "tag": f.metadata.get("tag", ""),
+                "doc": f.metadata.get("doc", ""),
+            }
+        )
+    return rows
+
+
+def replace(cfg: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` with validation (the constructor validates)."""
+    return dataclasses.replace(cfg, **changes)
+
+
+# Small predicates used by configs' ``check=``.
+def positive(v: Any) -> bool:
+    """All numbers > 0 (a number or a tuple of numbers)."""
+    return all(x > 0 for x in v) if isinstance(v, tuple) else v > 0
+
+
+def in_range(lo: float, hi: float) -> Callable[[Any], bool]:
+    """A predicate: lo <= v <= hi."""
+    return lambda v: lo <= v <= hi

@@ -1,0 +1,69 @@
+"""Teachers: sets of demonstrations, each a (policy, outcome) pair exact for the teacher's own body."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Outcome, OutcomeSpace, normalised_distance, rest_distance
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """One demonstration (spec §2: a policy-outcome pair).
+
+    Attributes:
+        index: position in the teacher's set.
+        policy: policy parameters, shape (policy_dim,), in the teacher's own encoding.
+        kind: outcome type reached.
+        outcome: outcome reached by the teacher's body (subspace units).
+        target: the grid target the oracle aimed at (subspace units).
+    """
+
+    index: int
+    policy: tuple[float, ...]
+    kind: str
+    outcome: tuple[float, ...]
+    target: tuple[float, ...]
+
+    def as_outcome(self) -> Outcome:
+        """The demonstrated outcome as an :class:`Outcome`."""
+        return Outcome(self.kind, self.outcome)
+
+
+@dataclass(frozen=True)
+class Teacher:
+    """A teacher: a name, the outcome type it is expert in, its body, and its demonstrations.
+
+    Attributes:
+        name: e.g. ``"teacher-1"``.
+        expert: outcome type it demonstrates.
+        body: description of the body that produced the demonstrations (JSON-able dict).
+        demos: the demonstration set, in a fixed order.
+    """
+
+    name: str
+    expert: str
+    body: dict
+    demos: tuple[Demonstration, ...]
+
+    def random_demo(self, rng: np.random.Generator) -> Demonstration:
+        """A uniformly random demonstration (spec §2: asked for emulation)."""
+        return self.demos[int(rng.integers(len(self.demos)))]
+
+    def nearest_demo(self, space: OutcomeSpace, goal: Sequence[float]) -> Demonstration:
+        """The demonstration whose outcome is nearest ``goal`` in ``space`` (spec §2: asked for mimicry).
+
+        Type-aware distance first; ties (e.g. every demonstration of another type) broken by the
+        rest-position distance in ``space``'s normalised coordinates, then by index.
+        """
+        return min(
+            self.demos,
+            key=lambda d: (
+                normalised_distance(space, goal, d.as_outcome()),
+                rest_distance(space, goal, d.outcome),
+                d.index,
+            ),
+        )
