@@ -83,7 +83,9 @@ def show(
 
 @app.command()
 def build(
-    out: Annotated[Path | None, typer.Option("--out", help="Also write the world data here (JSON); without it nothing is written.")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Also write the world data here (JSON); without it nothing is written.")
+    ] = None,
     world_seed: Annotated[int, typer.Option(min=0, help="World seed (teachers' sets and benchmark).")] = 0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out file.")] = False,
 ) -> None:
@@ -94,6 +96,7 @@ def build(
 
     Example: sgim-repro env build --world-seed 3 --out world-3.json
     """
+    from sgim_repro.env.tabletop import TabletopConfig
     from sgim_repro.env.world import (
         WorldConfig,
         packaged_world_file,
@@ -101,7 +104,6 @@ def build(
         tabletop_world_key,
         write_json_atomic,
     )
-    from sgim_repro.env.tabletop import TabletopConfig
 
     if out is not None and out.exists() and not force:
         typer.echo(f"error: {out} exists; pass --force to overwrite", err=True)

@@ -49,9 +49,7 @@ def option(
     """
     if tag not in TAGS:
         raise ValueError(f"tag must be one of {TAGS}, got {tag!r}")
-    return dataclasses.field(
-        default=default, metadata={"doc": doc, "tag": tag, "check": check, "expect": expect}
-    )
+    return dataclasses.field(default=default, metadata={"doc": doc, "tag": tag, "check": check, "expect": expect})
 
 
 def _type_ok(value: Any, tp: Any) -> bool:

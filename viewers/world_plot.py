@@ -68,7 +68,13 @@ def world_figure(world: World, *, samples: int = 6, seed: int = 0):
     ax_throw.plot(b[:, 0], b[:, 1], "x", color=COLOURS["benchmark"], ms=4, label="throw benchmark")
     cmap = matplotlib.colormaps["viridis"]
     for i in range(samples):
-        _movement(ax_throw, env, rng.uniform(-1, 1, env.policy_dim), cmap(i / max(1, samples - 1)), "random movement" if i == 0 else None)
+        _movement(
+            ax_throw,
+            env,
+            rng.uniform(-1, 1, env.policy_dim),
+            cmap(i / max(1, samples - 1)),
+            "random movement" if i == 0 else None,
+        )
     if t1 is not None:
         for j, d in enumerate(t1.demos[5 :: max(1, len(t1.demos) // 3)][:3]):
             _movement(ax_throw, env, d.policy, COLOURS["teacher-1"], "teacher 1 demonstration" if j == 0 else None)
@@ -80,7 +86,15 @@ def world_figure(world: World, *, samples: int = 6, seed: int = 0):
         t = teachers.get(name)
         if t is not None:
             p = _xy([d.outcome for d in t.demos])
-            ax_place.plot(p[:, 0], p[:, 1], marker, color=COLOURS[name], ms=6 if marker == "s" else 3.5, mfc="none" if marker == "s" else None, label=f"{name.replace('-', ' ')} demonstrations")
+            ax_place.plot(
+                p[:, 0],
+                p[:, 1],
+                marker,
+                color=COLOURS[name],
+                ms=6 if marker == "s" else 3.5,
+                mfc="none" if marker == "s" else None,
+                label=f"{name.replace('-', ' ')} demonstrations",
+            )
     b = _xy(world.benchmark["place"])
     ax_place.plot(b[:, 0], b[:, 1], "x", color=COLOURS["benchmark"], ms=4, label="place benchmark")
     if "teacher-2" in teachers:

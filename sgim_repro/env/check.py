@@ -31,19 +31,79 @@ from .world import World
 class CheckConfig(Config):
     """Sample sizes and thresholds of the environment checker (spec §3, property numbers in brackets)."""
 
-    seed: int = option(12345, "Seed of the checker's own random policies.", "ours", check=lambda v: v >= 0, expect=">= 0")
-    random_movements: int = option(2000, "Uniform random policies measured for the throw / place shares [1].", "ours", check=lambda v: v >= 10, expect=">= 10")
-    min_throw_share: float = option(0.80, "Random policies must throw at least this share [1].", "ours", check=lambda v: 0 <= v <= 1, expect="in [0, 1]")
-    place_share_range: tuple[float, float] = option((0.005, 0.05), "Random policies must place within this share range [1].", "ours", check=lambda v: 0 <= v[0] <= v[1] <= 1, expect="0 <= low <= high <= 1")
-    determinism_policies: int = option(64, "Policies compared bit for bit in two orders, a fresh world and a fresh process [2].", "ours", check=lambda v: v >= 1, expect=">= 1")
-    smooth_lines: int = option(20, "Random lines in policy space for the smoothness check [3].", "ours", check=lambda v: v >= 1, expect=">= 1")
+    seed: int = option(
+        12345, "Seed of the checker's own random policies.", "ours", check=lambda v: v >= 0, expect=">= 0"
+    )
+    random_movements: int = option(
+        2000,
+        "Uniform random policies measured for the throw / place shares [1].",
+        "ours",
+        check=lambda v: v >= 10,
+        expect=">= 10",
+    )
+    min_throw_share: float = option(
+        0.80,
+        "Random policies must throw at least this share [1].",
+        "ours",
+        check=lambda v: 0 <= v <= 1,
+        expect="in [0, 1]",
+    )
+    place_share_range: tuple[float, float] = option(
+        (0.005, 0.05),
+        "Random policies must place within this share range [1].",
+        "ours",
+        check=lambda v: 0 <= v[0] <= v[1] <= 1,
+        expect="0 <= low <= high <= 1",
+    )
+    determinism_policies: int = option(
+        64,
+        "Policies compared bit for bit in two orders, a fresh world and a fresh process [2].",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
+    smooth_lines: int = option(
+        20, "Random lines in policy space for the smoothness check [3].", "ours", check=lambda v: v >= 1, expect=">= 1"
+    )
     smooth_steps: int = option(200, "Steps along each line [3].", "ours", check=lambda v: v >= 3, expect=">= 3")
-    smooth_factor: float = option(10.0, "No step may move the rest position by more than this times the line's median step [3].", "ours", check=positive, expect="> 0")
-    teacher3_max_place_share: float = option(0.10, "Teacher 3's demonstrations replayed by the learner place in fewer than this share of cases.", "ours", check=lambda v: 0 <= v <= 1, expect="in [0, 1]")
-    teacher3_min_position_error: float = option(0.30, "... and miss the demonstrated rest position by at least this fraction of the diagonal on average.", "ours", check=lambda v: 0 <= v <= 1, expect="in [0, 1]")
-    slide_tolerance: float = option(1e-9, "The simulated and closed-form slides must agree within this (m).", "ours", check=positive, expect="> 0")
-    perturbation: float = option(0.03, "Noise (fraction of each parameter's range) added to teacher 2's places for place_perturbed_place_share (reported).", "ours", check=lambda v: v >= 0, expect=">= 0")
-    speed_movements: int = option(1000, "Random movements timed for movements_per_second (reported, never a failure).", "ours", check=lambda v: v >= 1, expect=">= 1")
+    smooth_factor: float = option(
+        10.0,
+        "No step may move the rest position by more than this times the line's median step [3].",
+        "ours",
+        check=positive,
+        expect="> 0",
+    )
+    teacher3_max_place_share: float = option(
+        0.10,
+        "Teacher 3's demonstrations replayed by the learner place in fewer than this share of cases.",
+        "ours",
+        check=lambda v: 0 <= v <= 1,
+        expect="in [0, 1]",
+    )
+    teacher3_min_position_error: float = option(
+        0.30,
+        "... and miss the demonstrated rest position by at least this fraction of the diagonal on average.",
+        "ours",
+        check=lambda v: 0 <= v <= 1,
+        expect="in [0, 1]",
+    )
+    slide_tolerance: float = option(
+        1e-9, "The simulated and closed-form slides must agree within this (m).", "ours", check=positive, expect="> 0"
+    )
+    perturbation: float = option(
+        0.03,
+        "Noise (fraction of each parameter's range) added to teacher 2's places for place_perturbed_place_share (reported).",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    speed_movements: int = option(
+        1000,
+        "Random movements timed for movements_per_second (reported, never a failure).",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
 
 
 @dataclass
@@ -71,7 +131,11 @@ def outcome_digest(env: TabletopArm, policies: Sequence[Sequence[float]]) -> str
         o = env.execute(np.asarray(p, dtype=np.float64))
         h.update(o.kind.encode())
         h.update(struct.pack("<2d", *o.value))
-        h.update(struct.pack("<4d", o.info["release_x"], o.info["release_y"], o.info["release_speed"], o.info["release_time"]))
+        h.update(
+            struct.pack(
+                "<4d", o.info["release_x"], o.info["release_y"], o.info["release_speed"], o.info["release_time"]
+            )
+        )
     return h.hexdigest()
 
 
@@ -85,7 +149,11 @@ def _subprocess_digest(policies: np.ndarray) -> str:
         "print(outcome_digest(TabletopArm(), p))\n"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], input=policies.astype("<f8").tobytes(), capture_output=True, check=True, timeout=300
+        [sys.executable, "-c", code],
+        input=policies.astype("<f8").tobytes(),
+        capture_output=True,
+        check=True,
+        timeout=300,
     )
     return out.stdout.decode().strip()
 
@@ -111,9 +179,15 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
     kinds = [env.execute(p).kind for p in pols]
     v["random_throw_share"] = kinds.count("throw") / len(kinds)
     v["random_place_share"] = kinds.count("place") / len(kinds)
-    rep.require("random_throw_share", v["random_throw_share"] >= cfg.min_throw_share, f"{v['random_throw_share']:.3f} < {cfg.min_throw_share}")
+    rep.require(
+        "random_throw_share",
+        v["random_throw_share"] >= cfg.min_throw_share,
+        f"{v['random_throw_share']:.3f} < {cfg.min_throw_share}",
+    )
     lo, hi = cfg.place_share_range
-    rep.require("random_place_share", lo <= v["random_place_share"] <= hi, f"{v['random_place_share']:.4f} outside [{lo}, {hi}]")
+    rep.require(
+        "random_place_share", lo <= v["random_place_share"] <= hi, f"{v['random_place_share']:.4f} outside [{lo}, {hi}]"
+    )
 
     # [2] determinism: two orders, a fresh world object, a fresh process
     det = pols[: cfg.determinism_policies]
@@ -133,7 +207,13 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
         across = True
     v["deterministic"] = bool(in_process and across)
     v["outcome_digest"] = forward
-    rep.require("deterministic", v["deterministic"], "the same policies gave different bits" + ("" if in_process else " in this process") + ("" if across else " in a fresh process"))
+    rep.require(
+        "deterministic",
+        v["deterministic"],
+        "the same policies gave different bits"
+        + ("" if in_process else " in this process")
+        + ("" if across else " in a fresh process"),
+    )
 
     # [3] smoothness along random lines
     lrng = generator(cfg.seed, "check-lines")
@@ -150,7 +230,11 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
         worst = max(worst, ratio)
     v["smooth_worst_step_ratio"] = worst
     v["smooth"] = worst <= cfg.smooth_factor
-    rep.require("smooth", v["smooth"], f"a step moved the rest position {worst:.1f}x the line's median step (limit {cfg.smooth_factor})")
+    rep.require(
+        "smooth",
+        v["smooth"],
+        f"a step moved the rest position {worst:.1f}x the line's median step (limit {cfg.smooth_factor})",
+    )
 
     # slide: closed form vs pymunk-stepped
     worst_slide = 0.0
@@ -162,7 +246,9 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
         b = slide_simulated(i["release_x"], i["release_y"], vx, vy, env.decel, env.dt)
         worst_slide = max(worst_slide, math.dist(a, b))
     v["slide_max_difference_m"] = worst_slide
-    rep.require("slide", worst_slide <= cfg.slide_tolerance, f"simulated and closed-form slides differ by {worst_slide:.3g} m")
+    rep.require(
+        "slide", worst_slide <= cfg.slide_tolerance, f"simulated and closed-form slides differ by {worst_slide:.3g} m"
+    )
 
     # teachers
     if world.teachers:
@@ -172,7 +258,11 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
             worst_demo = max(rest_distance(sp, d.target, d.outcome) if d.kind == t.expert else 1.0 for d in t.demos)
             v[f"{t.name}_demonstrations"] = len(t.demos)
             v[f"{t.name}_max_target_error"] = worst_demo
-            rep.require(f"{t.name}_within_tolerance", worst_demo <= world.config.oracle_tolerance, f"a demonstration misses its target by {worst_demo:.4f} of the diagonal")
+            rep.require(
+                f"{t.name}_within_tolerance",
+                worst_demo <= world.config.oracle_tolerance,
+                f"a demonstration misses its target by {worst_demo:.4f} of the diagonal",
+            )
         t1, t2, t3 = world.teachers[:3]
         replay_err = 0.0
         for t in (t1, t2):
@@ -180,7 +270,9 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
             for d in t.demos:
                 replay_err = max(replay_err, normalised_distance(sp, d.outcome, env.execute(np.asarray(d.policy))))
         v["teacher12_replay_max_error"] = replay_err
-        rep.require("teacher12_replay", replay_err == 0.0, f"teachers 1-2 replay with error {replay_err:.3g} (must be exact)")
+        rep.require(
+            "teacher12_replay", replay_err == 0.0, f"teachers 1-2 replay with error {replay_err:.3g} (must be exact)"
+        )
         sp = spaces["place"]
         misses, places = [], 0
         for d in t3.demos:
@@ -189,8 +281,16 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
             places += o.kind == "place"
         v["teacher3_replay_position_error"] = statistics.fmean(misses)
         v["teacher3_replay_place_share"] = places / len(t3.demos)
-        rep.require("teacher3_replay_place_share", v["teacher3_replay_place_share"] < cfg.teacher3_max_place_share, f"{v['teacher3_replay_place_share']:.3f} >= {cfg.teacher3_max_place_share}")
-        rep.require("teacher3_replay_position_error", v["teacher3_replay_position_error"] >= cfg.teacher3_min_position_error, f"{v['teacher3_replay_position_error']:.3f} < {cfg.teacher3_min_position_error}")
+        rep.require(
+            "teacher3_replay_place_share",
+            v["teacher3_replay_place_share"] < cfg.teacher3_max_place_share,
+            f"{v['teacher3_replay_place_share']:.3f} >= {cfg.teacher3_max_place_share}",
+        )
+        rep.require(
+            "teacher3_replay_position_error",
+            v["teacher3_replay_position_error"] >= cfg.teacher3_min_position_error,
+            f"{v['teacher3_replay_position_error']:.3f} < {cfg.teacher3_min_position_error}",
+        )
         prng = generator(cfg.seed, "check-perturb")
         kept = total = 0
         for d in t2.demos:
@@ -211,7 +311,11 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
         gap = min((rest_distance(sp, p, q) for p in pts for q in demo_t), default=math.inf)
         v[f"benchmark_{name}_min_demo_distance"] = gap
         want, min_gap = world.config.benchmark_size, world.config.benchmark_min_demo_distance
-        rep.require(f"benchmark_{name}", len(pts) == want and gap >= min_gap, f"{len(pts)} points ({want} expected), nearest demonstration at {gap:.4f} (at least {min_gap})")
+        rep.require(
+            f"benchmark_{name}",
+            len(pts) == want and gap >= min_gap,
+            f"{len(pts)} points ({want} expected), nearest demonstration at {gap:.4f} (at least {min_gap})",
+        )
 
     # [4] speed: reported only
     sp_pols = pols[: cfg.speed_movements]

@@ -42,7 +42,7 @@ def _coords(space: OutcomeSpace, value: Sequence[float]) -> tuple[float, ...]:
 def _solve_spd(a: list[list[float]], r: list[float]) -> list[float]:
     """Solve a small symmetric positive definite system by Gaussian elimination (pure Python)."""
     n = len(r)
-    m = [row[:] + [r[i]] for i, row in enumerate(a)]
+    m = [[*row, r[i]] for i, row in enumerate(a)]
     for c in range(n):
         piv = m[c][c]
         for rr in range(c + 1, n):

@@ -23,11 +23,25 @@ class ReachConfig(Config):
     """The reaching arm (values from explauto's ``simple_arm`` "mid_dimensional" configuration)."""
 
     n_joints: int = option(7, "Number of joints.", "lineage", check=lambda v: 1 <= v <= 100, expect="1..100")
-    joint_limit_deg: float = option(60.0, "Joint range, +- (deg).", "lineage", check=lambda v: 0 < v <= 180, expect="in (0, 180]")
-    link_ratio: float = option(1.5, "Each link is the previous one divided by this.", "lineage", check=positive, expect="> 0")
-    noise: float = option(0.02, "Standard deviation of the Gaussian outcome noise (length units).", "lineage", check=lambda v: v >= 0, expect=">= 0")
-    x_bounds: tuple[float, float] = option((-0.5, 1.0), "Hand x bounds of the outcome space.", "lineage", check=lambda v: v[0] < v[1], expect="low < high")
-    y_bounds: tuple[float, float] = option((-1.0, 1.0), "Hand y bounds of the outcome space.", "lineage", check=lambda v: v[0] < v[1], expect="low < high")
+    joint_limit_deg: float = option(
+        60.0, "Joint range, +- (deg).", "lineage", check=lambda v: 0 < v <= 180, expect="in (0, 180]"
+    )
+    link_ratio: float = option(
+        1.5, "Each link is the previous one divided by this.", "lineage", check=positive, expect="> 0"
+    )
+    noise: float = option(
+        0.02,
+        "Standard deviation of the Gaussian outcome noise (length units).",
+        "lineage",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    x_bounds: tuple[float, float] = option(
+        (-0.5, 1.0), "Hand x bounds of the outcome space.", "lineage", check=lambda v: v[0] < v[1], expect="low < high"
+    )
+    y_bounds: tuple[float, float] = option(
+        (-1.0, 1.0), "Hand y bounds of the outcome space.", "lineage", check=lambda v: v[0] < v[1], expect="low < high"
+    )
 
 
 class ReachingArm:
@@ -43,7 +57,9 @@ class ReachingArm:
         total = sum(raw)
         self.lengths = [r / total for r in raw]
         self.limit = math.radians(cfg.joint_limit_deg)
-        self.space = OutcomeSpace("hand", ("x", "y"), (cfg.x_bounds[0], cfg.y_bounds[0]), (cfg.x_bounds[1], cfg.y_bounds[1]))
+        self.space = OutcomeSpace(
+            "hand", ("x", "y"), (cfg.x_bounds[0], cfg.y_bounds[0]), (cfg.x_bounds[1], cfg.y_bounds[1])
+        )
         self.spaces = (self.space,)
 
     def joints(self, policy: tuple[float, ...]) -> list[tuple[float, float]]:

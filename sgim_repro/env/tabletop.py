@@ -16,6 +16,7 @@ table with Coulomb friction until it stops. Outcome: the rest position in polar 
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Literal
@@ -37,30 +38,100 @@ PHYSICS_VERSION = 2
 class TabletopConfig(Config):
     """Physics and encoding of the tabletop arm (spec §3; every value is ours, built to the paper's text)."""
 
-    link_lengths: tuple[float, float, float] = option((0.50, 0.35, 0.25), "Link lengths, shoulder to hand (m).", "ours", check=positive, expect="positive lengths")
-    link_masses: tuple[float, float, float] = option((1.0, 0.6, 0.3), "Link masses (kg); each link a uniform rod.", "ours", check=positive, expect="positive masses")
-    torque_limits: tuple[float, float, float] = option((100.0, 60.0, 30.0), "Maximum motor torque per joint (N m).", "ours", check=positive, expect="positive torques")
+    link_lengths: tuple[float, float, float] = option(
+        (0.50, 0.35, 0.25), "Link lengths, shoulder to hand (m).", "ours", check=positive, expect="positive lengths"
+    )
+    link_masses: tuple[float, float, float] = option(
+        (1.0, 0.6, 0.3), "Link masses (kg); each link a uniform rod.", "ours", check=positive, expect="positive masses"
+    )
+    torque_limits: tuple[float, float, float] = option(
+        (100.0, 60.0, 30.0), "Maximum motor torque per joint (N m).", "ours", check=positive, expect="positive torques"
+    )
     ball_mass: float = option(0.1, "Ball mass (kg).", "ours", check=positive, expect="> 0")
-    ball_radius: float = option(0.03, "Ball radius (m); drawing only (the ball does not collide).", "ours", check=positive, expect="> 0")
-    physics_hz: int = option(120, "Physics steps per second (dt = 1 / physics_hz).", "ours", check=lambda v: 10 <= v <= 10000, expect="10..10000")
-    solver_iterations: int = option(20, "Constraint solver iterations per step.", "ours", check=lambda v: 1 <= v <= 1000, expect="1..1000")
-    collision_slop: float = option(0.001, "pymunk collision slop in SI units (m).", "ours", check=positive, expect="> 0")
-    duration: float = option(1.0, "Movement duration T (s): the spline ends at T.", "ours", check=positive, expect="> 0")
+    ball_radius: float = option(
+        0.03, "Ball radius (m); drawing only (the ball does not collide).", "ours", check=positive, expect="> 0"
+    )
+    physics_hz: int = option(
+        120,
+        "Physics steps per second (dt = 1 / physics_hz).",
+        "ours",
+        check=lambda v: 10 <= v <= 10000,
+        expect="10..10000",
+    )
+    solver_iterations: int = option(
+        20, "Constraint solver iterations per step.", "ours", check=lambda v: 1 <= v <= 1000, expect="1..1000"
+    )
+    collision_slop: float = option(
+        0.001, "pymunk collision slop in SI units (m).", "ours", check=positive, expect="> 0"
+    )
+    duration: float = option(
+        1.0, "Movement duration T (s): the spline ends at T.", "ours", check=positive, expect="> 0"
+    )
     shoulder_limit_deg: float = option(90.0, "Shoulder angle range, +- (deg).", "ours", check=positive, expect="> 0")
     elbow_limit: float = option(2.0, "Elbow angle range, +- (rad).", "ours", check=positive, expect="> 0")
     wrist_limit: float = option(2.0, "Wrist angle range, +- (rad).", "ours", check=positive, expect="> 0")
-    max_final_velocity: float = option(4.0, "Final angular velocity at |b| = 1 (rad/s).", "ours", check=positive, expect="> 0")
-    velocity_dead_zone: float = option(0.2, "|b| below which the final velocity is 0 (the arm stops).", "ours", check=lambda v: 0 <= v < 1, expect="in [0, 1)")
-    release_saturation: float = option(1.6, "Release parameter span: release = T (0.5 + 0.5 min((b + 1) / span, 1)).", "ours", check=lambda v: 0 < v <= 2, expect="in (0, 2]")
-    friction: float = option(0.3, "Coulomb friction coefficient of the ball on the table.", "ours", check=positive, expect="> 0")
-    gravity: float = option(9.81, "Gravity (m/s^2), pressing the ball on the table.", "ours", check=positive, expect="> 0")
-    v_place: float = option(0.1, "Release speed below which the outcome is a place (m/s).", "ours", check=positive, expect="> 0")
-    place_angle_deg: float = option(120.0, "Place subspace angle bound, +- (deg).", "ours", check=lambda v: 0 < v <= 180, expect="in (0, 180]")
-    place_distance: tuple[float, float] = option((0.25, 1.0), "Place subspace distance bounds (m).", "ours", check=lambda v: 0 <= v[0] < v[1], expect="0 <= low < high")
-    throw_angle_deg: float = option(150.0, "Throw subspace angle bound, +- (deg); bounded away from the +-180 wrap.", "ours", check=lambda v: 0 < v <= 180, expect="in (0, 180]")
-    throw_distance: tuple[float, float] = option((0.5, 8.0), "Throw subspace distance bounds (m).", "ours", check=lambda v: 0 <= v[0] < v[1], expect="0 <= low < high")
-    slide: Literal["closed_form", "simulated"] = option("closed_form", "Ball slide after release: closed form, or stepped in pymunk (identical to ~1e-12 m, slower).", "ours")
-    trace_every: int = option(4, "Trace subsampling: keep one physics step in this many (viewer data only).", "ours", check=lambda v: v >= 1, expect=">= 1")
+    max_final_velocity: float = option(
+        4.0, "Final angular velocity at |b| = 1 (rad/s).", "ours", check=positive, expect="> 0"
+    )
+    velocity_dead_zone: float = option(
+        0.2,
+        "|b| below which the final velocity is 0 (the arm stops).",
+        "ours",
+        check=lambda v: 0 <= v < 1,
+        expect="in [0, 1)",
+    )
+    release_saturation: float = option(
+        1.6,
+        "Release parameter span: release = T (0.5 + 0.5 min((b + 1) / span, 1)).",
+        "ours",
+        check=lambda v: 0 < v <= 2,
+        expect="in (0, 2]",
+    )
+    friction: float = option(
+        0.3, "Coulomb friction coefficient of the ball on the table.", "ours", check=positive, expect="> 0"
+    )
+    gravity: float = option(
+        9.81, "Gravity (m/s^2), pressing the ball on the table.", "ours", check=positive, expect="> 0"
+    )
+    v_place: float = option(
+        0.1, "Release speed below which the outcome is a place (m/s).", "ours", check=positive, expect="> 0"
+    )
+    place_angle_deg: float = option(
+        120.0, "Place subspace angle bound, +- (deg).", "ours", check=lambda v: 0 < v <= 180, expect="in (0, 180]"
+    )
+    place_distance: tuple[float, float] = option(
+        (0.25, 1.0),
+        "Place subspace distance bounds (m).",
+        "ours",
+        check=lambda v: 0 <= v[0] < v[1],
+        expect="0 <= low < high",
+    )
+    throw_angle_deg: float = option(
+        150.0,
+        "Throw subspace angle bound, +- (deg); bounded away from the +-180 wrap.",
+        "ours",
+        check=lambda v: 0 < v <= 180,
+        expect="in (0, 180]",
+    )
+    throw_distance: tuple[float, float] = option(
+        (0.5, 8.0),
+        "Throw subspace distance bounds (m).",
+        "ours",
+        check=lambda v: 0 <= v[0] < v[1],
+        expect="0 <= low < high",
+    )
+    slide: Literal["closed_form", "simulated"] = option(
+        "closed_form",
+        "Ball slide after release: closed form, or stepped in pymunk (identical to ~1e-12 m, slower).",
+        "ours",
+    )
+    trace_every: int = option(
+        4,
+        "Trace subsampling: keep one physics step in this many (viewer data only).",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
 
 
 @dataclass(frozen=True)
@@ -235,10 +306,8 @@ class TabletopArm:
         self._space = None
 
     def __del__(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # interpreter shutdown: nothing left to free safely
             self.close()
-        except Exception:  # noqa: BLE001 - interpreter shutdown: nothing left to free safely
-            pass
 
     def _run(self, mids: list[float], finals: list[float], vels: list[float], release: float, trace: bool) -> Outcome:
         from pymunk._chipmunk import lib  # direct calls: the hot loop runs 120 times per movement
@@ -247,7 +316,7 @@ class TabletopArm:
         dt = self.dt
         # Steps: release happens between step K and K + 1 (alpha in [0, 1)).
         pos = release * cfg.physics_hz
-        K = int(math.floor(pos))
+        K = math.floor(pos)
         alpha = pos - K
         n_steps = K + 1 if alpha > 0.0 else K
         targets = [self._targets(mids[j], finals[j], vels[j], n_steps + 2) for j in range(N_JOINTS)]

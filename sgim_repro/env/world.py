@@ -32,19 +32,83 @@ WORLD_FORMAT = 1
 class WorldConfig(Config):
     """What every run shares: seeds and construction of the teachers and the benchmark (spec §4-5)."""
 
-    world_seed: int = option(0, "World seed: fixes the oracle, the teachers' sets and the benchmark.", "ours", check=lambda v: v >= 0, expect=">= 0")
-    demo_grid: int = option(10, "Teachers' targets: an n x n grid of cell centres over each subspace, reachable ones kept (about 100).", "ours", check=lambda v: 1 <= v <= 100, expect="1..100")
-    benchmark_grid: int = option(15, "Benchmark candidates: an n x n grid of cell centres, offset from the demo grid, filtered by the oracle.", "ours", check=lambda v: 1 <= v <= 200, expect="1..200")
+    world_seed: int = option(
+        0,
+        "World seed: fixes the oracle, the teachers' sets and the benchmark.",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    demo_grid: int = option(
+        10,
+        "Teachers' targets: an n x n grid of cell centres over each subspace, reachable ones kept (about 100).",
+        "ours",
+        check=lambda v: 1 <= v <= 100,
+        expect="1..100",
+    )
+    benchmark_grid: int = option(
+        15,
+        "Benchmark candidates: an n x n grid of cell centres, offset from the demo grid, filtered by the oracle.",
+        "ours",
+        check=lambda v: 1 <= v <= 200,
+        expect="1..200",
+    )
     benchmark_size: int = option(100, "Benchmark points per subspace.", "ours", check=lambda v: v >= 1, expect=">= 1")
-    benchmark_min_demo_distance: float = option(0.01, "No benchmark point may lie closer than this (fraction of the diagonal) to a teacher's target.", "ours", check=lambda v: v >= 0, expect=">= 0")
-    oracle_tolerance: float = option(0.01, "A demonstration lands within this fraction of the diagonal of its target.", "ours", check=lambda v: 0 < v < 1, expect="in (0, 1)")
-    oracle_max_iterations: int = option(15, "Gauss-Newton iterations of the oracle per target.", "ours", check=lambda v: v >= 1, expect=">= 1")
-    oracle_pool: int = option(3000, "Random movements whose throws warm-start the throw oracle.", "ours", check=lambda v: v >= 1, expect=">= 1")
-    kinematic_grid: int = option(21, "Final-posture look-up table resolution per joint, warm-starting the place oracle.", "ours", check=lambda v: 2 <= v <= 100, expect="2..100")
-    teacher3_mirror: bool = option(True, "Teacher 3's body is the learner's mirror image (correspondence problem).", "ours")
-    teacher3_release_clock: float = option(1.5, "Teacher 3's release clock is this many times slower than the learner's.", "ours", check=lambda v: v > 0, expect="> 0")
-    teacher3_release_window: tuple[float, float] = option((1.05, 1.35), "Teacher 3 releases its places at a time drawn uniformly in this window (s), after its movement ends.", "ours", check=lambda v: 0 < v[0] <= v[1], expect="0 < low <= high")
-    reach_benchmark_size: int = option(100, "Reaching arm: benchmark points (outcomes of uniform random commands).", "lineage", check=lambda v: v >= 1, expect=">= 1")
+    benchmark_min_demo_distance: float = option(
+        0.01,
+        "No benchmark point may lie closer than this (fraction of the diagonal) to a teacher's target.",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    oracle_tolerance: float = option(
+        0.01,
+        "A demonstration lands within this fraction of the diagonal of its target.",
+        "ours",
+        check=lambda v: 0 < v < 1,
+        expect="in (0, 1)",
+    )
+    oracle_max_iterations: int = option(
+        15, "Gauss-Newton iterations of the oracle per target.", "ours", check=lambda v: v >= 1, expect=">= 1"
+    )
+    oracle_pool: int = option(
+        3000,
+        "Random movements whose throws warm-start the throw oracle.",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
+    kinematic_grid: int = option(
+        21,
+        "Final-posture look-up table resolution per joint, warm-starting the place oracle.",
+        "ours",
+        check=lambda v: 2 <= v <= 100,
+        expect="2..100",
+    )
+    teacher3_mirror: bool = option(
+        True, "Teacher 3's body is the learner's mirror image (correspondence problem).", "ours"
+    )
+    teacher3_release_clock: float = option(
+        1.5,
+        "Teacher 3's release clock is this many times slower than the learner's.",
+        "ours",
+        check=lambda v: v > 0,
+        expect="> 0",
+    )
+    teacher3_release_window: tuple[float, float] = option(
+        (1.05, 1.35),
+        "Teacher 3 releases its places at a time drawn uniformly in this window (s), after its movement ends.",
+        "ours",
+        check=lambda v: 0 < v[0] <= v[1],
+        expect="0 < low <= high",
+    )
+    reach_benchmark_size: int = option(
+        100,
+        "Reaching arm: benchmark points (outcomes of uniform random commands).",
+        "lineage",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
 
 
 @dataclass(frozen=True)
@@ -172,9 +236,7 @@ def _demos(results: list[tuple[tuple[float, ...], OracleResult]]) -> tuple[Demon
     return tuple(out)
 
 
-def build_tabletop_data(
-    tcfg: TabletopConfig, wcfg: WorldConfig, progress: Callable[[str], None] | None = None
-) -> dict:
+def build_tabletop_data(tcfg: TabletopConfig, wcfg: WorldConfig, progress: Callable[[str], None] | None = None) -> dict:
     """Run the oracle: the teachers' demonstration sets and the benchmark, as a JSON-able dict."""
     say = progress or (lambda _msg: None)
     learner = TabletopArm(tcfg, LEARNER_BODY)
@@ -231,11 +293,19 @@ def build_tabletop_data(
             )
         pick = generator(wcfg.world_seed, f"benchmark-{space.name}").permutation(len(reachable))[: wcfg.benchmark_size]
         benchmark[space.name] = [list(reachable[i]) for i in sorted(pick.tolist())]
-        say(f"benchmark {space.name}: {wcfg.benchmark_size} of {len(reachable)} reachable ({time.perf_counter() - t0:.1f} s)")
+        say(
+            f"benchmark {space.name}: {wcfg.benchmark_size} of {len(reachable)} reachable ({time.perf_counter() - t0:.1f} s)"
+        )
     return {
         "format": WORLD_FORMAT,
         "teachers": [
-            {**t, "demos": [{"policy": list(d.policy), "kind": d.kind, "outcome": list(d.outcome), "target": list(d.target)} for d in t["demos"]]}
+            {
+                **t,
+                "demos": [
+                    {"policy": list(d.policy), "kind": d.kind, "outcome": list(d.outcome), "target": list(d.target)}
+                    for d in t["demos"]
+                ],
+            }
             for t in teachers
         ],
         "benchmark": benchmark,

@@ -1,0 +1,61 @@
+import dataclasses
+
+import pytest
+
+from sgim_repro.config import ConfigError, config_hash, describe, from_dict, to_dict
+from sgim_repro.env.reach import ReachConfig
+from sgim_repro.env.tabletop import TabletopConfig
+from sgim_repro.env.world import WorldConfig
+
+
+def test_round_trip_and_hash_are_stable():
+    cfg = TabletopConfig()
+    again = from_dict(TabletopConfig, to_dict(cfg))
+    assert again == cfg
+    assert config_hash(again) == config_hash(cfg)
+    assert config_hash(dataclasses.replace(cfg, friction=0.31)) != config_hash(cfg)
+
+
+def test_lists_from_toml_become_tuples_and_ints_floats():
+    cfg = from_dict(TabletopConfig, {"link_lengths": [1, 0.5, 0.25], "friction": 1})
+    assert cfg.link_lengths == (1.0, 0.5, 0.25)
+    assert isinstance(cfg.friction, float)
+
+
+@pytest.mark.parametrize(
+    ("cls", "changes", "needle"),
+    [
+        (TabletopConfig, {"link_masses": (0.0, 1.0, 1.0)}, "TabletopConfig.link_masses"),
+        (TabletopConfig, {"ball_mass": float("nan")}, "TabletopConfig.ball_mass"),
+        (TabletopConfig, {"physics_hz": 12.5}, "expected int"),
+        (TabletopConfig, {"slide": "magic"}, "'closed_form', 'simulated'"),
+        (TabletopConfig, {"link_lengths": (0.5, 0.35)}, "TabletopConfig.link_lengths"),
+        (WorldConfig, {"world_seed": -1}, "WorldConfig.world_seed"),
+        (WorldConfig, {"teacher3_mirror": "yes"}, "expected bool"),
+        (ReachConfig, {"n_joints": 0}, "ReachConfig.n_joints"),
+    ],
+)
+def test_bad_values_name_the_field(cls, changes, needle):
+    with pytest.raises(ConfigError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        cls(**changes)
+
+
+def test_unknown_field_is_named_with_the_known_ones():
+    with pytest.raises(ConfigError, match=r"unknown field.*frction.*known:.*friction"):
+        from_dict(TabletopConfig, {"frction": 0.3}, source="my.toml")
+
+
+def test_every_field_is_documented_and_tagged():
+    for cls in (TabletopConfig, WorldConfig, ReachConfig):
+        for row in describe(cls):
+            assert row["doc"], f"{cls.__name__}.{row['name']} has no doc"
+            assert row["tag"] in ("paper", "lineage", "ours")
+
+
+def test_parameters_page_is_up_to_date():
+    from pathlib import Path
+
+    from sgim_repro.docs import parameters_page
+
+    page = Path(__file__).parent.parent / "docs" / "parameters.md"
+    assert page.read_text() == parameters_page() + "\n", "regenerate: python -m sgim_repro.docs > docs/parameters.md"
