@@ -85,6 +85,8 @@ def _type_ok(value: Any, tp: Any) -> bool:
 def _coerce(value: Any, tp: Any) -> Any:
     """Lists from JSON/TOML become tuples; ints become floats where a float is expected."""
     origin = get_origin(tp)
+    if origin is tuple and isinstance(value, Mapping):
+        value = tuple(sorted(value.items()))  # a TOML table for a tuple of (key, value) pairs
     if origin is tuple and isinstance(value, list):
         value = tuple(value)
     if origin is tuple and isinstance(value, tuple):

@@ -1,0 +1,1 @@
+"""The SGIM-ACTS learner core: memory and inverse model, interest regions, selection, strategies."""

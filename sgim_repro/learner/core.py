@@ -1,0 +1,114 @@
+"""The meta level: choose (mode, region, strategy, goal) by competence progress, and learn from episodes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..env.base import OutcomeSpace
+from .config import LearnerConfig
+from .interest import Region, RegionTree, Split
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A decision of the meta level.
+
+    Attributes:
+        mode: ``p1``, ``p2`` or ``p3``.
+        region: the region chosen (p1, p3) or containing the goal (p2).
+        strategy: index into the learner's strategies.
+        kind: outcome type chosen.
+        goal: the goal, in the subspace's units.
+    """
+
+    mode: str
+    region: int
+    strategy: int
+    kind: str
+    goal: tuple[float, ...]
+
+
+class MetaLevel:
+    """Interest-driven choice of goals and strategies over a shared region tree.
+
+    Args:
+        config: learner parameters.
+        spaces: the outcome subspaces.
+        strategies: strategy names, in a fixed order.
+    """
+
+    def __init__(self, config: LearnerConfig, spaces: tuple[OutcomeSpace, ...], strategies: tuple[str, ...]) -> None:
+        self.config = config
+        self.spaces = {s.name: s for s in spaces}
+        self.kinds = tuple(s.name for s in spaces)
+        self.strategies = strategies
+        self.costs = [config.cost(s) for s in strategies]
+        self.tree = RegionTree(
+            {s.name: s.dim for s in spaces},
+            strategies,
+            window=config.window,
+            max_goals=config.max_goals,
+            cuts_per_dim=config.cuts_per_dim,
+            min_child_share=config.min_child_share,
+        )
+
+    # ----- choice --------------------------------------------------------------------------------
+    def pair_weights(self) -> tuple[list[tuple[Region, int]], np.ndarray]:
+        """All (leaf, strategy index) pairs and their interest / cost."""
+        pairs, w = [], []
+        for r in self.tree.leaves:
+            for si, s in enumerate(self.strategies):
+                pairs.append((r, si))
+                w.append(r.interest(s, self.config.window) / self.costs[si])
+        return pairs, np.asarray(w, dtype=np.float64)
+
+    def _pick_pair(self, rng: np.random.Generator) -> tuple[Region, int]:
+        pairs, w = self.pair_weights()
+        total = float(w.sum())
+        if total > 0.0:
+            i = int(np.searchsorted(np.cumsum(w), rng.random() * total, side="right"))
+            i = min(i, len(pairs) - 1)
+        else:
+            i = int(rng.integers(len(pairs)))
+        return pairs[i]
+
+    def choose(self, rng: np.random.Generator) -> Choice:
+        """Draw a mode, then (region, strategy, goal) as spec §2 says."""
+        cfg = self.config
+        u = rng.random()
+        if u < cfg.p1:
+            r, si = self._pick_pair(rng)
+            unit = tuple(float(x) for x in rng.uniform(r.low, r.high))
+            mode = "p1"
+        elif u < cfg.p1 + cfg.p2:
+            si = int(rng.integers(len(self.strategies)))
+            kind = self.kinds[int(rng.integers(len(self.kinds)))]
+            dim = self.spaces[kind].dim
+            unit = tuple(float(x) for x in rng.uniform(0.0, 1.0, dim))
+            r = self.tree.leaf(kind, unit)
+            mode = "p2"
+        else:
+            r, si = self._pick_pair(rng)
+            unit = self._p3_goal(r, self.strategies[si], rng)
+            mode = "p3"
+        space = self.spaces[r.kind]
+        return Choice(mode, r.id, si, r.kind, space.denormalise(unit))
+
+    def _p3_goal(self, r: Region, strategy: str, rng: np.random.Generator) -> tuple[float, ...]:
+        hist = r.history[strategy]
+        if not hist:
+            return tuple(float(x) for x in rng.uniform(r.low, r.high))
+        worst = min(hist, key=lambda e: e.competence)  # the first of equal competences
+        width = np.asarray(r.high) - np.asarray(r.low)
+        g = np.asarray(worst.goal) + rng.normal(0.0, 1.0, len(width)) * self.config.p3_noise * width
+        return tuple(float(x) for x in np.clip(g, r.low, r.high))
+
+    # ----- learning ------------------------------------------------------------------------------
+    def credit(
+        self, kind: str, goal: tuple[float, ...], strategy: int, comp: float, episode: int, rng: np.random.Generator
+    ) -> tuple[Region, Split | None]:
+        """Record an episode's competence in the region containing ``goal`` (subspace units)."""
+        unit = self.spaces[kind].normalise(goal)
+        return self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng)
