@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import typer
 
-from . import env
+from . import config, env
+from .run import run_command
 
 app = typer.Typer(
     name="sgim-repro",
-    help="SGIM-ACTS reproduction toolkit: the tabletop world, its teachers and benchmark.",
+    help="SGIM-ACTS reproduction toolkit: the world, its teachers and benchmark, the learners and their runs.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
 app.add_typer(env.app, name="env")
+app.add_typer(config.app, name="config")
+app.command("run")(run_command)
 
 
 def main() -> None:

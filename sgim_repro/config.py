@@ -202,3 +202,124 @@ def positive(v: Any) -> bool:
 def in_range(lo: float, hi: float) -> Callable[[Any], bool]:
     """A predicate: lo <= v <= hi."""
     return lambda v: lo <= v <= hi
+
+
+# ----- files and overrides ----------------------------------------------------------------------------
+def _nested_fields(cls: type, prefix: str = "") -> dict[str, tuple[str, ...]]:
+    """Map every (dotted) field path of a config class to its path tuple."""
+    out: dict[str, tuple[str, ...]] = {}
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        path = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(tp):
+            out.update(_nested_fields(tp, path + "."))
+        else:
+            out[path] = tuple(path.split("."))
+    return out
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: TOML syntax (``3``, ``0.5``, ``true``, ``[1, 2]``, ``"x"``), else the bare string."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(cfg: Any, overrides: list[str]) -> Any:
+    """Apply ``field=value`` overrides (dotted paths like ``learner.window``, or a bare unique field name).
+
+    Raises:
+        ConfigError: malformed override, unknown or ambiguous field, or a bad value.
+    """
+    paths = _nested_fields(type(cfg))
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set expects field=value, got {item!r}")
+        name, text = (s.strip() for s in item.split("=", 1))
+        if name in paths:
+            path = paths[name]
+        else:
+            matches = [p for k, p in paths.items() if k.split(".")[-1] == name]
+            if not matches:
+                raise ConfigError(f"unknown field {name!r}; known: {', '.join(sorted(paths))}")
+            if len(matches) > 1:
+                raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
+            path = matches[0]
+        cfg = _set_path(cfg, path, parse_value(text))
+    return cfg
+
+
+def _set_path(cfg: Any, path: tuple[str, ...], value: Any) -> Any:
+    hints = typing.get_type_hints(type(cfg))
+    if len(path) == 1:
+        try:
+            return dataclasses.replace(cfg, **{path[0]: _coerce(value, hints[path[0]])})
+        except TypeError as exc:
+            raise ConfigError(f"{type(cfg).__name__}.{path[0]}: {exc}") from None
+    inner = getattr(cfg, path[0])
+    return dataclasses.replace(cfg, **{path[0]: _set_path(inner, path[1:], value)})
+
+
+def load_toml(cls: type, path: Any) -> Any:
+    """Read a config of class ``cls`` from a TOML file (nested configs as tables); errors name the file."""
+    import tomllib
+    from pathlib import Path
+
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {p} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+    return _from_nested(cls, data, str(p))
+
+
+def _from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"unknown field(s) {', '.join(unknown)} in {source} for {cls.__name__}; known: {', '.join(sorted(names))}")
+    for k, v in data.items():
+        tp = hints[k]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(v, Mapping):
+                raise ConfigError(f"{cls.__name__}.{k} in {source}: expected a table")
+            kwargs[k] = _from_nested(tp, v, source)
+        else:
+            kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc} (in {source})") from None
+
+
+def to_commented_toml(cfg: Any) -> str:
+    """The config as TOML, each field preceded by its doc and provenance tag as a comment."""
+    import tomli_w
+
+    def block(obj: Any, table: str | None) -> list[str]:
+        lines: list[str] = []
+        nested = []
+        if table:
+            doc = (type(obj).__doc__ or "").strip().splitlines()[0]
+            lines += ["", f"[{table}]", f"# {doc}"]
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                nested.append((f.name, v))
+                continue
+            lines.append(f"# {f.metadata.get('doc', '')} [{f.metadata.get('tag', '')}]")
+            plain = to_dict(v) if dataclasses.is_dataclass(v) else ([list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v)
+            lines.append(tomli_w.dumps({f.name: plain}).strip())
+        for name, v in nested:
+            lines += block(v, f"{table}.{name}" if table else name)
+        return lines
+
+    return "\n".join(block(cfg, None)).strip() + "\n"

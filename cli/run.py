@@ -1,0 +1,79 @@
+"""``sgim-repro run``: run algorithms for seeds, record each run, print a summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import build_config, fail
+
+ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts"
+
+
+def run_command(
+    algorithm: Annotated[
+        list[str] | None,
+        typer.Option("--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."),
+    ] = None,
+    seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5.")] = "0",
+    movements: Annotated[int | None, typer.Option(min=1, help="Movement budget per run (default: the config's, 10000).")] = None,
+    env: Annotated[str | None, typer.Option(help="Environment: tabletop or reach.")] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")] = None,
+    set_: Annotated[list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")] = [],  # noqa: B006
+    out: Annotated[Path, typer.Option(help="Parent folder: one <algorithm>-s<seed>/ directory per run.")] = Path("runs"),
+    force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Run one or more algorithms for each seed and record every event of each run.
+
+    Each run goes to OUT/<algorithm>-s<seed>/ (events.jsonl and manifest.json); an existing run
+    directory is never overwritten without --force. Prints final errors per subspace and strategy shares.
+
+    Examples:
+      sgim-repro run --algorithm sgim-acts --seeds 0-9
+      sgim-repro run -a sagg-riac --env reach --movements 5000 --set learner.window=10
+    """
+    from sgim_repro.experiment import load_world
+    from sgim_repro.runner import RunExistsError, parse_seeds, run_to_dir
+
+    try:
+        seed_list = parse_seeds(seeds)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--seeds") from None
+    cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
+    for cfg in cfgs:
+        for s in seed_list:
+            d = out / f"{cfg.algorithm}-s{s}"
+            if d.exists() and not force:
+                fail(f"run directory {d} exists; pass --force to overwrite it")
+    worlds: dict = {}
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
+        disable=quiet, transient=True,
+    ) as bar:
+        for cfg in cfgs:
+            key = (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
+            if key not in worlds:
+                worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
+            for s in seed_list:
+                task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
+                try:
+                    summary = run_to_dir(
+                        cfg, s, out, force=force, world=worlds[key],
+                        progress=lambda done, total, t=task: bar.update(t, completed=done),
+                    )
+                except RunExistsError as exc:
+                    fail(str(exc))
+                bar.remove_task(task)
+                f = summary.final
+                errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
+                shares = ", ".join(f"{k} {v:.0%}" for k, v in summary.strategy_shares.items())
+                kinds = ", ".join(f"{k} {v:.0%}" for k, v in summary.kind_shares.items())
+                typer.echo(
+                    f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
+                    f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
+                )
