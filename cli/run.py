@@ -15,14 +15,24 @@ ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts"
 def run_command(
     algorithm: Annotated[
         list[str] | None,
-        typer.Option("--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."),
+        typer.Option(
+            "--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."
+        ),
     ] = None,
     seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5.")] = "0",
-    movements: Annotated[int | None, typer.Option(min=1, help="Movement budget per run (default: the config's, 10000).")] = None,
+    movements: Annotated[
+        int | None, typer.Option(min=1, help="Movement budget per run (default: the config's, 10000).")
+    ] = None,
     env: Annotated[str | None, typer.Option(help="Environment: tabletop or reach.")] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")] = None,
-    set_: Annotated[list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")] = [],  # noqa: B006
-    out: Annotated[Path, typer.Option(help="Parent folder: one <algorithm>-s<seed>/ directory per run.")] = Path("runs"),
+    config: Annotated[
+        Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")
+    ] = None,
+    set_: Annotated[
+        list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")
+    ] = [],  # noqa: B006
+    out: Annotated[Path, typer.Option(help="Parent folder: one <algorithm>-s<seed>/ directory per run.")] = Path(
+        "runs"
+    ),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
@@ -49,11 +59,23 @@ def run_command(
             if d.exists() and not force:
                 fail(f"run directory {d} exists; pass --force to overwrite it")
     worlds: dict = {}
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     with Progress(
-        TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn(),
-        disable=quiet, transient=True,
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=quiet,
+        transient=True,
     ) as bar:
         for cfg in cfgs:
             key = (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
@@ -63,7 +85,11 @@ def run_command(
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
                 try:
                     summary = run_to_dir(
-                        cfg, s, out, force=force, world=worlds[key],
+                        cfg,
+                        s,
+                        out,
+                        force=force,
+                        world=worlds[key],
                         progress=lambda done, total, t=task: bar.update(t, completed=done),
                     )
                 except RunExistsError as exc:

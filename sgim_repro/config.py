@@ -285,7 +285,9 @@ def _from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ConfigError(f"unknown field(s) {', '.join(unknown)} in {source} for {cls.__name__}; known: {', '.join(sorted(names))}")
+        raise ConfigError(
+            f"unknown field(s) {', '.join(unknown)} in {source} for {cls.__name__}; known: {', '.join(sorted(names))}"
+        )
     for k, v in data.items():
         tp = hints[k]
         if dataclasses.is_dataclass(tp):
@@ -316,7 +318,11 @@ def to_commented_toml(cfg: Any) -> str:
                 nested.append((f.name, v))
                 continue
             lines.append(f"# {f.metadata.get('doc', '')} [{f.metadata.get('tag', '')}]")
-            plain = to_dict(v) if dataclasses.is_dataclass(v) else ([list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v)
+            plain = (
+                to_dict(v)
+                if dataclasses.is_dataclass(v)
+                else ([list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v)
+            )
             lines.append(tomli_w.dumps({f.name: plain}).strip())
         for name, v in nested:
             lines += block(v, f"{table}.{name}" if table else name)

@@ -7,13 +7,17 @@ A test checks the committed page is up to date.
 
 from __future__ import annotations
 
+import dataclasses
+
 from .config import describe
 from .env.check import CheckConfig
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
 from .env.world import WorldConfig
+from .experiment import RunConfig
+from .learner.config import LearnerConfig
 
-CONFIGS = (TabletopConfig, WorldConfig, ReachConfig, CheckConfig)
+CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, CheckConfig)
 
 
 def parameters_page() -> str:
@@ -31,6 +35,9 @@ def parameters_page() -> str:
         out += ["| field | default | tag | meaning |", "|---|---|---|---|"]
         for row in describe(cls):
             default = row["default"]
+            if default is dataclasses.MISSING:  # a nested config: its own section below
+                out.append(f"| `{row['name']}` | see `{row['type']}` | {row['tag']} | {row['doc']} |")
+                continue
             out.append(f"| `{row['name']}` | `{default!r}` | {row['tag']} | {row['doc']} |")
         out.append("")
     return "\n".join(out)

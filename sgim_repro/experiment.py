@@ -52,13 +52,35 @@ ALGORITHMS: dict[str, tuple[str, ...]] = {
 class RunConfig(Config):
     """Everything that defines a run except its seed (spec §5 protocol)."""
 
-    algorithm: str = option("sgim-acts", "Algorithm: " + ", ".join(ALGORITHMS) + ".", "paper", check=lambda v: v in ALGORITHMS, expect="one of " + ", ".join(ALGORITHMS))
-    strategies: tuple[str, ...] = option((), "Strategy set overriding the algorithm's (e.g. a new strategy); empty: the algorithm's.", "ours")
+    algorithm: str = option(
+        "sgim-acts",
+        "Algorithm: " + ", ".join(ALGORITHMS) + ".",
+        "paper",
+        check=lambda v: v in ALGORITHMS,
+        expect="one of " + ", ".join(ALGORITHMS),
+    )
+    strategies: tuple[str, ...] = option(
+        (), "Strategy set overriding the algorithm's (e.g. a new strategy); empty: the algorithm's.", "ours"
+    )
     env: Literal["tabletop", "reach"] = option("tabletop", "Environment: the tabletop arm or the reaching arm.", "ours")
-    movements: int = option(10_000, "Movement budget per run (the last episode is cut at the budget).", "ours", check=lambda v: v >= 1, expect=">= 1")
-    eval_every: int = option(250, "Evaluate on the benchmark at every multiple of this many movements (and at 0).", "ours", check=lambda v: v >= 1, expect=">= 1")
+    movements: int = option(
+        10_000,
+        "Movement budget per run (the last episode is cut at the budget).",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
+    eval_every: int = option(
+        250,
+        "Evaluate on the benchmark at every multiple of this many movements (and at 0).",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+    )
     learner: LearnerConfig = field(default_factory=LearnerConfig, metadata={"doc": "The learner.", "tag": "ours"})
-    tabletop: TabletopConfig = field(default_factory=TabletopConfig, metadata={"doc": "The tabletop arm.", "tag": "ours"})
+    tabletop: TabletopConfig = field(
+        default_factory=TabletopConfig, metadata={"doc": "The tabletop arm.", "tag": "ours"}
+    )
     reach: ReachConfig = field(default_factory=ReachConfig, metadata={"doc": "The reaching arm.", "tag": "lineage"})
     world: WorldConfig = field(default_factory=WorldConfig, metadata={"doc": "Teachers and benchmark.", "tag": "ours"})
 
@@ -119,7 +141,9 @@ class _Run:
     def ask(self, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo:
         t = self.world.teacher(teacher)
         d = t.nearest_demo(space, goal) if request == "mimicry" else t.random_demo(self.rng_teachers)
-        self.sink.emit(Demonstration(self.episode, len(self.memory), teacher, request, d.index, d.kind, d.outcome, d.policy))
+        self.sink.emit(
+            Demonstration(self.episode, len(self.memory), teacher, request, d.index, d.kind, d.outcome, d.policy)
+        )
         return d
 
     def evaluate(self) -> None:
@@ -128,10 +152,14 @@ class _Run:
             space = self.spaces[kind]
             err, ids = self.memory.inverse_errors(space, pts)
             if not self.env.deterministic:  # re-execute the neighbours with the evaluation's own noise
-                err = np.asarray([
-                    1.0 if i < 0 else _dist(space, tuple(pt), self.env.execute(self.memory.policy(int(i)), self.rng_eval))
-                    for pt, i in zip(pts, ids, strict=True)
-                ])
+                err = np.asarray(
+                    [
+                        1.0
+                        if i < 0
+                        else _dist(space, tuple(pt), self.env.execute(self.memory.policy(int(i)), self.rng_eval))
+                        for pt, i in zip(pts, ids, strict=True)
+                    ]
+                )
             errors[kind] = float(np.mean(err))
         mean = sum(errors.values()) / len(errors)
         stored = {k: self.memory.count(k) for k in self.spaces}
@@ -176,7 +204,9 @@ def run(
     meta = MetaLevel(cfg.learner, r.env.spaces, names)
     ctx = _Episode(r)
     sink.emit(
-        RunStarted(cfg.algorithm, seed, names, to_dict(cfg), config_hash(cfg), world.config_hash, world.data_hash, __version__)
+        RunStarted(
+            cfg.algorithm, seed, names, to_dict(cfg), config_hash(cfg), world.config_hash, world.data_hash, __version__
+        )
     )
     r.evaluate()  # at 0 movements
 
@@ -186,8 +216,15 @@ def run(
         strategy = strategies[choice.strategy]
         sink.emit(
             Decision(
-                r.episode, len(r.memory), choice.mode, choice.region, strategy.name, strategy.method,
-                strategy.teacher, choice.kind, choice.goal,
+                r.episode,
+                len(r.memory),
+                choice.mode,
+                choice.region,
+                strategy.name,
+                strategy.method,
+                strategy.teacher,
+                choice.kind,
+                choice.goal,
             )
         )
         # 2. the policy level executes the strategy, within the budget
@@ -195,27 +232,54 @@ def run(
         result = strategy.run(ctx, r.spaces[choice.kind], choice.goal, n)
         # 3. the outcome level measures competence and credits it; interest and regions follow
         comp = competence(r.spaces.__getitem__, result.credit_kind, result.credit_goal, result.outcomes)
-        region, split = meta.credit(result.credit_kind, result.credit_goal, choice.strategy, comp, r.episode, r.rng_learner)
+        region, split = meta.credit(
+            result.credit_kind, result.credit_goal, choice.strategy, comp, r.episode, r.rng_learner
+        )
         sink.emit(
             EpisodeCompetence(
-                r.episode, len(r.memory), strategy.name, region.id, result.credit_kind, result.credit_goal, comp,
-                len(result.outcomes), result.explored_randomly,
+                r.episode,
+                len(r.memory),
+                strategy.name,
+                region.id,
+                result.credit_kind,
+                result.credit_goal,
+                comp,
+                len(result.outcomes),
+                result.explored_randomly,
             )
         )
         if split is None:
             h = region.history[strategy.name]
-            sink.emit(InterestUpdate(r.episode, region.id, strategy.name, region.interest(strategy.name, cfg.learner.window), len(h)))
+            sink.emit(
+                InterestUpdate(
+                    r.episode, region.id, strategy.name, region.interest(strategy.name, cfg.learner.window), len(h)
+                )
+            )
         else:
             left, right = meta.tree.by_id(split.left), meta.tree.by_id(split.right)
             sink.emit(
                 RegionSplit(
-                    r.episode, split.parent, split.kind, split.dim, split.value, split.left, split.right,
-                    left.low, left.high, right.low, right.high, split.score,
+                    r.episode,
+                    split.parent,
+                    split.kind,
+                    split.dim,
+                    split.value,
+                    split.left,
+                    split.right,
+                    left.low,
+                    left.high,
+                    right.low,
+                    right.high,
+                    split.score,
                 )
             )
             for child in (left, right):
                 for s in names:
-                    sink.emit(InterestUpdate(r.episode, child.id, s, child.interest(s, cfg.learner.window), len(child.history[s])))
+                    sink.emit(
+                        InterestUpdate(
+                            r.episode, child.id, s, child.interest(s, cfg.learner.window), len(child.history[s])
+                        )
+                    )
         r.episode += 1
         if progress is not None:
             progress(len(r.memory), cfg.movements)

@@ -1,9 +1,9 @@
 import json
 
 import pytest
-from sgim_repro.cli.app import app
 from typer.testing import CliRunner
 
+from sgim_repro.cli.app import app
 from sgim_repro.env.check import CheckConfig, check_tabletop
 
 runner = CliRunner()

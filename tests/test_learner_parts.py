@@ -38,7 +38,9 @@ def test_competence_is_minus_the_best_type_aware_distance():
 
 
 def _tree(max_goals=10, window=4, min_share=0.1):
-    return RegionTree({"a": 2, "b": 2}, ("s",), window=window, max_goals=max_goals, cuts_per_dim=20, min_child_share=min_share)
+    return RegionTree(
+        {"a": 2, "b": 2}, ("s",), window=window, max_goals=max_goals, cuts_per_dim=20, min_child_share=min_share
+    )
 
 
 def test_split_cuts_where_the_interests_differ_most():
@@ -86,6 +88,7 @@ def _meta_with_interests():
     ra.history["s0"] = [Entry((0.2, 0.2), c, i) for i, c in enumerate([-0.9, -0.9, -0.6, -0.6])]
     rb.history["s1"] = [Entry((0.7, 0.7), c, i) for i, c in enumerate([-0.5, -0.5, -0.4, -0.4])]
     ra.history["s1"] = [Entry((0.9, 0.1), -0.8, 0), Entry((0.5, 0.5), -0.2, 1)]
+    meta.refresh_weights()
     return meta
 
 
@@ -126,6 +129,7 @@ def test_uniform_pair_choice_when_no_interest():
 def test_strategy_cost_divides_interest():
     meta = MetaLevel(LearnerConfig(strategy_cost=(("s0", 3.0),)), (A, B), ("s0", "s1"))
     meta.tree.leaves[0].history["s0"] = [Entry((0.2, 0.2), c, i) for i, c in enumerate([-0.9, -0.9, -0.6, -0.6])]
+    meta.refresh_weights()
     _, w = meta.pair_weights()
     assert w[0] == pytest.approx(0.1)
 
@@ -170,7 +174,12 @@ def test_memory_inverse_model_and_fallback():
 
 @pytest.mark.parametrize(
     ("name", "needle"),
-    [("mimicry-4", "teachers: 1..3"), ("mimicry", "needs a teacher"), ("dance", "unknown strategy"), ("autonomous-1", "takes no teacher")],
+    [
+        ("mimicry-4", "teachers: 1..3"),
+        ("mimicry", "needs a teacher"),
+        ("dance", "unknown strategy"),
+        ("autonomous-1", "takes no teacher"),
+    ],
 )
 def test_bad_strategy_names(name, needle):
     with pytest.raises(ValueError, match=needle):

@@ -16,21 +16,99 @@ class LearnerConfig(Config):
     """SGIM-ACTS's three levels: selection, regions and interest, strategies."""
 
     episode_movements: int = option(10, "Movements per episode (N_ep).", "ours", check=lambda v: v >= 1, expect=">= 1")
-    p1: float = option(0.7, "Mode p1: (region, strategy) by interest, goal uniform in the region.", "lineage", check=_probability, expect="in [0, 1]")
-    p2: float = option(0.2, "Mode p2: strategy, outcome type and goal uniform.", "lineage", check=_probability, expect="in [0, 1]")
-    p3: float = option(0.1, "Mode p3: (region, strategy) by interest, goal near the region's lowest-competence goal.", "lineage", check=_probability, expect="in [0, 1]")
-    p3_noise: float = option(0.05, "Mode p3's Gaussian goal noise, fraction of the region's width per dimension.", "ours", check=lambda v: v >= 0, expect=">= 0")
-    window: int = option(20, "Interest window zeta: the last episodes of a (region, strategy) whose halves are compared.", "ours", check=lambda v: v >= 4, expect=">= 4")
-    max_goals: int = option(100, "Split a region holding more than g_max goals.", "lineage", check=lambda v: v >= 2, expect=">= 2")
-    cuts_per_dim: int = option(20, "Random candidate cuts per dimension when splitting.", "ours", check=lambda v: v >= 1, expect=">= 1")
-    min_child_share: float = option(0.1, "Each child of a split keeps at least this share of the goals.", "ours", check=lambda v: 0 <= v < 0.5, expect="in [0, 0.5)")
-    bootstrap_movements: int = option(100, "Goal-directed exploration explores randomly until this many movements are stored.", "lineage", check=lambda v: v >= 0, expect=">= 0")
-    p_rand_min: float = option(0.1, "Random exploration probability near a good neighbour (p_rand's floor).", "ours", check=_probability, expect="in [0, 1]")
-    p_rand_distance: float = option(0.1, "Neighbour distance (fraction of the diagonal) at which p_rand reaches 1.", "ours", check=positive, expect="> 0")
-    es_step: float = option(0.05, "(1+1)-ES initial Gaussian step, fraction of each parameter's range.", "ours", check=positive, expect="> 0")
-    es_up: float = option(1.5, "(1+1)-ES step factor on success; on failure es_up^(-1/4) (the 1/5 success rule).", "ours", check=lambda v: v > 1, expect="> 1")
-    mimicry_noise: float = option(0.03, "Mimicry: Gaussian noise on the demonstrated policy, fraction of each parameter's range (from the 2nd movement).", "ours", check=lambda v: v >= 0, expect=">= 0")
-    strategy_cost: tuple[tuple[str, float], ...] = option((), "Interest of a strategy is divided by its cost (an ablation); pairs (strategy, cost), default cost 1.", "ours", check=lambda v: all(c > 0 for _, c in v), expect="positive costs")
+    p1: float = option(
+        0.7,
+        "Mode p1: (region, strategy) by interest, goal uniform in the region.",
+        "lineage",
+        check=_probability,
+        expect="in [0, 1]",
+    )
+    p2: float = option(
+        0.2, "Mode p2: strategy, outcome type and goal uniform.", "lineage", check=_probability, expect="in [0, 1]"
+    )
+    p3: float = option(
+        0.1,
+        "Mode p3: (region, strategy) by interest, goal near the region's lowest-competence goal.",
+        "lineage",
+        check=_probability,
+        expect="in [0, 1]",
+    )
+    p3_noise: float = option(
+        0.05,
+        "Mode p3's Gaussian goal noise, fraction of the region's width per dimension.",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    window: int = option(
+        20,
+        "Interest window zeta: the last episodes of a (region, strategy) whose halves are compared.",
+        "ours",
+        check=lambda v: v >= 4,
+        expect=">= 4",
+    )
+    max_goals: int = option(
+        100, "Split a region holding more than g_max goals.", "lineage", check=lambda v: v >= 2, expect=">= 2"
+    )
+    cuts_per_dim: int = option(
+        20, "Random candidate cuts per dimension when splitting.", "ours", check=lambda v: v >= 1, expect=">= 1"
+    )
+    min_child_share: float = option(
+        0.1,
+        "Each child of a split keeps at least this share of the goals.",
+        "ours",
+        check=lambda v: 0 <= v < 0.5,
+        expect="in [0, 0.5)",
+    )
+    bootstrap_movements: int = option(
+        100,
+        "Goal-directed exploration explores randomly until this many movements are stored.",
+        "lineage",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    p_rand_min: float = option(
+        0.1,
+        "Random exploration probability near a good neighbour (p_rand's floor).",
+        "ours",
+        check=_probability,
+        expect="in [0, 1]",
+    )
+    p_rand_distance: float = option(
+        0.1,
+        "Neighbour distance (fraction of the diagonal) at which p_rand reaches 1.",
+        "ours",
+        check=positive,
+        expect="> 0",
+    )
+    es_step: float = option(
+        0.05,
+        "(1+1)-ES initial Gaussian step, fraction of each parameter's range.",
+        "ours",
+        check=positive,
+        expect="> 0",
+    )
+    es_up: float = option(
+        1.5,
+        "(1+1)-ES step factor on success; on failure es_up^(-1/4) (the 1/5 success rule).",
+        "ours",
+        check=lambda v: v > 1,
+        expect="> 1",
+    )
+    mimicry_noise: float = option(
+        0.03,
+        "Mimicry: Gaussian noise on the demonstrated policy, fraction of each parameter's range (from the 2nd movement).",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+    )
+    strategy_cost: tuple[tuple[str, float], ...] = option(
+        (),
+        "Interest of a strategy is divided by its cost (an ablation); pairs (strategy, cost), default cost 1.",
+        "ours",
+        check=lambda v: all(c > 0 for _, c in v),
+        expect="positive costs",
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()

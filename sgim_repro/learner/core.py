@@ -53,22 +53,29 @@ class MetaLevel:
             cuts_per_dim=config.cuts_per_dim,
             min_child_share=config.min_child_share,
         )
+        self.refresh_weights()
+
+    # ----- interest weights, kept up to date incrementally -------------------------------------------
+    def _weight(self, r: Region, si: int) -> float:
+        return r.interest(self.strategies[si], self.config.window) / self.costs[si]
+
+    def refresh_weights(self) -> None:
+        """Recompute every pair's weight (after a split, or after editing histories by hand)."""
+        self._pairs = [(r, si) for r in self.tree.leaves for si in range(len(self.strategies))]
+        self._pos = {(r.id, si): i for i, (r, si) in enumerate(self._pairs)}
+        self._w = np.asarray([self._weight(r, si) for r, si in self._pairs], dtype=np.float64)
 
     # ----- choice --------------------------------------------------------------------------------
     def pair_weights(self) -> tuple[list[tuple[Region, int]], np.ndarray]:
-        """All (leaf, strategy index) pairs and their interest / cost."""
-        pairs, w = [], []
-        for r in self.tree.leaves:
-            for si, s in enumerate(self.strategies):
-                pairs.append((r, si))
-                w.append(r.interest(s, self.config.window) / self.costs[si])
-        return pairs, np.asarray(w, dtype=np.float64)
+        """All (leaf, strategy index) pairs, in leaf order, and their interest / cost."""
+        return self._pairs, self._w
 
     def _pick_pair(self, rng: np.random.Generator) -> tuple[Region, int]:
         pairs, w = self.pair_weights()
-        total = float(w.sum())
+        cum = np.cumsum(w)
+        total = float(cum[-1])
         if total > 0.0:
-            i = int(np.searchsorted(np.cumsum(w), rng.random() * total, side="right"))
+            i = int(np.searchsorted(cum, rng.random() * total, side="right"))
             i = min(i, len(pairs) - 1)
         else:
             i = int(rng.integers(len(pairs)))
@@ -111,4 +118,9 @@ class MetaLevel:
     ) -> tuple[Region, Split | None]:
         """Record an episode's competence in the region containing ``goal`` (subspace units)."""
         unit = self.spaces[kind].normalise(goal)
-        return self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng)
+        region, split = self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng)
+        if split is None:
+            self._w[self._pos[(region.id, strategy)]] = self._weight(region, strategy)
+        else:
+            self.refresh_weights()
+        return region, split

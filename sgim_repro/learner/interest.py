@@ -65,8 +65,9 @@ class Region:
         return all(lo <= v < hi or (v == hi == 1.0) for v, lo, hi in zip(x, self.low, self.high, strict=True))
 
     def interest(self, strategy: str, window: int) -> float:
-        """Interest of (this region, strategy)."""
-        return interest([e.competence for e in self.history.get(strategy, [])], window)
+        """Interest of (this region, strategy) (reads only the last ``window`` entries)."""
+        h = self.history.get(strategy, [])
+        return interest([e.competence for e in h[-window:]], window)
 
 
 @dataclass(frozen=True)
@@ -111,31 +112,43 @@ class RegionTree:
         self.min_child_share = min_child_share
         self.leaves: list[Region] = []
         self._next = 0
+        self._roots: dict[str, int] = {}
+        self._inner: dict[int, tuple[int, float, int, int]] = {}  # id -> (dim, value, left, right)
+        self._leaf_by_id: dict[int, Region] = {}
         for kind, dim in kinds.items():
-            self.leaves.append(self._new(kind, (0.0,) * dim, (1.0,) * dim))
+            r = self._new(kind, (0.0,) * dim, (1.0,) * dim)
+            self._roots[kind] = r.id
+            self.leaves.append(r)
 
     def _new(self, kind: str, low: tuple[float, ...], high: tuple[float, ...]) -> Region:
         r = Region(self._next, kind, low, high, {s: [] for s in self.strategies})
+        self._leaf_by_id[r.id] = r
         self._next += 1
         return r
 
     def leaf(self, kind: str, x: tuple[float, ...]) -> Region:
         """The leaf of subspace ``kind`` containing normalised point ``x`` (clipped to [0, 1])."""
-        xc = tuple(min(1.0, max(0.0, v)) for v in x)
-        for r in self.leaves:
-            if r.kind == kind and r.contains(xc):
-                return r
-        raise KeyError(f"no region of {kind!r} contains {x}")  # cannot happen: leaves partition [0, 1]^dim
+        node = self._roots[kind]
+        while node in self._inner:
+            dim, value, left, right = self._inner[node]
+            node = left if min(1.0, max(0.0, x[dim])) < value else right
+        return self._leaf_by_id[node]
 
     def by_id(self, rid: int) -> Region:
         """The leaf with id ``rid``."""
-        for r in self.leaves:
-            if r.id == rid:
-                return r
-        raise KeyError(f"no leaf region {rid}")
+        r = self._leaf_by_id.get(rid)
+        if r is None:
+            raise KeyError(f"no leaf region {rid}")
+        return r
 
     def add(
-        self, kind: str, goal: tuple[float, ...], strategy: str, competence: float, episode: int, rng: np.random.Generator
+        self,
+        kind: str,
+        goal: tuple[float, ...],
+        strategy: str,
+        competence: float,
+        episode: int,
+        rng: np.random.Generator,
     ) -> tuple[Region, Split | None]:
         """Credit an episode to the leaf containing ``goal``; split it if it is now too full.
 
@@ -183,6 +196,8 @@ class RegionTree:
                 (left if e.goal[dim] < c else right).history[s].append(e)
         i = self.leaves.index(r)
         self.leaves[i : i + 1] = [left, right]
+        self._inner[r.id] = (dim, c, left.id, right.id)
+        del self._leaf_by_id[r.id]
         return Split(r.id, r.kind, dim, c, left.id, right.id, score)
 
     def _interest_gap(self, r: Region, dim: int, c: float) -> float:

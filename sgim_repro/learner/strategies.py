@@ -65,7 +65,9 @@ def random_policies(ctx: EpisodeContext, n: int) -> list[Outcome]:
     return [ctx.move(ctx.rng.uniform(-1.0, 1.0, ctx.policy_dim)) for _ in range(n)]
 
 
-def goal_directed(ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int) -> tuple[list[Outcome], bool]:
+def goal_directed(
+    ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int
+) -> tuple[list[Outcome], bool]:
     """SAGG-RIAC's low level: explore randomly, or hill-climb from the goal's nearest neighbour.
 
     Fewer than ``bootstrap_movements`` stored: random. Otherwise, with probability
@@ -86,7 +88,7 @@ def goal_directed(ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, .
     best_p = mem.policy(nb.index)
     best_k = _key(space, goal, mem.outcome(nb.index))
     sigma = cfg.es_step * 2.0  # parameters span [-1, 1]
-    down = cfg.es_up ** -0.25
+    down = cfg.es_up**-0.25
     outs = []
     for _ in range(n):
         cand = np.clip(best_p + sigma * ctx.rng.standard_normal(ctx.policy_dim), -1.0, 1.0)
@@ -202,4 +204,3 @@ def competence(space_of: Callable[[str], OutcomeSpace], kind: str, goal: tuple[f
     """``-min`` type-aware distance (fraction of the diagonal) from ``goal`` to the outcomes; -1 if none."""
     space = space_of(kind)
     return -min((normalised_distance(space, goal, o) for o in outcomes), default=1.0)
-
