@@ -5,7 +5,9 @@ from __future__ import annotations
 import typer
 
 from . import config, env
+from .archive import inspect_command, verify_command
 from .run import run_command
+from .view import view_command
 
 app = typer.Typer(
     name="sgim-repro",
@@ -17,6 +19,9 @@ app = typer.Typer(
 app.add_typer(env.app, name="env")
 app.add_typer(config.app, name="config")
 app.command("run")(run_command)
+app.command("inspect")(inspect_command)
+app.command("verify")(verify_command)
+app.command("view")(view_command)
 
 
 def main() -> None:

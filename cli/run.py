@@ -34,6 +34,9 @@ def run_command(
         "runs"
     ),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
+    viewer: Annotated[
+        str, typer.Option(help="Rerun view while running: none, save (<run dir>/recording.rrd), spawn, serve.")
+    ] = "none",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
@@ -52,6 +55,8 @@ def run_command(
         seed_list = parse_seeds(seeds)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--seeds") from None
+    if viewer not in ("none", "save", "spawn", "serve"):
+        fail(f"--viewer must be none, save, spawn or serve, got {viewer!r}")
     cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
     for cfg in cfgs:
         for s in seed_list:
@@ -83,6 +88,7 @@ def run_command(
                 worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
+                extra = _viewer_sink(viewer, cfg, s, out, worlds[key])
                 try:
                     summary = run_to_dir(
                         cfg,
@@ -90,6 +96,7 @@ def run_command(
                         out,
                         force=force,
                         world=worlds[key],
+                        extra_sink=extra,
                         progress=lambda done, total, t=task: bar.update(t, completed=done),
                     )
                 except RunExistsError as exc:
@@ -103,3 +110,33 @@ def run_command(
                     f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
                     f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
                 )
+
+
+def _viewer_sink(viewer: str, cfg, seed: int, out: Path, world):
+    """A Rerun sink for ``--viewer``, or None."""
+    if viewer == "none":
+        return None
+    from sgim_repro.config import config_hash
+    from sgim_repro.viewers.replay import recording_id
+    from sgim_repro.viewers.rerun_sink import RerunSink, recording
+
+    rid = recording_id(cfg.algorithm, seed, config_hash(cfg))
+    path = None
+    if viewer == "save":
+        path = out / f"{cfg.algorithm}-s{seed}.rrd.tmp"  # moved into the run directory when done
+    return _SavedRecording(RerunSink(recording(rid, viewer, path), world), path, out / f"{cfg.algorithm}-s{seed}")
+
+
+class _SavedRecording:
+    """Closes the Rerun sink, then moves a saved .rrd into the run directory."""
+
+    def __init__(self, sink, tmp: Path | None, run_dir: Path) -> None:
+        self.sink, self.tmp, self.run_dir = sink, tmp, run_dir
+
+    def emit(self, event) -> None:
+        self.sink.emit(event)
+
+    def close(self) -> None:
+        self.sink.close()
+        if self.tmp is not None and self.tmp.exists():
+            self.tmp.replace(self.run_dir / "recording.rrd")

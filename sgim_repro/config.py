@@ -276,10 +276,10 @@ def load_toml(cls: type, path: Any) -> Any:
         raise ConfigError(f"config file {p} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
-    return _from_nested(cls, data, str(p))
+    return from_nested(cls, data, str(p))
 
 
-def _from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
+def from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
     hints = typing.get_type_hints(cls)
     kwargs = {}
     names = {f.name for f in dataclasses.fields(cls)}
@@ -293,7 +293,7 @@ def _from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
         if dataclasses.is_dataclass(tp):
             if not isinstance(v, Mapping):
                 raise ConfigError(f"{cls.__name__}.{k} in {source}: expected a table")
-            kwargs[k] = _from_nested(tp, v, source)
+            kwargs[k] = from_nested(tp, v, source)
         else:
             kwargs[k] = v
     try:

@@ -174,3 +174,64 @@ EVENT_TYPES: tuple[type[Event], ...] = (
     RunFinished,
 )
 TOPICS: dict[str, type[Event]] = {t.TOPIC: t for t in EVENT_TYPES}
+
+
+# ----- JSON Schemas, one per event type (versioned with SCHEMA_VERSION) ----------------------------------
+def _json_type(tp: Any) -> dict[str, Any]:
+    import types
+    import typing
+
+    origin = typing.get_origin(tp)
+    if tp is int:
+        return {"type": "integer"}
+    if tp is float:
+        return {"type": "number"}
+    if tp is str:
+        return {"type": "string"}
+    if tp is bool:
+        return {"type": "boolean"}
+    if tp is dict or origin is dict:
+        args = typing.get_args(tp)
+        return {"type": "object", **({"additionalProperties": _json_type(args[1])} if args else {})}
+    if origin is tuple:
+        args = typing.get_args(tp)
+        return {"type": "array", "items": _json_type(args[0])}
+    if origin in (typing.Union, types.UnionType):
+        kinds = [_json_type(a) for a in typing.get_args(tp)]
+        return {"type": [k["type"] for k in kinds]}
+    if tp is type(None):
+        return {"type": "null"}
+    raise TypeError(f"no JSON Schema type for {tp!r}")
+
+
+def json_schema(cls: type[Event]) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one event type's messages."""
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls)]
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": f"sgim-repro/events/{cls.TOPIC}/v{SCHEMA_VERSION}",
+        "title": f"sgim_repro.{cls.__name__}",
+        "description": (cls.__doc__ or "").strip(),
+        "type": "object",
+        "properties": {f.name: _json_type(hints[f.name]) for f in fields},
+        "required": [f.name for f in fields],
+        "additionalProperties": False,
+    }
+
+
+def from_dict(topic: str, data: dict[str, Any]) -> Event:
+    """Rebuild a typed event from its topic and decoded JSON (lists become tuples)."""
+    import typing
+
+    cls = TOPICS[topic]
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        v = data[f.name]
+        if typing.get_origin(hints[f.name]) is tuple and isinstance(v, list):
+            v = tuple(v)
+        kwargs[f.name] = v
+    return cls(**kwargs)

@@ -1,9 +1,9 @@
-"""Run directories: one folder per (algorithm, seed) holding the event record and a manifest.
+"""Run directories: one folder per (algorithm, seed) holding the archive and a manifest.
 
-Until the MCAP archive lands the record is ``events.jsonl`` (one canonical JSON event per line). The
-manifest holds what must not enter the record: wall-clock times, host, platform. A run directory is
-never overwritten without ``force``; a run killed midway leaves its flushed events and a manifest that
-says ``"complete": false``.
+``events.mcap`` is the canonical record (byte-identical for the same config and seed);
+``manifest.json`` holds what must not enter it: wall-clock times, host, platform fingerprint, versions,
+the git commit and dirty flag of the code. A run directory is never overwritten without ``force``; a
+run killed midway leaves its flushed chunks and a manifest that says ``"complete": false``.
 """
 
 from __future__ import annotations
@@ -19,11 +19,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__
+from .archive.writer import McapSink, versions
 from .config import config_hash
 from .events import Decision, RunFinished
 from .experiment import RunConfig, run
 from .fingerprint import platform_fingerprint
-from .sinks import JsonlSink, Sink, Tee
+from .sinks import Sink, Tee
 
 
 class RunExistsError(FileExistsError):
@@ -49,6 +50,29 @@ def parse_seeds(text: str) -> list[int]:
     if any(s < 0 for s in seeds) or not seeds:
         raise ValueError(f"seeds must be non-negative integers, got {text!r}")
     return sorted(set(seeds))
+
+
+ARCHIVE = "events.mcap"
+MANIFEST = "manifest.json"
+
+
+def git_state() -> dict | None:
+    """Commit and dirty flag of the sgim-repro source, when it runs from a git checkout (else None)."""
+    import subprocess
+
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10
+        )
+        if commit.returncode != 0:
+            return None
+        status = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain"], capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit.stdout.strip(), "dirty": bool(status.stdout.strip())}
 
 
 def run_dir_name(algorithm: str, seed: int) -> str:
@@ -112,16 +136,22 @@ def run_to_dir(
         "host": platform.node(),
         "platform": platform_fingerprint(),
         "sgim_repro": __version__,
+        "versions": versions(),
+        "git": git_state(),
     }
     _write_manifest(d, manifest)
     counter = _StrategyCounter()
-    sink = JsonlSink(d / "events.jsonl")
-    sinks = [sink, counter] + ([extra_sink] if extra_sink is not None else [])
-    tee = Tee(*sinks)
+    archive = McapSink(d / ARCHIVE)
+    others = [counter] + ([extra_sink] if extra_sink is not None else [])
+    tee = Tee(archive, *others)
     try:
         final = run(cfg, seed, tee, world=world, progress=progress)
-    finally:
-        tee.close()
+    except BaseException:
+        archive.abandon()  # no summary: the archive reads back as incomplete, up to its last flush
+        for s in others:
+            s.close()
+        raise
+    tee.close()
     manifest.update(complete=True, finished_unix=time.time(), seconds=time.time() - started)
     _write_manifest(d, manifest)
     n = sum(counter.strategies.values()) or 1
@@ -135,6 +165,6 @@ def run_to_dir(
 
 
 def _write_manifest(d: Path, manifest: dict) -> None:
-    tmp = d / ".manifest.json.tmp"
+    tmp = d / f".{MANIFEST}.tmp"
     tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, d / "manifest.json")
+    os.replace(tmp, d / MANIFEST)

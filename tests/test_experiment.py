@@ -3,6 +3,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
+from sgim_repro.archive.reader import read_archive
 from sgim_repro.cli.app import app
 from sgim_repro.config import ConfigError, load_toml
 from sgim_repro.events import (
@@ -165,15 +166,15 @@ def test_cli_run_writes_a_run_dir_and_refuses_to_overwrite(tmp_path):
     assert res.exit_code == 0, res.output
     assert "final error" in res.output and "strategies: autonomous 100%" in res.output
     d = tmp_path / "sagg-riac-s2"
-    lines = (d / "events.jsonl").read_text().splitlines()
-    assert json.loads(lines[0])["topic"] == "run_started" and json.loads(lines[-1])["topic"] == "run_finished"
+    evs = read_archive(d / "events.mcap").events()
+    assert isinstance(evs[0], RunStarted) and isinstance(evs[-1], RunFinished)
     assert json.loads((d / "manifest.json").read_text())["complete"] is True
-    before = (d / "events.jsonl").read_bytes()
+    before = (d / "events.mcap").read_bytes()
     res = runner.invoke(app, args)
     assert res.exit_code == 2 and "--force" in res.output
-    assert (d / "events.jsonl").read_bytes() == before
+    assert (d / "events.mcap").read_bytes() == before
     res = runner.invoke(app, [*args, "--force"])
-    assert res.exit_code == 0 and (d / "events.jsonl").read_bytes() == before  # same seed, same bytes
+    assert res.exit_code == 0 and (d / "events.mcap").read_bytes() == before  # same seed, same bytes
 
 
 @pytest.mark.parametrize(
@@ -203,4 +204,4 @@ def test_config_show_round_trips(tmp_path):
     assert cfg.algorithm == "sagg-riac" and cfg.learner.window == 10
     res = runner.invoke(app, ["run", "--config", str(f), "--movements", "30", "--out", str(tmp_path), "-q"])
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "sagg-riac-s0" / "events.jsonl").exists()
+    assert (tmp_path / "sagg-riac-s0" / "events.mcap").exists()

@@ -1,0 +1,145 @@
+"""Archives as polars tables (the eight tables of the record), with documented schemas.
+
+Every table has a ``run`` column (``<algorithm>-s<seed>``). Vector fields (policies, goals, outcome
+values) are ``List(Float64)``; ``teacher`` is null for non-social strategies. The ``evaluations`` table
+is long: one row per (evaluation, outcome type), plus the type ``"mean"`` for the mean over types.
+Decoding goes through ``polars.read_ndjson`` with an explicit schema (never inferred).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import types
+import typing
+from collections.abc import Iterable
+
+import polars as pl
+
+from ..events import (
+    Decision,
+    Demonstration,
+    EpisodeCompetence,
+    Event,
+    InterestUpdate,
+    Movement,
+    RegionSplit,
+)
+from .reader import Archive
+
+#: table name -> event type (the evaluations and runs tables are built separately)
+EVENT_TABLES: dict[str, type[Event]] = {
+    "decisions": Decision,
+    "demonstrations": Demonstration,
+    "movements": Movement,
+    "episodes": EpisodeCompetence,
+    "interest": InterestUpdate,
+    "splits": RegionSplit,
+}
+TABLE_NAMES = ("runs", *EVENT_TABLES, "evaluations")
+
+RUNS_SCHEMA = {
+    "run": pl.String,
+    "algorithm": pl.String,
+    "seed": pl.Int64,
+    "config_hash": pl.String,
+    "world_key": pl.String,
+    "world_data_hash": pl.String,
+    "package_version": pl.String,
+    "complete": pl.Boolean,
+    "movements": pl.Int64,
+    "episodes": pl.Int64,
+    "final_mean_error": pl.Float64,
+}
+EVALUATIONS_SCHEMA = {
+    "run": pl.String,
+    "movement": pl.Int64,
+    "episode": pl.Int64,
+    "kind": pl.String,
+    "error": pl.Float64,
+}
+
+
+def _dtype(tp: typing.Any) -> pl.DataType:
+    origin = typing.get_origin(tp)
+    if tp is int:
+        return pl.Int64()
+    if tp is float:
+        return pl.Float64()
+    if tp is str:
+        return pl.String()
+    if tp is bool:
+        return pl.Boolean()
+    if origin is tuple:
+        return pl.List(_dtype(typing.get_args(tp)[0]))
+    if origin in (typing.Union, types.UnionType):
+        return _dtype(next(a for a in typing.get_args(tp) if a is not type(None)))
+    raise TypeError(f"no polars type for {tp!r}")
+
+
+def event_schema(cls: type[Event]) -> dict[str, pl.DataType]:
+    """The polars schema of an event type's messages (field order kept)."""
+    import dataclasses
+
+    hints = typing.get_type_hints(cls)
+    return {f.name: _dtype(hints[f.name]) for f in dataclasses.fields(cls)}
+
+
+def schemas() -> dict[str, dict[str, pl.DataType]]:
+    """Every table's schema, ``run`` column first."""
+    out = {"runs": dict(RUNS_SCHEMA)}
+    for name, cls in EVENT_TABLES.items():
+        out[name] = {"run": pl.String(), **event_schema(cls)}
+    out["evaluations"] = dict(EVALUATIONS_SCHEMA)
+    return out
+
+
+def run_id(arc: Archive) -> str:
+    """``<algorithm>-s<seed>`` from the archive's start event."""
+    st = arc.started()
+    return f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name
+
+
+def tables(archives: Iterable[Archive]) -> dict[str, pl.DataFrame]:
+    """The eight tables of a set of archives (each concatenated over runs, in the given order)."""
+    sch = schemas()
+    parts: dict[str, list[pl.DataFrame]] = {n: [] for n in TABLE_NAMES}
+    for arc in archives:
+        rid = run_id(arc)
+        for name, cls in EVENT_TABLES.items():
+            msgs = arc.raw.get(cls.TOPIC, [])
+            if msgs:
+                df = pl.read_ndjson(io.BytesIO(b"\n".join(msgs)), schema=event_schema(cls))
+            else:
+                df = pl.DataFrame(schema=event_schema(cls))
+            parts[name].append(df.select(pl.lit(rid, pl.String).alias("run"), pl.all()))
+        rows = []
+        for raw in arc.raw.get("evaluation", []):
+            e = json.loads(raw)
+            for kind, err in sorted(e["errors"].items()):
+                rows.append((rid, e["movement"], e["episode"], kind, err))
+            rows.append((rid, e["movement"], e["episode"], "mean", e["mean_error"]))
+        parts["evaluations"].append(pl.DataFrame(rows, schema=sch["evaluations"], orient="row"))
+        st = arc.started()
+        fin = json.loads(arc.raw["run_finished"][0]) if arc.raw.get("run_finished") else None
+        parts["runs"].append(
+            pl.DataFrame(
+                [
+                    {
+                        "run": rid,
+                        "algorithm": st.algorithm if st else None,
+                        "seed": st.seed if st else None,
+                        "config_hash": st.config_hash if st else None,
+                        "world_key": st.world_key if st else None,
+                        "world_data_hash": st.world_data_hash if st else None,
+                        "package_version": st.package_version if st else None,
+                        "complete": arc.complete,
+                        "movements": fin["movements"] if fin else len(arc.raw.get("movement", [])),
+                        "episodes": fin["episodes"] if fin else len(arc.raw.get("episode", [])),
+                        "final_mean_error": fin["final_mean_error"] if fin else None,
+                    }
+                ],
+                schema=sch["runs"],
+            )
+        )
+    return {n: pl.concat(v) if v else pl.DataFrame(schema=sch[n]) for n, v in parts.items()}

@@ -1,0 +1,102 @@
+"""The MCAP archive sink (STYLE principle 6).
+
+One channel per event topic, each with its JSON Schema (``jsonschema`` schema encoding, ``json``
+message encoding); zstd chunks; canonical (sorted-key) JSON; a logical clock: every message's
+``log_time`` and ``publish_time`` is the movement index at which the event happened (the number of
+movements executed before it; a movement's own index for a movement event), and ``sequence`` is the
+event's position in the run. The resolved config, seed and package versions are MCAP metadata. The
+writer flushes (closes the chunk in progress and flushes the file) every ``flush_every`` movements,
+never by time, so a killed run loses at most that many movements. Same config and seed: the same
+bytes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import IO
+
+from mcap.writer import CompressionType, Writer
+
+from ..config import canonical_json
+from ..events import EVENT_TYPES, Event, Movement, RunStarted, json_schema
+
+PROFILE = "sgim-repro"
+
+
+def versions() -> dict[str, str]:
+    """Versions of the packages that shape the record (metadata)."""
+    from importlib import metadata
+
+    out = {}
+    for dist in ("sgim-repro", "numpy", "scipy", "pymunk", "mcap"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+class McapSink:
+    """Writes events to an MCAP file.
+
+    Args:
+        path: the archive to create (must not exist).
+        flush_every: flush after this many movements.
+        chunk_size: MCAP chunk size in bytes (a chunk is also closed at each flush).
+    """
+
+    def __init__(self, path: Path, *, flush_every: int = 1000, chunk_size: int = 1 << 20) -> None:
+        self.path = Path(path)
+        self._f: IO[bytes] = open(self.path, "xb")  # noqa: SIM115 - closed in close()
+        self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
+        self._w.start(profile=PROFILE, library=f"sgim-repro {versions()['sgim-repro']}")
+        self._channels: dict[str, int] = {}
+        for cls in EVENT_TYPES:
+            schema = json_schema(cls)
+            sid = self._w.register_schema(schema["title"], "jsonschema", canonical_json(schema).encode())
+            self._channels[cls.TOPIC] = self._w.register_channel(cls.TOPIC, "json", sid)
+        self.flush_every = flush_every
+        self._clock = 0
+        self._seq = 0
+        self._since_flush = 0
+        self._closed = False
+
+    def emit(self, event: Event) -> None:
+        """Append one event."""
+        if isinstance(event, RunStarted):
+            self._w.add_metadata(
+                "run", {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
+            )
+            self._w.add_metadata("config", {"json": canonical_json(event.config)})
+            self._w.add_metadata("versions", versions())
+        clock = event.index if isinstance(event, Movement) else self._clock
+        data = canonical_json(event.to_dict()).encode()
+        self._w.add_message(
+            self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
+        )
+        self._seq += 1
+        if isinstance(event, Movement):
+            self._clock = event.index + 1
+            self._since_flush += 1
+            if self._since_flush >= self.flush_every:
+                self._w.flush()
+                self._since_flush = 0
+
+    def close(self) -> None:
+        """Write the summary and footer, fsync, close."""
+        if self._closed:
+            return
+        self._closed = True
+        self._w.finish()
+        self._f.flush()
+        os.fsync(self._f.fileno())
+        self._f.close()
+
+    def abandon(self) -> None:
+        """Flush what was written and close without a summary (the archive reads back as incomplete)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._w.flush()
+        self._f.close()

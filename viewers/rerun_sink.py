@@ -1,0 +1,313 @@
+"""The Rerun view of a run: a sink that turns events into a Rerun recording (STYLE principles 6-8).
+
+Entity paths (defined here once):
+
+* ``world/...``: the top-down scene in metres: subspace outlines, benchmark points and teachers'
+  demonstrations (static), the goal of each episode, the demonstration received, the arm and ball path
+  of re-executed movements (by default the first movement of each episode), reached outcomes coloured by
+  strategy (refreshed at every evaluation).
+* ``lanes/strategy``, ``lanes/teacher``, ``lanes/outcome_type``: ``StateChange`` lanes of the choices.
+* ``regions/<type>``: the region tree as boxes in normalised outcome coordinates.
+* ``error/<type>``, ``competence/<strategy>``, ``interest/<type>/region-<id>/<strategy>``: time series,
+  sent with the columnar API when the run ends.
+* ``log``: splits and the run's start and end.
+
+One timeline, ``movement`` (a sequence: movements executed so far). The recording is a view: it can be
+regenerated from the archive at any time (``sgim-repro view``), and is never the record.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+import rerun as rr
+
+from sgim_repro.events import (
+    Decision,
+    Demonstration,
+    EpisodeCompetence,
+    Evaluation,
+    Event,
+    InterestUpdate,
+    Movement,
+    RegionSplit,
+    RunFinished,
+    RunStarted,
+)
+
+TIMELINE = "movement"
+APP_ID = "sgim_repro"
+
+PALETTE = [
+    (31, 119, 180),
+    (214, 39, 40),
+    (44, 160, 44),
+    (255, 127, 14),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+]
+
+
+def strategy_colour(names: tuple[str, ...], name: str) -> tuple[int, int, int]:
+    """A fixed colour per strategy (by its position in the run's strategy list)."""
+    return PALETTE[names.index(name) % len(PALETTE)] if name in names else (0, 0, 0)
+
+
+def default_blueprint():
+    """The layout shipped with the package: scene | error and interest | lanes and log."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin="/world", name="table (m)"),
+                rrb.Spatial2DView(origin="/regions", name="regions"),
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="/error", name="benchmark error"),
+                rrb.TimeSeriesView(origin="/competence", name="competence"),
+                rrb.TimeSeriesView(origin="/interest", name="interest"),
+            ),
+            rrb.Vertical(
+                rrb.StateTimelineView(origin="/lanes", name="choices"), rrb.TextLogView(origin="/log", name="log")
+            ),
+            column_shares=[2, 2, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+class RerunSink:
+    """Logs a run's events to a Rerun recording.
+
+    Args:
+        rec: an explicit recording stream (never the global one).
+        world: the run's world (for drawing, and to re-execute movements for their paths).
+        trace: which movements to re-execute and draw with the arm and ball path: ``"first"`` (the first
+            of each episode), ``"all"`` or ``"none"``.
+    """
+
+    def __init__(self, rec: rr.RecordingStream, world, *, trace: str = "first") -> None:
+        if trace not in ("first", "all", "none"):
+            raise ValueError(f"trace must be first, all or none, got {trace!r}")
+        self.rec, self.world, self.trace = rec, world, trace
+        self.env = world.env
+        self.polar = getattr(self.env, "name", "") == "tabletop"
+        self.strategies: tuple[str, ...] = ()
+        self._episode_strategy = ""
+        self._first_of_episode = False
+        self._xy: list[tuple[float, float]] = []
+        self._colours: list[tuple[int, int, int]] = []
+        self._series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
+        self._leaves: dict[int, tuple[str, tuple[float, ...], tuple[float, ...]]] = {}
+        self._closed = False
+
+    # ----- helpers -------------------------------------------------------------------------------
+    def xy(self, value) -> tuple[float, float]:
+        """A value of the outcome space as a point on the table (metres)."""
+        if self.polar:
+            a, d = value
+            return d * math.cos(a), d * math.sin(a)
+        return float(value[0]), float(value[1])
+
+    def _time(self, movement: int) -> None:
+        self.rec.set_time(TIMELINE, sequence=movement)
+
+    def _point(self, t: int, path: str, v: float) -> None:
+        ts, vs = self._series[path]
+        ts.append(t)
+        vs.append(v)
+
+    # ----- static content ------------------------------------------------------------------------
+    def _static(self, ev: RunStarted) -> None:
+        rec = self.rec
+        self.strategies = tuple(ev.strategies)
+        for s in self.env.spaces:
+            if self.polar:
+                a0, r0 = s.low
+                a1, r1 = s.high
+                th = np.linspace(a0, a1, 64)
+                outline = np.concatenate(
+                    [np.c_[r1 * np.cos(th), r1 * np.sin(th)], np.c_[r0 * np.cos(th[::-1]), r0 * np.sin(th[::-1])]]
+                )
+                outline = np.vstack([outline, outline[:1]])
+            else:
+                (x0, y0), (x1, y1) = s.low, s.high
+                outline = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+            rec.log(
+                f"world/subspace/{s.name}",
+                rr.LineStrips2D([outline], colors=[(150, 150, 150)], radii=0.005),
+                static=True,
+            )
+            rec.log(
+                f"regions/{s.name}",
+                rr.Boxes2D(mins=[[0, 0]], sizes=[[1, 1]], labels=[f"{s.name}: region"]),
+                static=False,
+            )
+        for kind, pts in self.world.benchmark.items():
+            rec.log(
+                f"world/benchmark/{kind}",
+                rr.Points2D([self.xy(p) for p in pts], colors=[(0, 0, 0)], radii=0.02),
+                static=True,
+            )
+        for n, t in enumerate(self.world.teachers, start=1):
+            rec.log(
+                f"world/teachers/{t.name}",
+                rr.Points2D(
+                    [self.xy(d.outcome) for d in t.demos], colors=[PALETTE[(n + 5) % len(PALETTE)]], radii=0.025
+                ),
+                static=True,
+            )
+        rec.log(
+            "lanes/strategy",
+            rr.StateConfiguration(
+                values=list(self.strategies),
+                labels=list(self.strategies),
+                colors=[strategy_colour(self.strategies, s) for s in self.strategies],
+            ),
+            static=True,
+        )
+        rec.log(
+            "log", rr.TextLog(f"{ev.algorithm} seed {ev.seed}: config {ev.config_hash}, world {ev.world_data_hash}")
+        )
+        for i, s in enumerate(self.env.spaces):
+            self._leaves[i] = (s.name, (0.0,) * s.dim, (1.0,) * s.dim)
+
+    # ----- the sink protocol ----------------------------------------------------------------------
+    def emit(self, event: Event) -> None:
+        """Log one event."""
+        rec = self.rec
+        if isinstance(event, RunStarted):
+            self._time(0)
+            self._static(event)
+        elif isinstance(event, Decision):
+            self._time(event.movement)
+            self._episode_strategy = event.strategy
+            self._first_of_episode = True
+            rec.log("lanes/strategy", rr.StateChange(state=event.strategy))
+            rec.log("lanes/teacher", rr.StateChange(state=f"teacher-{event.teacher}" if event.teacher else "none"))
+            rec.log("lanes/outcome_type", rr.StateChange(state=event.kind))
+            rec.log(
+                "world/goal",
+                rr.Points2D(
+                    [self.xy(event.goal)],
+                    colors=[strategy_colour(self.strategies, event.strategy)],
+                    radii=0.04,
+                    labels=[f"goal ({event.mode})"],
+                ),
+            )
+        elif isinstance(event, Demonstration):
+            self._time(event.movement)
+            rec.log(
+                "world/demonstration",
+                rr.Points2D(
+                    [self.xy(event.outcome)],
+                    colors=[(0, 0, 0)],
+                    radii=0.05,
+                    labels=[f"teacher {event.teacher} #{event.index}"],
+                ),
+            )
+        elif isinstance(event, Movement):
+            self._xy.append(self.xy(event.value))
+            self._colours.append(strategy_colour(self.strategies, self._episode_strategy))
+            if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
+                self._draw_movement(event)
+            self._first_of_episode = False
+        elif isinstance(event, EpisodeCompetence):
+            self._point(event.movement, f"competence/{event.strategy}", event.competence)
+        elif isinstance(event, InterestUpdate):
+            kind = self._leaves.get(event.region, ("?",))[0]
+            self._point(len(self._xy), f"interest/{kind}/region-{event.region}/{event.strategy}", event.interest)
+        elif isinstance(event, RegionSplit):
+            self._time(len(self._xy))
+            self._leaves.pop(event.parent, None)
+            self._leaves[event.left] = (event.kind, event.left_low, event.left_high)
+            self._leaves[event.right] = (event.kind, event.right_low, event.right_high)
+            self._log_regions(event.kind)
+            rec.log(
+                "log", rr.TextLog(f"split region {event.parent} ({event.kind}) at dim {event.dim} = {event.value:.3f}")
+            )
+        elif isinstance(event, Evaluation):
+            for kind, err in event.errors.items():
+                self._point(event.movement, f"error/{kind}", err)
+            self._point(event.movement, "error/mean", event.mean_error)
+            if self._xy:
+                self._time(event.movement)
+                rec.log("world/outcomes", rr.Points2D(self._xy, colors=self._colours, radii=0.012))
+        elif isinstance(event, RunFinished):
+            self._time(event.movements)
+            rec.log(
+                "log", rr.TextLog(f"finished: {event.movements} movements, final error {event.final_mean_error:.4f}")
+            )
+
+    def _draw_movement(self, ev: Movement) -> None:
+        o = self.env.execute(
+            np.asarray(ev.policy, dtype=np.float64),
+            None if self.env.deterministic else np.random.default_rng(ev.index),
+            trace=True,
+        )
+        tr = o.trace
+        if tr is None:
+            return
+        self._time(ev.index)
+        colour = strategy_colour(self.strategies, self._episode_strategy)
+        self.rec.log("world/arm", rr.LineStrips2D([tr.joints[-1]], colors=[colour], radii=0.01))
+        self.rec.log("world/ball_path", rr.LineStrips2D([tr.ball], colors=[colour], radii=0.004))
+
+    def _log_regions(self, kind: str) -> None:
+        boxes = [(rid, lo, hi) for rid, (k, lo, hi) in sorted(self._leaves.items()) if k == kind]
+        self.rec.log(
+            f"regions/{kind}",
+            rr.Boxes2D(
+                mins=[lo for _, lo, _ in boxes],
+                sizes=[[h - low for low, h in zip(lo, hi, strict=True)] for _, lo, hi in boxes],
+                labels=[f"region {rid}" for rid, _, _ in boxes],
+            ),
+        )
+
+    def close(self) -> None:
+        """Send the time series (columnar) and end the recording."""
+        if self._closed:
+            return
+        self._closed = True
+        for path, (ts, vs) in sorted(self._series.items()):
+            self.rec.send_columns(
+                path,
+                indexes=[rr.TimeColumn(TIMELINE, sequence=np.asarray(ts))],
+                columns=rr.Scalars.columns(scalars=np.asarray(vs)),
+            )
+        self.rec.disconnect()
+
+
+def recording(recording_id: str, mode: str, path=None) -> rr.RecordingStream:
+    """An explicit recording stream for one run.
+
+    Args:
+        recording_id: names the recording (e.g. ``sgim-acts-s0-<config hash>``).
+        mode: ``save`` (to ``path``, an .rrd), ``spawn`` (a native viewer; needs a display) or ``serve``
+            (gRPC and the web viewer on loopback).
+        path: the .rrd file for ``save``.
+    """
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
+    bp = default_blueprint()
+    if mode == "save":
+        if path is None:
+            raise ValueError("mode 'save' needs a path")
+        from pathlib import Path
+
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        rec.save(str(path), default_blueprint=bp)
+    elif mode == "spawn":
+        rec.spawn(default_blueprint=bp)
+    elif mode == "serve":
+        uri = rec.serve_grpc(default_blueprint=bp)
+        rr.serve_web_viewer(connect_to=uri, open_browser=False)
+    else:
+        raise ValueError(f"viewer mode must be save, spawn or serve, got {mode!r}")
+    return rec
