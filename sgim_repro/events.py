@@ -22,7 +22,17 @@ class Event:
 
     def to_dict(self) -> dict[str, Any]:
         """Fields as a JSON-able dict (tuples become lists)."""
-        return _plain(dataclasses.asdict(self))
+        return _plain(self.fields())
+
+    def fields(self) -> dict[str, Any]:
+        """Fields as a shallow dict (tuples stay tuples; ``json`` writes them as arrays). Fast."""
+        names = _FIELD_NAMES.get(type(self))
+        if names is None:
+            names = _FIELD_NAMES[type(self)] = tuple(f.name for f in dataclasses.fields(self))
+        return {n: getattr(self, n) for n in names}
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
 
 
 def _plain(v: Any) -> Any:

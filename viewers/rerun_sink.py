@@ -91,12 +91,31 @@ class RerunSink:
         world: the run's world (for drawing, and to re-execute movements for their paths).
         trace: which movements to re-execute and draw with the arm and ball path: ``"first"`` (the first
             of each episode), ``"all"`` or ``"none"``.
+        trace_in_worker: re-execute in a separate process (the second core of a 2-core machine), so
+            that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores.
+
+    Per-episode rows (choice lanes, goals, demonstrations) are buffered and sent with the columnar API
+    at every evaluation and at the end, so a live viewer lags by at most one evaluation period.
     """
 
-    def __init__(self, rec: rr.RecordingStream, world, *, trace: str = "first") -> None:
+    def __init__(
+        self, rec: rr.RecordingStream, world, *, trace: str = "first", trace_in_worker: bool | None = None
+    ) -> None:
         if trace not in ("first", "all", "none"):
             raise ValueError(f"trace must be first, all or none, got {trace!r}")
         self.rec, self.world, self.trace = rec, world, trace
+        import os
+
+        if trace_in_worker is None:
+            trace_in_worker = (os.cpu_count() or 1) > 1 and trace != "none"
+        self._worker = None
+        if trace_in_worker:
+            from .trace_worker import TraceWorker
+
+            self._worker = TraceWorker(world.env)
+        self._colour_of: dict[int, tuple[int, int, int]] = {}
+        self._traces: list[tuple] = []
+        self._rows: dict[str, list] = defaultdict(list)
         self.env = world.env
         self.polar = getattr(self.env, "name", "") == "tabletop"
         self.strategies: tuple[str, ...] = ()
@@ -104,6 +123,7 @@ class RerunSink:
         self._first_of_episode = False
         self._xy: list[tuple[float, float]] = []
         self._colours: list[tuple[int, int, int]] = []
+        self._shown = 0
         self._series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
         self._leaves: dict[int, tuple[str, tuple[float, ...], tuple[float, ...]]] = {}
         self._closed = False
@@ -187,32 +207,17 @@ class RerunSink:
             self._time(0)
             self._static(event)
         elif isinstance(event, Decision):
-            self._time(event.movement)
             self._episode_strategy = event.strategy
             self._first_of_episode = True
-            rec.log("lanes/strategy", rr.StateChange(state=event.strategy))
-            rec.log("lanes/teacher", rr.StateChange(state=f"teacher-{event.teacher}" if event.teacher else "none"))
-            rec.log("lanes/outcome_type", rr.StateChange(state=event.kind))
-            rec.log(
-                "world/goal",
-                rr.Points2D(
-                    [self.xy(event.goal)],
-                    colors=[strategy_colour(self.strategies, event.strategy)],
-                    radii=0.04,
-                    labels=[f"goal ({event.mode})"],
-                ),
-            )
+            t = event.movement
+            self._rows["lanes/strategy"].append((t, event.strategy))
+            self._rows["lanes/teacher"].append((t, f"teacher-{event.teacher}" if event.teacher else "none"))
+            self._rows["lanes/outcome_type"].append((t, event.kind))
+            colour = strategy_colour(self.strategies, event.strategy)
+            self._rows["world/goal"].append((t, self.xy(event.goal), colour))
         elif isinstance(event, Demonstration):
-            self._time(event.movement)
-            rec.log(
-                "world/demonstration",
-                rr.Points2D(
-                    [self.xy(event.outcome)],
-                    colors=[(0, 0, 0)],
-                    radii=0.05,
-                    labels=[f"teacher {event.teacher} #{event.index}"],
-                ),
-            )
+            colour = PALETTE[(event.teacher + 5) % len(PALETTE)]
+            self._rows["world/demonstration"].append((event.movement, self.xy(event.outcome), colour))
         elif isinstance(event, Movement):
             self._xy.append(self.xy(event.value))
             self._colours.append(strategy_colour(self.strategies, self._episode_strategy))
@@ -237,9 +242,17 @@ class RerunSink:
             for kind, err in event.errors.items():
                 self._point(event.movement, f"error/{kind}", err)
             self._point(event.movement, "error/mean", event.mean_error)
-            if self._xy:
+            self._drain()
+            self._flush_rows()
+            if len(self._xy) > self._shown:
+                # only the outcomes new since the last evaluation: one entity per batch keeps the earlier ones visible
                 self._time(event.movement)
-                rec.log("world/outcomes", rr.Points2D(self._xy, colors=self._colours, radii=0.012))
+                batch = slice(self._shown, len(self._xy))
+                rec.log(
+                    f"world/outcomes/m{self._shown:07d}",
+                    rr.Points2D(self._xy[batch], colors=self._colours[batch], radii=0.012),
+                )
+                self._shown = len(self._xy)
         elif isinstance(event, RunFinished):
             self._time(event.movements)
             rec.log(
@@ -247,18 +260,61 @@ class RerunSink:
             )
 
     def _draw_movement(self, ev: Movement) -> None:
-        o = self.env.execute(
-            np.asarray(ev.policy, dtype=np.float64),
-            None if self.env.deterministic else np.random.default_rng(ev.index),
-            trace=True,
-        )
-        tr = o.trace
-        if tr is None:
-            return
-        self._time(ev.index)
         colour = strategy_colour(self.strategies, self._episode_strategy)
-        self.rec.log("world/arm", rr.LineStrips2D([tr.joints[-1]], colors=[colour], radii=0.01))
-        self.rec.log("world/ball_path", rr.LineStrips2D([tr.ball], colors=[colour], radii=0.004))
+        if self._worker is not None:
+            self._colour_of[ev.index] = colour
+            self._worker.submit(ev.index, ev.policy)
+            self._drain()
+        else:
+            from .trace_worker import trace_of
+
+            tr = trace_of(self.env, ev.policy, ev.index)
+            if tr is not None:
+                self._log_trace(ev.index, colour, *tr)
+
+    def _log_trace(self, index: int, colour, joints, ball) -> None:
+        self._traces.append((index, colour, joints, ball))
+
+    def _drain(self) -> None:
+        """Log the traces the worker has sent back so far."""
+        import queue
+
+        while self._worker is not None:
+            try:
+                index, joints, ball = self._worker.results.get_nowait()
+            except queue.Empty:
+                return
+            colour = self._colour_of.pop(index)
+            if joints is not None:
+                self._log_trace(index, colour, joints, ball)
+
+    def _flush_rows(self) -> None:
+        """Send the buffered per-episode rows with the columnar API."""
+        for path, rows in sorted(self._rows.items()):
+            if not rows:
+                continue
+            times = rr.TimeColumn(TIMELINE, sequence=np.asarray([r[0] for r in rows]))
+            if path.startswith("lanes/"):
+                cols = rr.StateChange.columns(state=[r[1] for r in rows])
+            else:
+                cols = rr.Points2D.columns(
+                    positions=np.asarray([r[1] for r in rows]),
+                    colors=np.asarray([r[2] for r in rows], dtype=np.uint8),
+                    radii=np.full(len(rows), 0.04, dtype=np.float32),
+                )
+            self.rec.send_columns(path, indexes=[times], columns=cols)
+            rows.clear()
+        if self._traces:
+            self._traces.sort(key=lambda r: r[0])
+            times = rr.TimeColumn(TIMELINE, sequence=np.asarray([r[0] for r in self._traces]))
+            colours = np.asarray([r[1] for r in self._traces], dtype=np.uint8)
+            n = len(self._traces)
+            for path, k, radius in (("world/arm", 2, 0.01), ("world/ball_path", 3, 0.004)):
+                cols = rr.LineStrips2D.columns(
+                    strips=[r[k] for r in self._traces], colors=colours, radii=np.full(n, radius, dtype=np.float32)
+                )
+                self.rec.send_columns(path, indexes=[times], columns=cols)
+            self._traces.clear()
 
     def _log_regions(self, kind: str) -> None:
         boxes = [(rid, lo, hi) for rid, (k, lo, hi) in sorted(self._leaves.items()) if k == kind]
@@ -276,6 +332,10 @@ class RerunSink:
         if self._closed:
             return
         self._closed = True
+        if self._worker is not None:
+            self._worker.close()
+            self._drain()
+        self._flush_rows()
         for path, (ts, vs) in sorted(self._series.items()):
             self.rec.send_columns(
                 path,

@@ -71,7 +71,7 @@ class McapSink:
             self._w.add_metadata("config", {"json": canonical_json(event.config)})
             self._w.add_metadata("versions", versions())
         clock = event.index if isinstance(event, Movement) else self._clock
-        data = canonical_json(event.to_dict()).encode()
+        data = canonical_json(event.fields()).encode()
         self._w.add_message(
             self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
         )

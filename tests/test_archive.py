@@ -1,0 +1,196 @@
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import polars as pl
+import pytest
+from mcap.reader import make_reader
+
+from sgim_repro.archive.reader import ArchiveError, read_archive
+from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
+from sgim_repro.archive.verify import verify
+from sgim_repro.archive.writer import McapSink
+from sgim_repro.events import EVENT_TYPES, Movement, RunFinished, json_schema
+from sgim_repro.experiment import RunConfig, run
+from sgim_repro.runner import RunExistsError, run_to_dir
+from sgim_repro.sinks import MemorySink, Tee
+
+CFG = RunConfig(movements=2500, eval_every=250)
+
+
+@pytest.fixture(scope="module")
+def recorded(world, tmp_path_factory):
+    """One run recorded to MCAP (flushed every 500 movements) together with its in-memory events."""
+    d = tmp_path_factory.mktemp("arc")
+    mem = MemorySink()
+    sink = McapSink(d / "a.mcap", flush_every=500)
+    run(CFG, 5, Tee(sink, mem), world=world)
+    sink.close()
+    return d / "a.mcap", mem.events
+
+
+def test_round_trip_events(recorded):
+    path, events = recorded
+    arc = read_archive(path)
+    assert arc.complete and arc.problem is None
+    assert arc.events() == events
+    assert arc.metadata["run"]["seed"] == "5"
+    assert json.loads(arc.metadata["config"]["json"])["movements"] == 2500
+
+
+def test_same_seed_same_bytes_and_a_different_seed_differs(world, recorded, tmp_path):
+    path, _ = recorded
+    again = tmp_path / "b.mcap"
+    sink = McapSink(again, flush_every=500)
+    run(CFG, 5, sink, world=world)
+    sink.close()
+    assert hashlib.sha256(again.read_bytes()).digest() == hashlib.sha256(path.read_bytes()).digest()
+    other = tmp_path / "c.mcap"
+    sink = McapSink(other, flush_every=500)
+    run(CFG, 6, sink, world=world)
+    sink.close()
+    assert other.read_bytes() != path.read_bytes()
+
+
+def test_reference_reader_with_crc_validation(recorded):
+    path, events = recorded
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        assert topics == {t.TOPIC for t in EVENT_TYPES}
+        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+        msgs = list(reader.iter_messages(log_time_order=False))
+    assert len(msgs) == len(events)
+    moves = [(m.log_time, json.loads(m.data)["index"]) for _, c, m in msgs if c.topic == "movement"]
+    assert all(t == i for t, i in moves)  # logical clock: a movement's own index
+    times = [m.log_time for _, _, m in msgs]
+    assert times == sorted(times)
+
+
+def test_rerun_cli_reads_the_archive(recorded):
+    path, _ = recorded
+    rerun = Path(sys.executable).parent / "rerun"
+    res = subprocess.run([str(rerun), "mcap", "info", str(path)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "movement" in res.stdout and "jsonschema" in res.stdout
+
+
+@pytest.mark.parametrize("fraction", [0.0003, 0.3, 0.55, 0.8, 0.9999])
+def test_truncated_archive_reads_back_to_its_last_flush(recorded, tmp_path, fraction):
+    path, events = recorded
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: max(9, int(len(data) * fraction))])
+    arc = read_archive(cut)
+    assert not arc.complete
+    assert "incomplete" in arc.problem and str(cut) in arc.problem
+    got = arc.events()
+    assert got == events[: len(got)]  # a prefix of the run
+    n_moves = sum(isinstance(e, Movement) for e in got)
+    assert n_moves % 500 == 0 or n_moves == 2500  # whole flushed chunks only
+    tabs = tables([arc])
+    assert tabs["runs"]["complete"].to_list() == [False]
+
+
+@pytest.mark.parametrize("where", [0.02, 0.25, 0.5, 0.75, 0.995])
+def test_flipped_byte_is_a_clear_error(recorded, tmp_path, where):
+    path, _ = recorded
+    data = bytearray(path.read_bytes())
+    data[int(len(data) * where)] ^= 0x20
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ArchiveError, match=f"{bad} is corrupt"):
+        read_archive(bad)
+
+
+def test_not_an_archive(tmp_path):
+    f = tmp_path / "x.mcap"
+    f.write_text("hello")
+    with pytest.raises(ArchiveError, match="not an MCAP archive"):
+        read_archive(f)
+    with pytest.raises(ArchiveError, match="no such archive"):
+        read_archive(tmp_path / "missing.mcap")
+
+
+def test_tables_equal_what_the_run_logged(recorded):
+    path, events = recorded
+    t = tables([read_archive(path)])
+    assert set(t) == set(TABLE_NAMES)
+    for name, sch in schemas().items():
+        assert dict(t[name].schema) == sch, name
+    moves = [e for e in events if isinstance(e, Movement)]
+    m = t["movements"]
+    assert m.height == len(moves) == 2500
+    assert m["index"].to_list() == [e.index for e in moves]
+    assert [tuple(p) for p in m["policy"].to_list()] == [e.policy for e in moves]
+    assert [tuple(v) for v in m["value"].to_list()] == [e.value for e in moves]
+    fin = next(e for e in events if isinstance(e, RunFinished))
+    r = t["runs"].row(0, named=True)
+    assert r["run"] == "sgim-acts-s5" and r["complete"] and r["final_mean_error"] == fin.final_mean_error
+    ev = t["evaluations"].filter(pl.col("kind") == "mean")
+    assert ev["movement"].to_list() == list(range(0, 2501, 250))
+    d = t["decisions"]
+    assert (
+        d.filter(pl.col("method") == "autonomous")["teacher"].null_count()
+        == d.filter(pl.col("method") == "autonomous").height
+    )
+
+
+def test_every_event_type_has_a_json_schema():
+    for cls in EVENT_TYPES:
+        s = json_schema(cls)
+        assert s["$id"].endswith("/v1") and s["additionalProperties"] is False
+        assert set(s["required"]) == set(s["properties"])
+
+
+def test_run_dir_never_overwritten_and_killed_run_is_incomplete(world, tmp_path):
+    cfg = RunConfig(algorithm="sagg-riac", movements=300)
+    run_to_dir(cfg, 0, tmp_path, world=world)
+    with pytest.raises(RunExistsError, match="--force"):
+        run_to_dir(cfg, 0, tmp_path, world=world)
+
+    class Boom(Exception):
+        pass
+
+    def explode(done, total):
+        if done >= 150:
+            raise Boom
+
+    with pytest.raises(Boom):
+        run_to_dir(cfg, 1, tmp_path, world=world, progress=explode)
+    d = tmp_path / "sagg-riac-s1"
+    assert json.loads((d / "manifest.json").read_text())["complete"] is False
+    arc = read_archive(d / "events.mcap")
+    assert not arc.complete and "incomplete" in arc.problem
+
+
+def test_verify_identical_and_names_the_first_difference(world, tmp_path):
+    cfg = RunConfig(algorithm="emulation-2", movements=200)
+    run_to_dir(cfg, 3, tmp_path, world=world)
+    d = tmp_path / "emulation-2-s3"
+    res = verify(d)
+    assert res.identical and res.first_difference is None
+    # tamper: rewrite the archive with one movement's outcome changed
+    arc = read_archive(d / "events.mcap")
+    evs = arc.events()
+    i = next(k for k, e in enumerate(evs) if isinstance(e, Movement) and e.index == 42)
+    e = evs[i]
+    evs[i] = Movement(e.index, e.episode, e.policy, e.kind, (e.value[0] + 1e-9, e.value[1]))
+    (d / "events.mcap").unlink()
+    sink = McapSink(d / "events.mcap")
+    for ev in evs:
+        sink.emit(ev)
+    sink.close()
+    res = verify(d)
+    assert not res.identical
+    assert res.first_difference["index"] == i and res.first_difference["topic"] == "movement"
+
+
+def test_copied_run_dir_reads_the_same(recorded, tmp_path):
+    path, events = recorded
+    shutil.copy(path, tmp_path / "events.mcap")
+    assert read_archive(tmp_path / "events.mcap").events() == events

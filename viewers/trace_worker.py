@@ -1,0 +1,90 @@
+"""A child process that re-executes movements with drawing data, so a live Rerun view costs the run
+almost nothing on a machine with a second core.
+
+Started as ``python -m sgim_repro.viewers.trace_worker`` (no multiprocessing: nothing of the parent's
+main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The first request is
+``(module, class, config)``: the environment to build (from its config, never a pickled Space); every
+next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pickle
+import queue
+import struct
+import subprocess
+import sys
+import threading
+
+import numpy as np
+
+
+def _send(stream, obj) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(struct.pack("<I", len(data)) + data)
+
+
+def _recv(stream):
+    head = stream.read(4)
+    if len(head) < 4:
+        return None
+    (n,) = struct.unpack("<I", head)
+    return pickle.loads(stream.read(n))
+
+
+def trace_of(env, policy, index: int):
+    """(final arm posture (J + 1, 2), ball path (m, 2)) of one movement, or None without a trace."""
+    rng = None if env.deterministic else np.random.default_rng(index)
+    o = env.execute(np.asarray(policy, dtype=np.float64), rng, trace=True)
+    return None if o.trace is None else (o.trace.joints[-1], o.trace.ball)
+
+
+class TraceWorker:
+    """Parent side: submit movements, collect their traces as they come back."""
+
+    def __init__(self, env) -> None:
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "sgim_repro.viewers.trace_worker"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+        )
+        _send(self._proc.stdin, (type(env).__module__, type(env).__name__, env.config))
+        self.results: queue.Queue = queue.Queue()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self.submitted = 0
+
+    def _read(self) -> None:
+        while True:
+            msg = _recv(self._proc.stdout)
+            if msg is None:
+                break
+            self.results.put(msg)
+
+    def submit(self, index: int, policy) -> None:
+        """Ask for the trace of movement ``index``."""
+        _send(self._proc.stdin, (index, tuple(policy)))
+        self._proc.stdin.flush()
+        self.submitted += 1
+
+    def close(self) -> None:
+        """No more requests; wait for the child to answer the pending ones and exit."""
+        self._proc.stdin.close()
+        self._reader.join()
+        self._proc.stdout.close()
+        self._proc.wait(timeout=600)
+
+
+def main() -> None:
+    """Child side."""
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    module, name, config = _recv(inp)
+    env = getattr(importlib.import_module(module), name)(config)
+    while (req := _recv(inp)) is not None:
+        index, policy = req
+        tr = trace_of(env, policy, index)
+        _send(out, (index, *(tr if tr is not None else (None, None))))
+        out.flush()
+
+
+if __name__ == "__main__":
+    main()
