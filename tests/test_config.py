@@ -52,10 +52,11 @@ def test_every_field_is_documented_and_tagged():
             assert row["tag"] in ("paper", "lineage", "ours")
 
 
-def test_parameters_page_is_up_to_date():
+def test_reference_pages_are_up_to_date():
     from pathlib import Path
 
-    from sgim_repro.docs import parameters_page
+    from sgim_repro.docs import PAGES
 
-    page = Path(__file__).parent.parent / "docs" / "parameters.md"
-    assert page.read_text() == parameters_page() + "\n", "regenerate: python -m sgim_repro.docs > docs/parameters.md"
+    for name, make in PAGES.items():
+        page = Path(__file__).parent.parent / "docs" / name
+        assert page.read_text() == make() + "\n", f"regenerate: python -m sgim_repro.docs docs/ ({name})"
