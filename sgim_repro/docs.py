@@ -69,7 +69,14 @@ def record_page() -> str:
     for cls in EVENT_TYPES:
         sch = json_schema(cls)
         hints = typing.get_type_hints(cls)
-        out += [f"### `{cls.TOPIC}`: {cls.__name__}", "", sch["description"], "", "| field | type | JSON |", "|---|---|---|"]
+        out += [
+            f"### `{cls.TOPIC}`: {cls.__name__}",
+            "",
+            sch["description"],
+            "",
+            "| field | type | JSON |",
+            "|---|---|---|",
+        ]
         for name, prop in sch["properties"].items():
             tp = str(hints[name]).replace("typing.", "")
             out.append(f"| `{name}` | `{tp}` | `{prop['type']}` |")

@@ -263,14 +263,19 @@ class RerunSink:
         colour = strategy_colour(self.strategies, self._episode_strategy)
         if self._worker is not None:
             self._colour_of[ev.index] = colour
-            self._worker.submit(ev.index, ev.policy)
-            self._drain()
-        else:
-            from .trace_worker import trace_of
+            try:
+                self._worker.submit(ev.index, ev.policy)
+                self._drain()
+                return
+            except OSError as exc:  # the child died: draw in this process from now on
+                self.rec.log("log", rr.TextLog(f"trace worker stopped ({exc}); tracing in process"))
+                self._worker = None
+                self._colour_of.pop(ev.index, None)
+        from .trace_worker import trace_of
 
-            tr = trace_of(self.env, ev.policy, ev.index)
-            if tr is not None:
-                self._log_trace(ev.index, colour, *tr)
+        tr = trace_of(self.env, ev.policy, ev.index)
+        if tr is not None:
+            self._log_trace(ev.index, colour, *tr)
 
     def _log_trace(self, index: int, colour, joints, ball) -> None:
         self._traces.append((index, colour, joints, ball))

@@ -1,7 +1,7 @@
 """A child process that re-executes movements with drawing data, so a live Rerun view costs the run
 almost nothing on a machine with a second core.
 
-Started as ``python -m sgim_repro.viewers.trace_worker`` (no multiprocessing: nothing of the parent's
+Started as ``python -P -m sgim_repro.viewers.trace_worker`` (-P: never the current folder; no multiprocessing: nothing of the parent's
 main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The first request is
 ``(module, class, config)``: the environment to build (from its config, never a pickled Space); every
 next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``.
@@ -45,7 +45,9 @@ class TraceWorker:
 
     def __init__(self, env) -> None:
         self._proc = subprocess.Popen(
-            [sys.executable, "-m", "sgim_repro.viewers.trace_worker"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+            [sys.executable, "-P", "-m", "sgim_repro.viewers.trace_worker"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
         )
         _send(self._proc.stdin, (type(env).__module__, type(env).__name__, env.config))
         self.results: queue.Queue = queue.Queue()
@@ -68,7 +70,10 @@ class TraceWorker:
 
     def close(self) -> None:
         """No more requests; wait for the child to answer the pending ones and exit."""
-        self._proc.stdin.close()
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass  # the child is gone: nothing more will come back
         self._reader.join()
         self._proc.stdout.close()
         self._proc.wait(timeout=600)
