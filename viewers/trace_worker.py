@@ -9,6 +9,7 @@ next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import pickle
 import queue
@@ -70,10 +71,8 @@ class TraceWorker:
 
     def close(self) -> None:
         """No more requests; wait for the child to answer the pending ones and exit."""
-        try:
+        with contextlib.suppress(OSError):  # the child is gone: nothing more will come back
             self._proc.stdin.close()
-        except OSError:
-            pass  # the child is gone: nothing more will come back
         self._reader.join()
         self._proc.stdout.close()
         self._proc.wait(timeout=600)
