@@ -6,6 +6,7 @@ import typer
 
 from . import config, env
 from .archive import inspect_command, verify_command
+from .figures import cache_app, claims_command, figure_command
 from .run import run_command
 from .view import view_command
 
@@ -22,6 +23,9 @@ app.command("run")(run_command)
 app.command("inspect")(inspect_command)
 app.command("verify")(verify_command)
 app.command("view")(view_command)
+app.command("figure")(figure_command)
+app.command("claims")(claims_command)
+app.add_typer(cache_app, name="cache")
 
 
 def main() -> None:

@@ -1,4 +1,40 @@
-"""The paper's figures, one module per figure (installed as ``sgim_repro.paper_figures``).
-
-Not written yet: it arrives with the figures issue; nothing here is importable API so far.
+"""The paper's figures, one module per figure: ``data(tables) -> table`` and ``plot(table) -> figures``
+(installed as ``sgim_repro.paper_figures``). Tables come from :func:`sgim_repro.archive.tables.tables`.
 """
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import polars as pl
+
+from sgim_repro.experiment import ALGORITHMS
+
+from . import fig3, fig4, fig5
+from .style import save
+
+#: figure number -> (module, algorithms whose runs it needs)
+FIGURES = {
+    "3": (fig3, tuple(ALGORITHMS)),
+    "4": (fig4, ("sgim-acts",)),
+    "5": (fig5, ("sgim-acts",)),
+}
+
+
+def needed_algorithms(numbers: list[str]) -> tuple[str, ...]:
+    """The algorithms whose runs these figures need, in the canonical order."""
+    need = {a for n in numbers for a in FIGURES[n][1]}
+    return tuple(a for a in ALGORITHMS if a in need)
+
+
+def make(number: str, tables: dict[str, pl.DataFrame], out: Path) -> list[Path]:
+    """Compute figure ``number`` from ``tables``; write its CSV table and its images under ``out``."""
+    module, _ = FIGURES[number]
+    table = module.data(tables)
+    out.mkdir(parents=True, exist_ok=True)
+    csv = out / f"fig{number}.csv"
+    table.write_csv(csv)
+    paths = [csv]
+    for stem, fig in module.plot(table).items():
+        paths += save(fig, out, stem)
+    return paths

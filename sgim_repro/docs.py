@@ -16,9 +16,10 @@ from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
+from .analysis.claims import ClaimsConfig
 from .learner.config import LearnerConfig
 
-CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, CheckConfig)
+CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, ClaimsConfig, CheckConfig)
 
 
 def parameters_page() -> str:

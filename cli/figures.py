@@ -1,0 +1,213 @@
+"""``sgim-repro figure``, ``sgim-repro claims`` and ``sgim-repro cache``: from runs to the paper's results."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import fail
+
+RunsOpt = Annotated[
+    Path | None, typer.Option("--runs", help="Use stored runs: a folder of <algorithm>-s<seed>/ run directories.")
+]
+SeedsOpt = Annotated[
+    str | None, typer.Option("--seeds", help="Fresh runs for these seeds (0-9 or 0,3,5); default: the protocol's.")
+]
+ProtocolOpt = Annotated[
+    str,
+    typer.Option(
+        "--protocol", help="Fresh runs: quick (8 seeds x 2,000 movements), paper (10 x 10,000) or tiny (2 x 300)."
+    ),
+]
+JobsOpt = Annotated[
+    int,
+    typer.Option("--jobs", min=1, help="Worker processes for fresh runs, one run each (default: the number of cores)."),
+]
+CacheOpt = Annotated[
+    Path | None, typer.Option("--cache", help="Run cache folder (default $XDG_CACHE_HOME/sgim-repro/runs).")
+]
+
+
+def _select(
+    runs: Path | None,
+    seeds: str | None,
+    protocol: str,
+    jobs: int | None,
+    cache: Path | None,
+    algorithms: tuple[str, ...],
+    quiet: bool,
+):
+    """The runs to use, as tables, and a description of where they came from."""
+    from sgim_repro.analysis.runs import (
+        PROTOCOLS,
+        RunSelectionError,
+        check_selection,
+        fresh_runs,
+        protocol_config,
+        stored_runs,
+    )
+    from sgim_repro.archive.tables import tables
+    from sgim_repro.runner import parse_seeds
+
+    try:
+        if runs is not None:
+            recs = stored_runs(runs)
+            check_selection(recs, algorithms, runs)
+            recs = [r for r in recs if r.algorithm in algorithms]
+            source = f"{len(recs)} stored runs in {runs}"
+        else:
+            if protocol not in PROTOCOLS:
+                fail(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+            seed_list = parse_seeds(seeds) if seeds else list(PROTOCOLS[protocol]["seeds"])
+            cfgs = [protocol_config(protocol, a) for a in algorithms]
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            with Progress(
+                TextColumn("runs"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                disable=quiet,
+                transient=True,
+            ) as bar:
+                task = bar.add_task("runs", total=len(cfgs) * len(seed_list))
+                recs = fresh_runs(
+                    cfgs,
+                    seed_list,
+                    jobs=jobs or os.cpu_count() or 1,
+                    cache_dir=cache,
+                    progress=lambda d, n: bar.update(task, completed=d, total=n),
+                )
+            source = f"{len(recs)} runs of the {protocol} protocol (seeds {seeds or _txt(seed_list)})"
+    except RunSelectionError as exc:
+        fail(str(exc))
+    except ValueError as exc:
+        fail(str(exc))
+    return tables([r.archive for r in recs]), source
+
+
+def _txt(seeds: list[int]) -> str:
+    return f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+
+
+def figure_command(
+    number: Annotated[str, typer.Argument(help="Figure: 3 (3a and 3b), 4 (4a and 4b), 5, or all.")],
+    runs: RunsOpt = None,
+    seeds: SeedsOpt = None,
+    protocol: ProtocolOpt = "quick",
+    jobs: JobsOpt = None,  # type: ignore[assignment]
+    cache: CacheOpt = None,
+    out: Annotated[Path, typer.Option("--out", help="Folder for the images (PNG, SVG) and tables (CSV).")] = Path(
+        "figures"
+    ),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Draw a figure of the paper from run archives: stored (--runs) or fresh seeded runs (cached).
+
+    Writes figN.csv (the numbers plotted) and the images under --out. The same runs always give the
+    same bytes, whether stored or fresh.
+
+    Examples:
+      sgim-repro figure 3                        # quick protocol, fresh runs (cached for next time)
+      sgim-repro figure all --protocol paper --jobs 2
+      sgim-repro figure 4 --runs runs/
+    """
+    from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
+
+    numbers = list(FIGURES) if number == "all" else [number]
+    if any(n not in FIGURES for n in numbers):
+        fail(f"unknown figure {number!r}; expected one of {', '.join(FIGURES)} or all")
+    t0 = time.perf_counter()
+    tabs, source = _select(runs, seeds, protocol, jobs, cache, needed_algorithms(numbers), quiet)
+    for n in numbers:
+        for p in make(n, tabs, out):
+            typer.echo(f"wrote {p}")
+    typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
+
+
+def claims_command(
+    runs: RunsOpt = None,
+    seeds: SeedsOpt = None,
+    protocol: ProtocolOpt = "quick",
+    jobs: JobsOpt = None,  # type: ignore[assignment]
+    cache: CacheOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list, one object per claim.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Check the paper's six claims on runs, each with its statistic, and print the final errors.
+
+    Exit status 1 when a claim the protocol is expected to show fails (quick: claims 1 and 4; paper:
+    all six); the others are reported only. With --runs, the protocol is read from the runs' budget.
+
+    Example: sgim-repro claims --protocol paper --jobs 2
+    """
+    import polars as pl
+
+    from sgim_repro.analysis.claims import check_claims, final_errors
+    from sgim_repro.analysis.runs import PROTOCOLS
+    from sgim_repro.experiment import ALGORITHMS
+
+    tabs, source = _select(runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet)
+    if runs is not None:
+        budget = int(tabs["runs"]["movements"].max())
+        protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
+    results = check_claims(tabs, protocol=protocol)
+    failed = [r.claim for r in results if r.expected and not r.holds]
+    if as_json:
+        typer.echo(json.dumps([r.to_dict() for r in results], indent=2))
+    else:
+        typer.echo(
+            f"claims on {source} (protocol {protocol}; expected to show: {[r.claim for r in results if r.expected] or 'none'})"
+        )
+        for r in results:
+            mark = "holds" if r.holds else ("n/a" if not r.available else "DOES NOT HOLD")
+            typer.echo(f"\nclaim {r.claim}: {mark}{' (expected)' if r.expected else ''}: {r.text}")
+            if r.note:
+                typer.echo(f"  {r.note}")
+            for t in r.tests:
+                p = "" if t.p is None else f" p={t.p:.2g}" + ("" if t.p_holm is None else f" holm={t.p_holm:.2g}")
+                eff = "" if t.effect is None else f" effect P(X<Y)={t.effect:.2f}"
+                typer.echo(f"  [{'x' if t.holds else ' '}] {t.name}: {t.statistic} = {t.value:.4g}{p}{eff}")
+        fin = final_errors(tabs)
+        summary = fin.group_by("algorithm", "kind").agg(
+            pl.col("error").mean().alias("mean"), pl.col("error").std().alias("sd"), pl.len().alias("runs")
+        )
+        typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = both subspaces):")
+        kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
+        typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
+        for a in [a for a in ALGORITHMS if a in set(summary["algorithm"].to_list())]:
+            cells = []
+            for k in kinds:
+                row = summary.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
+                cells.append(f"{row['mean'][0]:.4f} ± {row['sd'][0] or 0:.4f}" if row.height else "")
+            typer.echo(f"  {a:12s} " + " ".join(f"{c:>18s}" for c in cells))
+    if failed:
+        typer.echo(f"expected claim(s) {failed} do not hold", err=True)
+        raise typer.Exit(1)
+
+
+cache_app = typer.Typer(help="The run cache of fresh figure runs.", no_args_is_help=True)
+
+
+@cache_app.command("list")
+def cache_list(cache: CacheOpt = None) -> None:
+    """List cached runs (key, algorithm, seed, size)."""
+    from sgim_repro.analysis.runs import cache_root, list_cache
+
+    rows = list_cache(cache)
+    for r in rows:
+        typer.echo(f"{r['key']}  {r['algorithm']:12s} seed {r['seed']:<3} {r['bytes'] / 1e6:7.2f} MB")
+    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}")
+
+
+@cache_app.command("clear")
+def cache_clear(cache: CacheOpt = None) -> None:
+    """Delete every cached run."""
+    from sgim_repro.analysis.runs import cache_root, clear_cache
+
+    typer.echo(f"deleted {clear_cache(cache)} cached runs from {cache_root(cache)}")

@@ -1,0 +1,96 @@
+"""Fig. 3: benchmark error against movements, one curve per algorithm (3a: both subspaces; 3b: each).
+
+Curves are the mean over runs with a 95% percentile-bootstrap band (2,000 resamples of runs); the
+legend gives the final variance across runs (Delta), as the paper does.
+"""
+
+from __future__ import annotations
+
+import polars as pl
+
+from sgim_repro.analysis.stats import mean_ci
+from sgim_repro.experiment import ALGORITHMS
+from sgim_repro.seeding import generator
+
+from .style import ALGORITHM_STYLE, caption, new_figure
+
+CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% bootstrap interval of the mean; Delta: final variance across runs."
+
+
+def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
+    """Table of the curves: algorithm, subspace (both / throw / place), movement, mean, low, high, runs,
+    final_variance (of the last evaluation's errors across runs)."""
+    ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm"), on="run")
+    rng = generator(0, "figure-bootstrap")
+    rows = []
+    order = [a for a in ALGORITHMS if a in set(ev["algorithm"].to_list())]
+    kinds = ["mean", *sorted(k for k in set(ev["kind"].to_list()) if k != "mean")]
+    for alg in order:
+        for kind in kinds:
+            sub = ev.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("run", "movement")
+            last = sub["movement"].max()
+            fin = sub.filter(pl.col("movement") == last)["error"].to_numpy()
+            var = float(fin.var(ddof=1)) if len(fin) > 1 else 0.0
+            for m in sorted(set(sub["movement"].to_list())):
+                x = sub.filter(pl.col("movement") == m)["error"].to_numpy()
+                mean, lo, hi = mean_ci(x, rng)
+                rows.append((alg, "both" if kind == "mean" else kind, m, mean, lo, hi, len(x), var))
+    return pl.DataFrame(
+        rows,
+        schema={
+            "algorithm": pl.String,
+            "subspace": pl.String,
+            "movement": pl.Int64,
+            "mean": pl.Float64,
+            "low": pl.Float64,
+            "high": pl.Float64,
+            "runs": pl.Int64,
+            "final_variance": pl.Float64,
+        },
+        orient="row",
+    )
+
+
+def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
+    for alg in [a for a in ALGORITHMS if a in set(table["algorithm"].to_list())]:
+        sub = table.filter((pl.col("algorithm") == alg) & (pl.col("subspace") == subspace)).sort("movement")
+        if sub.height == 0:
+            continue
+        colour, style = ALGORITHM_STYLE.get(alg, ("#333333", "-"))
+        m = sub["movement"].to_numpy()
+        ax.fill_between(m, sub["low"].to_numpy(), sub["high"].to_numpy(), color=colour, alpha=0.15, lw=0)
+        ax.plot(
+            m, sub["mean"].to_numpy(), style, color=colour, lw=1.8, label=f"{alg} (Δ={sub['final_variance'][0]:.1e})"
+        )
+    ax.set_yscale("log")
+    ax.set_xlabel("movements")
+    ax.grid(alpha=0.3, which="both")
+
+
+def plot_a(table: pl.DataFrame):
+    """Fig. 3a: mean error over both subspaces."""
+    fig, (ax,) = new_figure(7.5, 5.0)
+    _curves(ax, table, "both")
+    ax.set_ylabel("mean error, both subspaces")
+    ax.set_title("Fig. 3a: error over both subspaces")
+    ax.legend(fontsize=7, ncols=2)
+    caption(fig, CAPTION)
+    return fig
+
+
+def plot_b(table: pl.DataFrame):
+    """Fig. 3b: error for throwing and for placing separately."""
+    subspaces = [s for s in ("throw", "place") if s in set(table["subspace"].to_list())] or ["hand"]
+    fig, axes = new_figure(12.0, 5.0, ncols=len(subspaces))
+    for ax, s in zip(axes, subspaces, strict=True):
+        _curves(ax, table, s)
+        ax.set_title(f"Fig. 3b: {s}")
+        ax.set_ylabel(f"error, {s}")
+    axes[-1].legend(fontsize=7, ncols=2)
+    caption(fig, CAPTION)
+    return fig
+
+
+def plot(table: pl.DataFrame) -> dict:
+    """Both panels: {"fig3a": Figure, "fig3b": Figure}."""
+    return {"fig3a": plot_a(table), "fig3b": plot_b(table)}

@@ -1,0 +1,259 @@
+"""The runs a figure or a claim is computed from: stored run directories, or fresh seeded runs kept in
+a content-addressed cache.
+
+A cache entry is named by the sha256 of (run config hash, seed, code hash, world data hash), written
+to a temporary folder and renamed into place, so an interrupted run leaves nothing half-written.
+The code hash covers every source file of the installed package, so changed code never reuses stale
+runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from functools import cache
+from multiprocessing import get_context
+from pathlib import Path
+
+from ..archive.reader import Archive, ArchiveError, read_archive
+from ..archive.verify import config_of
+from ..config import config_hash
+from ..env.world import user_cache_dir
+from ..experiment import ALGORITHMS, RunConfig, load_world
+from ..runner import ARCHIVE, MANIFEST, run_to_dir
+
+#: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
+PROTOCOLS: dict[str, dict] = {
+    "paper": {"seeds": tuple(range(10)), "movements": 10_000},
+    "quick": {"seeds": tuple(range(8)), "movements": 2_000},
+    "tiny": {"seeds": (0, 1), "movements": 300},
+}
+
+
+class RunSelectionError(ValueError):
+    """The runs asked for are missing, incomplete or inconsistent; the message says how to make them."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run: its algorithm, seed, config and archive."""
+
+    algorithm: str
+    seed: int
+    config: RunConfig
+    archive: Archive
+
+
+@cache
+def code_hash() -> str:
+    """sha256 (16 hex) of every Python source and data file of the installed package."""
+    import sgim_repro
+
+    root = Path(sgim_repro.__file__).parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*")):
+        if f.suffix in (".py", ".json") and "__pycache__" not in f.parts:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_root(cache_dir: Path | None = None) -> Path:
+    """The run cache folder (``$XDG_CACHE_HOME/sgim-repro/runs`` unless given)."""
+    return Path(cache_dir) if cache_dir is not None else user_cache_dir() / "runs"
+
+
+def cache_key(cfg: RunConfig, seed: int, world_data_hash: str) -> str:
+    """The content address of a run."""
+    blob = json.dumps([config_hash(cfg, 64), seed, code_hash(), world_data_hash]).encode()
+    return hashlib.sha256(blob).hexdigest()[:32]
+
+
+def protocol_config(protocol: str, algorithm: str, base: RunConfig | None = None) -> RunConfig:
+    """The run config of ``algorithm`` under a protocol."""
+    if protocol not in PROTOCOLS:
+        raise RunSelectionError(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+    import dataclasses
+
+    return dataclasses.replace(base or RunConfig(), algorithm=algorithm, movements=PROTOCOLS[protocol]["movements"])
+
+
+def _run_into_cache(args: tuple[RunConfig, int, str]) -> str:
+    cfg, seed, root = args
+    world = load_world(cfg)
+    key = cache_key(cfg, seed, world.data_hash)
+    final = Path(root) / key
+    if (final / ARCHIVE).is_file():
+        return key
+    Path(root).mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}."))
+    try:
+        run_to_dir(cfg, seed, tmp, world=world)
+        made = tmp / f"{cfg.algorithm}-s{seed}"
+        try:
+            os.rename(made, final)
+        except OSError:
+            if not (final / ARCHIVE).is_file():  # another process did not win the race: a real error
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return key
+
+
+def fresh_runs(
+    configs: Iterable[RunConfig],
+    seeds: Iterable[int],
+    *,
+    jobs: int = 1,
+    cache_dir: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[RunRecord]:
+    """Every (config, seed) run, taken from the cache or made (``jobs`` worker processes, one run each)."""
+    root = cache_root(cache_dir)
+    todo = [(c, s, str(root)) for c in configs for s in seeds]
+    worlds = {}
+    keys: list[str | None] = []
+    missing = []
+    for i, (c, s, _) in enumerate(todo):
+        wkey = (c.env, c.tabletop, c.reach, c.world)
+        if wkey not in worlds:
+            worlds[wkey] = load_world(c)
+        k = cache_key(c, s, worlds[wkey].data_hash)
+        if (root / k / ARCHIVE).is_file():
+            keys.append(k)
+        else:
+            keys.append(None)
+            missing.append(i)
+    done = len(todo) - len(missing)
+    if progress:
+        progress(done, len(todo))
+    if missing:
+        if jobs > 1:
+            ctx = get_context("fork") if hasattr(os, "fork") else get_context("spawn")
+            with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+                for i, k in zip(missing, pool.map(_run_into_cache, [todo[i] for i in missing]), strict=True):
+                    keys[i] = k
+                    done += 1
+                    if progress:
+                        progress(done, len(todo))
+        else:
+            for i in missing:
+                keys[i] = _run_into_cache(todo[i])
+                done += 1
+                if progress:
+                    progress(done, len(todo))
+    return [
+        RunRecord(c.algorithm, s, c, read_archive(root / k / ARCHIVE)) for (c, s, _), k in zip(todo, keys, strict=True)
+    ]
+
+
+def stored_runs(folder: Path) -> list[RunRecord]:
+    """Every run directory under ``folder`` (``*/events.mcap``), sorted by algorithm then seed.
+
+    Raises:
+        RunSelectionError: no runs, or an incomplete or unreadable archive (named, with how to remake it).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RunSelectionError(f"{folder} is not a folder of runs (expected <algorithm>-s<seed>/{ARCHIVE} inside)")
+    out = []
+    for f in sorted(folder.glob(f"*/{ARCHIVE}")):
+        try:
+            arc = read_archive(f)
+        except ArchiveError as exc:
+            raise RunSelectionError(f"{exc}; remake it with `sgim-repro run ... --force`") from None
+        if not arc.complete:
+            raise RunSelectionError(
+                f"{arc.problem}; remake it with `sgim-repro run --algorithm ... --seeds ... --out {folder} --force`"
+            )
+        cfg, seed = config_of(arc)
+        out.append(RunRecord(cfg.algorithm, seed, cfg, arc))
+    if not out:
+        raise RunSelectionError(
+            f"no runs in {folder}: make them with `sgim-repro run --algorithm sgim-acts --seeds 0-9 --out {folder}`"
+        )
+    order = {a: i for i, a in enumerate(ALGORITHMS)}
+    return sorted(out, key=lambda r: (order.get(r.algorithm, 99), r.seed))
+
+
+def check_selection(runs: list[RunRecord], algorithms: Iterable[str], folder: Path | None = None) -> None:
+    """Every needed algorithm present, each with the same seeds, and one config per algorithm apart from it.
+
+    Raises:
+        RunSelectionError: naming what is missing and the command that makes it.
+    """
+    import dataclasses
+
+    where = f" --out {folder}" if folder else ""
+    by_alg: dict[str, set[int]] = {}
+    for r in runs:
+        by_alg.setdefault(r.algorithm, set()).add(r.seed)
+    missing = [a for a in algorithms if a not in by_alg]
+    seeds = set().union(*by_alg.values()) if by_alg else set()
+    if missing:
+        s = _seed_text(seeds)
+        raise RunSelectionError(
+            f"missing algorithm(s) {', '.join(missing)}; make them with `sgim-repro run "
+            + " ".join(f"-a {a}" for a in missing)
+            + f" --seeds {s}{where}`"
+        )
+    for a in algorithms:
+        lack = sorted(seeds - by_alg[a])
+        if lack:
+            raise RunSelectionError(
+                f"{a} lacks seed(s) {_seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {_seed_text(set(lack))}{where}`"
+            )
+    shared = {
+        config_hash(dataclasses.replace(r.config, algorithm="sgim-acts"))
+        for r in runs
+        if r.algorithm in set(algorithms)
+    }
+    if len(shared) > 1:
+        raise RunSelectionError(
+            f"the runs mix {len(shared)} different configs (beyond the algorithm): use one protocol per folder"
+        )
+
+
+def _seed_text(seeds: set[int]) -> str:
+    s = sorted(seeds)
+    if s and s == list(range(s[0], s[-1] + 1)) and len(s) > 2:
+        return f"{s[0]}-{s[-1]}"
+    return ",".join(map(str, s))
+
+
+def list_cache(cache_dir: Path | None = None) -> list[dict]:
+    """One row per cached run: key, algorithm, seed, movements, bytes."""
+    root = cache_root(cache_dir)
+    rows = []
+    for d in sorted(root.glob("*")):
+        m = d / MANIFEST
+        if d.name.startswith(".") or not m.is_file():
+            continue
+        info = json.loads(m.read_text())
+        rows.append(
+            {
+                "key": d.name,
+                "algorithm": info.get("algorithm"),
+                "seed": info.get("seed"),
+                "complete": info.get("complete"),
+                "bytes": sum(f.stat().st_size for f in d.iterdir()),
+            }
+        )
+    return rows
+
+
+def clear_cache(cache_dir: Path | None = None) -> int:
+    """Delete every cached run; return how many."""
+    root = cache_root(cache_dir)
+    n = 0
+    for d in root.glob("*"):
+        if d.is_dir():
+            shutil.rmtree(d)
+            n += not d.name.startswith(".")
+    return n

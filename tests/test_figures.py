@@ -1,0 +1,227 @@
+import json
+import shutil
+
+import numpy as np
+import polars as pl
+import pytest
+from typer.testing import CliRunner
+
+from sgim_repro.analysis.claims import ClaimsConfig, check_claims, final_errors
+from sgim_repro.analysis.runs import (
+    PROTOCOLS,
+    RunSelectionError,
+    check_selection,
+    fresh_runs,
+    list_cache,
+    protocol_config,
+    stored_runs,
+)
+from sgim_repro.analysis.stats import holm, kendall_increasing, mann_whitney_less, mean_ci
+from sgim_repro.archive.tables import tables
+from sgim_repro.cli.app import app
+from sgim_repro.experiment import ALGORITHMS
+from sgim_repro.paper_figures import FIGURES, fig3, fig4, fig5, make
+from sgim_repro.seeding import generator
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny protocol's 18 runs, fresh, in a module cache."""
+    cache = tmp_path_factory.mktemp("cache")
+    cfgs = [protocol_config("tiny", a) for a in ALGORITHMS]
+    recs = fresh_runs(cfgs, PROTOCOLS["tiny"]["seeds"], jobs=2, cache_dir=cache)
+    return cache, recs, tables([r.archive for r in recs])
+
+
+def test_stats_hand_computed():
+    assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    p, eff = mann_whitney_less(np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0]))
+    assert p == pytest.approx(1 / 20) and eff == 1.0
+    tau, p = kendall_increasing(np.array([0.1, 0.2, 0.3, 0.4, 0.5]))
+    assert tau == pytest.approx(1.0) and p == pytest.approx(1 / 120)
+    m, lo, hi = mean_ci(np.array([1.0, 1.0, 1.0]), generator(0, "b"))
+    assert (m, lo, hi) == (1.0, 1.0, 1.0)
+    m, lo, hi = mean_ci(np.array([0.0, 1.0]), generator(0, "b"))
+    assert m == 0.5 and 0.0 <= lo <= 0.5 <= hi <= 1.0
+
+
+def test_fig3_table_matches_a_hand_check(tiny):
+    _, recs, t = tiny
+    tab = fig3.data(t)
+    assert set(tab["algorithm"].to_list()) == set(ALGORITHMS)
+    start = tab.filter(pl.col("movement") == 0)
+    assert start["mean"].to_list() == [1.0] * start.height and (start["low"] == start["high"]).all()
+    # final variance of sgim-acts over both subspaces, by hand from the archives
+    finals = [r.archive.events()[-1].final_mean_error for r in recs if r.algorithm == "sgim-acts"]
+    row = tab.filter(
+        (pl.col("algorithm") == "sgim-acts") & (pl.col("subspace") == "both") & (pl.col("movement") == 300)
+    )
+    assert row["mean"][0] == pytest.approx(np.mean(finals))
+    assert row["final_variance"][0] == pytest.approx(np.var(finals, ddof=1))
+    assert row["runs"][0] == 2
+
+
+def test_fig4_and_fig5_shares(tiny):
+    _, recs, t = tiny
+    tab = fig4.data(t)
+    for panel in ("strategy", "outcome_type"):
+        sums = tab.filter(pl.col("panel") == panel).group_by("bin").agg(pl.col("share").sum())
+        assert np.allclose(sums["share"].to_numpy(), 1.0)
+    f5 = fig5.data(t)
+    n_sgim = sum(1 for r in recs if r.algorithm == "sgim-acts" for e in r.archive.events() if e.TOPIC == "decision")
+    assert f5["episodes"].sum() == n_sgim
+    assert f5["share"].sum() == pytest.approx(1.0)
+    assert set(f5["strategy"].to_list()) <= set(ALGORITHMS["sgim-acts"])
+
+
+def test_every_figure_renders_and_is_byte_stable(tiny, tmp_path):
+    _, _, t = tiny
+    for n in FIGURES:
+        a = make(n, t, tmp_path / "a")
+        b = make(n, t, tmp_path / "b")
+        assert [p.name for p in a] == [p.name for p in b]
+        for pa, pb in zip(a, b, strict=True):
+            assert pa.read_bytes() == pb.read_bytes(), pa.name
+        assert any(p.suffix == ".png" for p in a) and any(p.suffix == ".svg" for p in a)
+
+
+def test_stored_runs_and_fresh_runs_give_the_same_bytes(tiny, tmp_path):
+    cache, recs, _ = tiny
+    runs = tmp_path / "runs"
+    for r in recs:
+        d = runs / f"{r.algorithm}-s{r.seed}"
+        shutil.copytree(r.archive.path.parent, d)
+    fresh = runner.invoke(
+        app, ["figure", "3", "--protocol", "tiny", "--cache", str(cache), "--out", str(tmp_path / "f"), "-q"]
+    )
+    stored = runner.invoke(app, ["figure", "3", "--runs", str(runs), "--out", str(tmp_path / "s"), "-q"])
+    assert fresh.exit_code == 0, fresh.output
+    assert stored.exit_code == 0, stored.output
+    for name in ("fig3.csv", "fig3a.png", "fig3a.svg", "fig3b.png"):
+        assert (tmp_path / "f" / name).read_bytes() == (tmp_path / "s" / name).read_bytes(), name
+
+
+def test_cache_is_reused_and_listed(tiny):
+    cache, recs, _ = tiny
+    seen = []
+    again = fresh_runs(
+        [protocol_config("tiny", "sgim-acts")], (0, 1), cache_dir=cache, progress=lambda d, n: seen.append((d, n))
+    )
+    assert seen[0] == (2, 2)  # everything found in the cache before any run
+    assert again[0].archive.path == next(r for r in recs if r.algorithm == "sgim-acts" and r.seed == 0).archive.path
+    rows = list_cache(cache)
+    assert len(rows) == 18 and all(r["complete"] for r in rows)
+
+
+def test_an_interrupted_run_leaves_nothing_in_the_cache(tmp_path, monkeypatch):
+    import sgim_repro.analysis.runs as runs_mod
+
+    def boom(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runs_mod, "run_to_dir", boom)
+    with pytest.raises(KeyboardInterrupt):
+        fresh_runs([protocol_config("tiny", "random")], (0,), cache_dir=tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_run_selection_errors_say_what_is_missing(tiny, tmp_path):
+    _, recs, _ = tiny
+    runs = tmp_path / "runs"
+    for r in recs:
+        if r.algorithm == "mimicry-2" or (r.algorithm == "emulation-3" and r.seed == 1):
+            continue
+        shutil.copytree(r.archive.path.parent, runs / f"{r.algorithm}-s{r.seed}")
+    sel = stored_runs(runs)
+    with pytest.raises(
+        RunSelectionError, match=r"missing algorithm\(s\) mimicry-2.*sgim-repro run -a mimicry-2 --seeds 0,1"
+    ):
+        check_selection(sel, ALGORITHMS, runs)
+    check_selection(sel, ("sgim-acts",), runs)  # figure 4 needs only SGIM-ACTS
+    shutil.copytree(
+        next(r for r in recs if r.algorithm == "mimicry-2" and r.seed == 0).archive.path.parent, runs / "mimicry-2-s0"
+    )
+    shutil.copytree(
+        next(r for r in recs if r.algorithm == "mimicry-2" and r.seed == 1).archive.path.parent, runs / "mimicry-2-s1"
+    )
+    with pytest.raises(RunSelectionError, match=r"emulation-3 lacks seed\(s\) 1"):
+        check_selection(stored_runs(runs), ALGORITHMS, runs)
+    res = runner.invoke(app, ["figure", "3", "--runs", str(runs), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "emulation-3 lacks seed(s) 1" in res.output
+    # an incomplete archive is named
+    f = runs / "sgim-acts-s0" / "events.mcap"
+    f.write_bytes(f.read_bytes()[: len(f.read_bytes()) // 2])
+    with pytest.raises(RunSelectionError, match="incomplete.*--force"):
+        stored_runs(runs)
+
+
+def test_mixed_configs_are_refused(tiny, tmp_path, world):
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    _, recs, _ = tiny
+    runs = tmp_path / "runs"
+    shutil.copytree(next(r for r in recs if r.algorithm == "sgim-acts").archive.path.parent, runs / "sgim-acts-s0")
+    run_to_dir(RunConfig(movements=310), 1, runs, world=world)
+    with pytest.raises(RunSelectionError, match="mix 2 different configs"):
+        check_selection(stored_runs(runs), ("sgim-acts",), runs)
+
+
+def test_unknown_figure_and_protocol(tmp_path):
+    res = runner.invoke(app, ["figure", "7", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "unknown figure '7'" in res.output
+    res = runner.invoke(app, ["figure", "3", "--protocol", "huge", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "unknown protocol 'huge'" in res.output
+
+
+def test_claims_cli_on_tiny_runs(tiny):
+    cache, _, _ = tiny
+    res = runner.invoke(app, ["claims", "--protocol", "tiny", "--cache", str(cache), "--json", "-q"])
+    assert res.exit_code == 0, res.output  # tiny expects no claim
+    data = json.loads(res.stdout)
+    assert [c["claim"] for c in data] == [1, 2, 3, 4, 5, 6]
+    assert all(c["tests"] for c in data)
+    res = runner.invoke(app, ["claims", "--protocol", "tiny", "--cache", str(cache), "-q"])
+    assert "final errors" in res.output and "sgim-acts" in res.output
+
+
+def _synthetic(errors: dict[str, list[float]]) -> dict[str, pl.DataFrame]:
+    runs, evs = [], []
+    for alg, vals in errors.items():
+        for seed, v in enumerate(vals):
+            rid = f"{alg}-s{seed}"
+            runs.append({"run": rid, "algorithm": alg, "seed": seed, "movements": 100})
+            for kind, e in (("mean", v), ("throw", v), ("place", v)):
+                evs += [
+                    {"run": rid, "movement": 0, "episode": 0, "kind": kind, "error": 1.0},
+                    {"run": rid, "movement": 100, "episode": 9, "kind": kind, "error": e},
+                ]
+    return {
+        "runs": pl.DataFrame(runs),
+        "evaluations": pl.DataFrame(evs),
+        "decisions": pl.DataFrame(
+            schema={
+                "run": pl.String,
+                "movement": pl.Int64,
+                "strategy": pl.String,
+                "kind": pl.String,
+                "movements": pl.Int64,
+            }
+        ),
+    }
+
+
+def test_claim1_hand_made_runs():
+    good = {a: [0.5 + 0.01 * s for s in range(6)] for a in ALGORITHMS}
+    good["sgim-acts"] = [0.1 + 0.01 * s for s in range(6)]
+    c1 = check_claims(_synthetic(good), ClaimsConfig(), "paper")[0]
+    assert c1.holds and c1.expected
+    # one rank-sum over 6 vs 6 separated runs: p = 1 / C(12, 6) = 1/924; Holm over 8 tests: 8/924
+    assert c1.tests[0].p == pytest.approx(1 / 924) and c1.tests[0].p_holm == pytest.approx(8 / 924)
+    tied = dict(good)
+    tied["emulation-2"] = list(good["sgim-acts"])
+    assert not check_claims(_synthetic(tied), ClaimsConfig(), "paper")[0].holds
+    fin = final_errors(_synthetic(good))
+    assert fin.filter(pl.col("algorithm") == "sgim-acts")["error"].max() == pytest.approx(0.15)
