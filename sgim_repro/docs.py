@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 
+from .analysis.claims import ClaimsConfig
 from .config import describe
 from .env.check import CheckConfig
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
-from .analysis.claims import ClaimsConfig
 from .learner.config import LearnerConfig
 
 CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, ClaimsConfig, CheckConfig)

@@ -153,7 +153,7 @@ def test_run_selection_errors_say_what_is_missing(tiny, tmp_path):
     # an incomplete archive is named
     f = runs / "sgim-acts-s0" / "events.mcap"
     f.write_bytes(f.read_bytes()[: len(f.read_bytes()) // 2])
-    with pytest.raises(RunSelectionError, match="incomplete.*--force"):
+    with pytest.raises(RunSelectionError, match=r"incomplete.*--force"):
         stored_runs(runs)
 
 
