@@ -111,6 +111,11 @@ def run_command(
                     f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
                 )
 
+    if viewer == "serve":
+        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
+
+        serve_until_interrupted(typer.echo)
+
 
 def _viewer_sink(viewer: str, cfg, seed: int, out: Path, world):
     """A Rerun sink for ``--viewer``, or None."""

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Annotated
 
@@ -53,9 +52,7 @@ def view_command(
     if mode == "save":
         typer.echo(f"wrote {save} ({n} events)")
     elif mode == "serve":
-        typer.echo(f"serving {n} events; open http://127.0.0.1:9090 (Ctrl-C to stop)")
-        try:
-            while True:
-                time.sleep(3600)
-        except KeyboardInterrupt:
-            pass
+        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
+
+        typer.echo(f"replayed {n} events")
+        serve_until_interrupted(typer.echo)

@@ -350,13 +350,74 @@ class RerunSink:
         self.rec.disconnect()
 
 
+GRPC_PORT = 9876
+WEB_PORT = 9090
+_SERVER = None
+
+
+def start_server(timeout: float = 30.0):
+    """The Rerun gRPC server and web viewer, bound to loopback only (the rerun CLI of the wheel).
+
+    Started once per process; it lives until the process ends. Returns the subprocess.
+    """
+    import shutil
+    import socket
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    global _SERVER
+    if _SERVER is not None and _SERVER.poll() is None:
+        return _SERVER
+    exe = Path(sys.executable).parent / "rerun"
+    cmd = str(exe) if exe.exists() else shutil.which("rerun")
+    if cmd is None:
+        raise RuntimeError("the rerun command (from the rerun-sdk wheel) is not on PATH")
+    _SERVER = subprocess.Popen(
+        [cmd, "--serve-web", "--bind", "127.0.0.1", "--port", str(GRPC_PORT), "--web-viewer-port", str(WEB_PORT)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if _SERVER.poll() is not None:
+            raise RuntimeError(
+                f"the rerun server exited (code {_SERVER.returncode}); is port {GRPC_PORT} or {WEB_PORT} in use?"
+            )
+        with socket.socket() as sock:
+            if sock.connect_ex(("127.0.0.1", GRPC_PORT)) == 0:
+                return _SERVER
+        time.sleep(0.2)
+    _SERVER.terminate()
+    raise RuntimeError(f"the rerun server did not open 127.0.0.1:{GRPC_PORT} within {timeout:.0f} s")
+
+
+def serve_until_interrupted(say) -> None:
+    """Keep the loopback server up until Ctrl-C, then stop it."""
+    import time
+
+    say(
+        f"serving on loopback: open http://127.0.0.1:{WEB_PORT}/?url=rerun%2Bhttp://127.0.0.1:{GRPC_PORT}/proxy (Ctrl-C to stop)"
+    )
+    try:
+        while _SERVER is not None and _SERVER.poll() is None:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if _SERVER is not None and _SERVER.poll() is None:
+            _SERVER.terminate()
+            _SERVER.wait(timeout=10)
+
+
 def recording(recording_id: str, mode: str, path=None) -> rr.RecordingStream:
     """An explicit recording stream for one run.
 
     Args:
         recording_id: names the recording (e.g. ``sgim-acts-s0-<config hash>``).
         mode: ``save`` (to ``path``, an .rrd), ``spawn`` (a native viewer; needs a display) or ``serve``
-            (gRPC and the web viewer on loopback).
+            (a Rerun gRPC server and the web viewer, bound to 127.0.0.1, see :func:`start_server`).
         path: the .rrd file for ``save``.
     """
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
@@ -371,8 +432,8 @@ def recording(recording_id: str, mode: str, path=None) -> rr.RecordingStream:
     elif mode == "spawn":
         rec.spawn(default_blueprint=bp)
     elif mode == "serve":
-        uri = rec.serve_grpc(default_blueprint=bp)
-        rr.serve_web_viewer(connect_to=uri, open_browser=False)
+        start_server()
+        rec.connect_grpc(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy", default_blueprint=bp)
     else:
         raise ValueError(f"viewer mode must be save, spawn or serve, got {mode!r}")
     return rec

@@ -3,8 +3,9 @@ a content-addressed cache.
 
 A cache entry is named by the sha256 of (run config hash, seed, code hash, world data hash), written
 to a temporary folder and renamed into place, so an interrupted run leaves nothing half-written.
-The code hash covers every source file of the installed package, so changed code never reuses stale
-runs.
+The code hash covers every source file that shapes a run (the world, the learner, the loop, the
+events and their archive), so changed code never reuses stale runs, while a change to a figure does
+not invalidate them.
 """
 
 from __future__ import annotations
@@ -50,14 +51,34 @@ class RunRecord:
     archive: Archive
 
 
+#: The package files whose code shapes a run's record; figures, CLI, viewers and docs do not.
+RUN_CODE = (
+    "env",
+    "learner",
+    "data",
+    "experiment.py",
+    "events.py",
+    "config.py",
+    "seeding.py",
+    "sinks.py",
+    "runner.py",
+    "archive/writer.py",
+    "__init__.py",
+)
+
+
 @cache
 def code_hash() -> str:
-    """sha256 (16 hex) of every Python source and data file of the installed package."""
+    """sha256 (16 hex) of the source and data files that shape a run (:data:`RUN_CODE`)."""
     import sgim_repro
 
     root = Path(sgim_repro.__file__).parent
+    files: list[Path] = []
+    for part in RUN_CODE:
+        p = root / part
+        files += sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
     h = hashlib.sha256()
-    for f in sorted(root.rglob("*")):
+    for f in files:
         if f.suffix in (".py", ".json") and "__pycache__" not in f.parts:
             h.update(f.relative_to(root).as_posix().encode())
             h.update(f.read_bytes())
