@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import config, env
+from . import config, dataset, env
 from .archive import inspect_command, verify_command
 from .figures import cache_app, claims_command, figure_command
 from .run import run_command
@@ -26,6 +26,7 @@ app.command("view")(view_command)
 app.command("figure")(figure_command)
 app.command("claims")(claims_command)
 app.add_typer(cache_app, name="cache")
+app.add_typer(dataset.app, name="dataset")
 
 
 def main() -> None:

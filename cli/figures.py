@@ -12,6 +12,12 @@ import typer
 
 from .common import fail
 
+DatasetOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--dataset", help="Use a published dataset: a registry name (quick), NAME@VERSION, a folder or a .tar."
+    ),
+]
 RunsOpt = Annotated[
     Path | None, typer.Option("--runs", help="Use stored runs: a folder of <algorithm>-s<seed>/ run directories.")
 ]
@@ -34,6 +40,7 @@ CacheOpt = Annotated[
 
 
 def _select(
+    dataset: str | None,
     runs: Path | None,
     seeds: str | None,
     protocol: str,
@@ -54,8 +61,26 @@ def _select(
     from sgim_repro.archive.tables import tables
     from sgim_repro.runner import parse_seeds
 
+    if dataset is not None and runs is not None:
+        fail("choose one of --dataset and --runs")
     try:
-        if runs is not None:
+        if dataset is not None:
+            from sgim_repro.analysis.runs import RunRecord
+            from sgim_repro.archive.verify import config_of
+            from sgim_repro.datasets import DatasetError, load
+
+            try:
+                ds = load(dataset)
+            except DatasetError as exc:
+                fail(str(exc))
+            recs = []
+            for arc in ds.archives():
+                cfg, seed = config_of(arc)
+                recs.append(RunRecord(cfg.algorithm, seed, cfg, arc))
+            check_selection(recs, algorithms)
+            recs = [r for r in recs if r.algorithm in algorithms]
+            source = f"{len(recs)} runs of dataset {ds.name}"
+        elif runs is not None:
             recs = stored_runs(runs)
             check_selection(recs, algorithms, runs)
             recs = [r for r in recs if r.algorithm in algorithms]
@@ -97,6 +122,7 @@ def _txt(seeds: list[int]) -> str:
 
 def figure_command(
     number: Annotated[str, typer.Argument(help="Figure: 3 (3a and 3b), 4 (4a and 4b), 5, or all.")],
+    dataset: DatasetOpt = None,
     runs: RunsOpt = None,
     seeds: SeedsOpt = None,
     protocol: ProtocolOpt = "quick",
@@ -116,6 +142,7 @@ def figure_command(
       sgim-repro figure 3                        # quick protocol, fresh runs (cached for next time)
       sgim-repro figure all --protocol paper --jobs 2
       sgim-repro figure 4 --runs runs/
+      sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
     """
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
 
@@ -123,7 +150,7 @@ def figure_command(
     if any(n not in FIGURES for n in numbers):
         fail(f"unknown figure {number!r}; expected one of {', '.join(FIGURES)} or all")
     t0 = time.perf_counter()
-    tabs, source = _select(runs, seeds, protocol, jobs, cache, needed_algorithms(numbers), quiet)
+    tabs, source = _select(dataset, runs, seeds, protocol, jobs, cache, needed_algorithms(numbers), quiet)
     for n in numbers:
         for p in make(n, tabs, out):
             typer.echo(f"wrote {p}")
@@ -131,6 +158,7 @@ def figure_command(
 
 
 def claims_command(
+    dataset: DatasetOpt = None,
     runs: RunsOpt = None,
     seeds: SeedsOpt = None,
     protocol: ProtocolOpt = "quick",
@@ -152,8 +180,8 @@ def claims_command(
     from sgim_repro.analysis.runs import PROTOCOLS
     from sgim_repro.experiment import ALGORITHMS
 
-    tabs, source = _select(runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet)
-    if runs is not None:
+    tabs, source = _select(dataset, runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet)
+    if runs is not None or dataset is not None:
         budget = int(tabs["runs"]["movements"].max())
         protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
     results = check_claims(tabs, protocol=protocol)

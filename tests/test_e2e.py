@@ -32,6 +32,10 @@ def test_quick_protocol_figure_3_and_claim_1(tmp_path):
     assert res.exit_code == 0, res.output
     for name in ("fig3.csv", "fig3a.png", "fig3a.svg", "fig3b.png", "fig3b.svg"):
         assert (tmp_path / "fig" / name).stat().st_size > 1000
+    # the shipped dataset holds exactly these runs: the same figure table, byte for byte
+    res = runner.invoke(app, ["figure", "3", "--dataset", "quick", "--out", str(tmp_path / "ds"), "-q"])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "ds" / "fig3.csv").read_bytes() == (tmp_path / "fig" / "fig3.csv").read_bytes()
     res = runner.invoke(app, ["claims", "--protocol", "quick", "--cache", str(cache), "--json", "-q"])
     claims = {c["claim"]: c for c in json.loads(res.stdout)}
     assert claims[1]["expected"] and claims[1]["holds"], claims[1]
