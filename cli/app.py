@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from . import config, dataset, env
+from . import config, dataset, env, sweep
 from .archive import inspect_command, verify_command
 from .figures import cache_app, claims_command, figure_command
 from .run import run_command
@@ -27,6 +27,7 @@ app.command("figure")(figure_command)
 app.command("claims")(claims_command)
 app.add_typer(cache_app, name="cache")
 app.add_typer(dataset.app, name="dataset")
+app.add_typer(sweep.app, name="sweep")
 
 
 def main() -> None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 from typing import Annotated
@@ -19,7 +18,15 @@ DatasetOpt = Annotated[
     ),
 ]
 RunsOpt = Annotated[
-    Path | None, typer.Option("--runs", help="Use stored runs: a folder of <algorithm>-s<seed>/ run directories.")
+    Path | None,
+    typer.Option(
+        "--runs",
+        help="Use stored runs: a folder of run directories, or a sweep file (SWEEP.toml) whose runs are cached.",
+    ),
+]
+ExecutorOpt = Annotated[str, typer.Option("--executor", help="Where fresh runs execute: local (processes) or dask.")]
+SchedulerOpt = Annotated[
+    str | None, typer.Option("--scheduler", help="Dask scheduler address (default: a local cluster on loopback).")
 ]
 SeedsOpt = Annotated[
     str | None, typer.Option("--seeds", help="Fresh runs for these seeds (0-9 or 0,3,5); default: the protocol's.")
@@ -39,6 +46,24 @@ CacheOpt = Annotated[
 ]
 
 
+def _progress(quiet: bool):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), disable=quiet, transient=True
+    )
+
+
+def executor_from(kind: str, jobs: int | None, scheduler: str | None):
+    """The executor of --executor / --jobs / --scheduler (errors before any run starts)."""
+    from sgim_repro.analysis.executors import make_executor
+
+    try:
+        return make_executor(kind, jobs=jobs, scheduler=scheduler)
+    except (ValueError, RuntimeError) as exc:
+        fail(str(exc))
+
+
 def _select(
     dataset: str | None,
     runs: Path | None,
@@ -48,24 +73,29 @@ def _select(
     cache: Path | None,
     algorithms: tuple[str, ...],
     quiet: bool,
+    *,
+    executor: str = "local",
+    scheduler: str | None = None,
+    group_by: str | None = None,
 ):
-    """The runs to use, as tables, and a description of where they came from."""
+    """The runs to use (as tables), where they came from, and each run's group label (with --group-by)."""
     from sgim_repro.analysis.runs import (
         PROTOCOLS,
+        RunRecord,
         RunSelectionError,
         check_selection,
         fresh_runs,
         protocol_config,
         stored_runs,
     )
-    from sgim_repro.archive.tables import tables
+    from sgim_repro.analysis.sweep import SweepError, group_value, load_sweep, status
+    from sgim_repro.archive.tables import run_ids, tables
     from sgim_repro.runner import parse_seeds
 
     if dataset is not None and runs is not None:
         fail("choose one of --dataset and --runs")
     try:
         if dataset is not None:
-            from sgim_repro.analysis.runs import RunRecord
             from sgim_repro.archive.verify import config_of
             from sgim_repro.datasets import DatasetError, load
 
@@ -77,43 +107,50 @@ def _select(
             for arc in ds.archives():
                 cfg, seed = config_of(arc)
                 recs.append(RunRecord(cfg.algorithm, seed, cfg, arc))
-            check_selection(recs, algorithms)
-            recs = [r for r in recs if r.algorithm in algorithms]
             source = f"{len(recs)} runs of dataset {ds.name}"
+        elif runs is not None and runs.suffix == ".toml":
+            sweep = load_sweep(runs)
+            done, total, missing = status(sweep, cache)
+            if missing:
+                fail(
+                    f"{total - done} of the {total} runs of {runs} are missing: run `sgim-repro sweep run {runs}` first"
+                )
+            recs = fresh_runs([c for c, _, _ in sweep.jobs[:: len(sweep.seeds)]], sweep.seeds, cache_dir=cache)
+            algorithms = tuple(a for a in algorithms if a in sweep.algorithms)  # a sweep draws its own algorithms
+            source = f"{len(recs)} runs of sweep {sweep.name}"
         elif runs is not None:
             recs = stored_runs(runs)
-            check_selection(recs, algorithms, runs)
-            recs = [r for r in recs if r.algorithm in algorithms]
             source = f"{len(recs)} stored runs in {runs}"
         else:
             if protocol not in PROTOCOLS:
                 fail(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
             seed_list = parse_seeds(seeds) if seeds else list(PROTOCOLS[protocol]["seeds"])
             cfgs = [protocol_config(protocol, a) for a in algorithms]
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            with Progress(
-                TextColumn("runs"),
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                disable=quiet,
-                transient=True,
-            ) as bar:
-                task = bar.add_task("runs", total=len(cfgs) * len(seed_list))
-                recs = fresh_runs(
-                    cfgs,
-                    seed_list,
-                    jobs=jobs or os.cpu_count() or 1,
-                    cache_dir=cache,
-                    progress=lambda d, n: bar.update(task, completed=d, total=n),
-                )
+            ex = executor_from(executor, jobs, scheduler)
+            try:
+                with _progress(quiet) as bar:
+                    task = bar.add_task("runs", total=len(cfgs) * len(seed_list))
+                    recs = fresh_runs(
+                        cfgs,
+                        seed_list,
+                        executor=ex,
+                        cache_dir=cache,
+                        progress=lambda d, n: bar.update(task, completed=d, total=n),
+                    )
+            finally:
+                ex.close()
             source = f"{len(recs)} runs of the {protocol} protocol (seeds {seeds or _txt(seed_list)})"
-    except RunSelectionError as exc:
+        check_selection(recs, algorithms, runs if runs is not None and runs.is_dir() else None, group_by=group_by)
+        recs = [r for r in recs if r.algorithm in algorithms]
+        groups = None
+        if group_by is not None:
+            ids = run_ids([r.archive for r in recs])
+            groups = {rid: group_value(r.config, group_by) for rid, r in zip(ids, recs, strict=True)}
+    except (RunSelectionError, SweepError) as exc:
         fail(str(exc))
     except ValueError as exc:
         fail(str(exc))
-    return tables([r.archive for r in recs]), source
+    return tables([r.archive for r in recs]), source, groups
 
 
 def _txt(seeds: list[int]) -> str:
@@ -131,6 +168,14 @@ def figure_command(
     out: Annotated[Path, typer.Option("--out", help="Folder for the images (PNG, SVG) and tables (CSV).")] = Path(
         "figures"
     ),
+    group_by: Annotated[
+        str | None,
+        typer.Option(
+            "--group-by", help="Figure 3 over a sweep: one panel per value of this field (e.g. learner.window)."
+        ),
+    ] = None,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Draw a figure of the paper from run archives: stored (--runs) or fresh seeded runs (cached).
@@ -143,6 +188,7 @@ def figure_command(
       sgim-repro figure all --protocol paper --jobs 2
       sgim-repro figure 4 --runs runs/
       sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
+      sgim-repro figure 3 --runs window.toml --group-by learner.window   # an ablation sweep
     """
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
 
@@ -150,9 +196,23 @@ def figure_command(
     if any(n not in FIGURES for n in numbers):
         fail(f"unknown figure {number!r}; expected one of {', '.join(FIGURES)} or all")
     t0 = time.perf_counter()
-    tabs, source = _select(dataset, runs, seeds, protocol, jobs, cache, needed_algorithms(numbers), quiet)
+    if group_by is not None and numbers != ["3"]:
+        fail("--group-by is for figure 3")
+    tabs, source, groups = _select(
+        dataset,
+        runs,
+        seeds,
+        protocol,
+        jobs,
+        cache,
+        needed_algorithms(numbers),
+        quiet,
+        executor=executor,
+        scheduler=scheduler,
+        group_by=group_by,
+    )
     for n in numbers:
-        for p in make(n, tabs, out):
+        for p in make(n, tabs, out, groups):
             typer.echo(f"wrote {p}")
     typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
 
@@ -165,6 +225,8 @@ def claims_command(
     jobs: JobsOpt = None,  # type: ignore[assignment]
     cache: CacheOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list, one object per claim.")] = False,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Check the paper's six claims on runs, each with its statistic, and print the final errors.
@@ -180,7 +242,9 @@ def claims_command(
     from sgim_repro.analysis.runs import PROTOCOLS
     from sgim_repro.experiment import ALGORITHMS
 
-    tabs, source = _select(dataset, runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet)
+    tabs, source, _ = _select(
+        dataset, runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet, executor=executor, scheduler=scheduler
+    )
     if runs is not None or dataset is not None:
         budget = int(tabs["runs"]["movements"].max())
         protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")

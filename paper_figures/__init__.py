@@ -27,10 +27,15 @@ def needed_algorithms(numbers: list[str]) -> tuple[str, ...]:
     return tuple(a for a in ALGORITHMS if a in need)
 
 
-def make(number: str, tables: dict[str, pl.DataFrame], out: Path) -> list[Path]:
-    """Compute figure ``number`` from ``tables``; write its CSV table and its images under ``out``."""
+def make(number: str, tables: dict[str, pl.DataFrame], out: Path, groups: dict[str, str] | None = None) -> list[Path]:
+    """Compute figure ``number`` from ``tables``; write its CSV table and its images under ``out``.
+
+    ``groups`` (run -> label) draws one curve group per label (figure 3 only).
+    """
     module, _ = FIGURES[number]
-    table = module.data(tables)
+    if groups and number != "3":
+        raise ValueError("--group-by is for figure 3")
+    table = module.data(tables, groups) if groups else module.data(tables)
     out.mkdir(parents=True, exist_ok=True)
     csv = out / f"fig{number}.csv"
     table.write_csv(csv)

@@ -17,9 +17,20 @@ from .style import ALGORITHM_STYLE, caption, new_figure
 CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% bootstrap interval of the mean; Delta: final variance across runs."
 
 
-def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
+def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) -> pl.DataFrame:
     """Table of the curves: algorithm, subspace (both / throw / place), movement, mean, low, high, runs,
-    final_variance (of the last evaluation's errors across runs)."""
+    final_variance (of the last evaluation's errors across runs).
+
+    With ``groups`` (run -> label, e.g. ``learner.window=10``), one set of curves per label, in a first
+    column ``group``.
+    """
+    if groups:
+        parts = []
+        for label in sorted(set(groups.values())):
+            runs = [r for r, g in groups.items() if g == label]
+            sub = {k: v.filter(pl.col("run").is_in(runs)) if "run" in v.columns else v for k, v in tables.items()}
+            parts.append(data(sub).select(pl.lit(label).alias("group"), pl.all()))
+        return pl.concat(parts)
     ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm"), on="run")
     rng = generator(0, "figure-bootstrap")
     rows = []
@@ -68,25 +79,31 @@ def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
 
 
 def plot_a(table: pl.DataFrame):
-    """Fig. 3a: mean error over both subspaces."""
-    fig, (ax,) = new_figure(7.5, 5.0)
-    _curves(ax, table, "both")
-    ax.set_ylabel("mean error, both subspaces")
-    ax.set_title("Fig. 3a: error over both subspaces")
-    ax.legend(fontsize=7, ncols=2)
+    """Fig. 3a: mean error over both subspaces (one panel per group, if grouped)."""
+    groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
+    fig, axes = new_figure(7.5 * len(groups), 5.0, ncols=len(groups))
+    for ax, g in zip(axes, groups, strict=True):
+        _curves(ax, table if g is None else table.filter(pl.col("group") == g), "both")
+        ax.set_ylabel("mean error, both subspaces")
+        ax.set_title("Fig. 3a: error over both subspaces" + ("" if g is None else f"\n{g}"))
+        ax.legend(fontsize=7, ncols=2)
     caption(fig, CAPTION)
     return fig
 
 
 def plot_b(table: pl.DataFrame):
-    """Fig. 3b: error for throwing and for placing separately."""
+    """Fig. 3b: error for throwing and for placing separately (one row per group, if grouped)."""
+    groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
     subspaces = [s for s in ("throw", "place") if s in set(table["subspace"].to_list())] or ["hand"]
-    fig, axes = new_figure(12.0, 5.0, ncols=len(subspaces))
-    for ax, s in zip(axes, subspaces, strict=True):
-        _curves(ax, table, s)
-        ax.set_title(f"Fig. 3b: {s}")
-        ax.set_ylabel(f"error, {s}")
-    axes[-1].legend(fontsize=7, ncols=2)
+    fig, axes = new_figure(6.0 * len(subspaces), 5.0, ncols=len(subspaces), nrows=len(groups))
+    for gi, g in enumerate(groups):
+        sub = table if g is None else table.filter(pl.col("group") == g)
+        row = axes[gi * len(subspaces) : (gi + 1) * len(subspaces)]
+        for ax, s in zip(row, subspaces, strict=True):
+            _curves(ax, sub, s)
+            ax.set_title(f"Fig. 3b: {s}" + ("" if g is None else f" ({g})"))
+            ax.set_ylabel(f"error, {s}")
+        row[-1].legend(fontsize=7, ncols=2)
     caption(fig, CAPTION)
     return fig
 

@@ -28,16 +28,16 @@ STRATEGY_COLOUR: dict[str, str] = {
 KIND_COLOUR = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#8c564b"}
 
 
-def new_figure(width: float, height: float, ncols: int = 1):
-    """A matplotlib Figure (Agg, no pyplot state) and its axes."""
+def new_figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
+    """A matplotlib Figure (Agg, no pyplot state) and its axes (a flat list, row by row)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width, height), layout="constrained")
-    axes = fig.subplots(1, ncols, squeeze=False)[0]
-    return fig, list(axes)
+    fig = Figure(figsize=(width, height * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, [ax for row in axes for ax in row]
 
 
 def caption(fig, text: str) -> None:

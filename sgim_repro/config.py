@@ -329,3 +329,35 @@ def to_commented_toml(cfg: Any) -> str:
         return lines
 
     return "\n".join(block(cfg, None)).strip() + "\n"
+
+
+def field_path(cfg: Any, name: str) -> tuple[str, ...]:
+    """The full path of a (dotted, or bare and unique) field name of a config.
+
+    Raises:
+        ConfigError: unknown or ambiguous.
+    """
+    paths = _nested_fields(type(cfg))
+    if name in paths:
+        return paths[name]
+    matches = [p for k, p in paths.items() if k.split(".")[-1] == name]
+    if not matches:
+        raise ConfigError(f"unknown field {name!r}; known: {', '.join(sorted(paths))}")
+    if len(matches) > 1:
+        raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
+    return matches[0]
+
+
+def apply_values(cfg: Any, values: Mapping[str, Any]) -> Any:
+    """Set fields (dotted or bare unique names) to already-parsed values; validated like the constructor."""
+    for name, value in values.items():
+        cfg = _set_path(cfg, field_path(cfg, name), value)
+    return cfg
+
+
+def get_value(cfg: Any, name: str) -> Any:
+    """The value of a (dotted or bare unique) field."""
+    v = cfg
+    for part in field_path(cfg, name):
+        v = getattr(v, part)
+    return v

@@ -116,12 +116,12 @@ def test_cache_is_reused_and_listed(tiny):
 
 
 def test_an_interrupted_run_leaves_nothing_in_the_cache(tmp_path, monkeypatch):
-    import sgim_repro.analysis.runs as runs_mod
+    import sgim_repro.analysis.executors as ex_mod
 
     def boom(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runs_mod, "run_to_dir", boom)
+    monkeypatch.setattr(ex_mod, "run_job", boom)
     with pytest.raises(KeyboardInterrupt):
         fresh_runs([protocol_config("tiny", "random")], (0,), cache_dir=tmp_path)
     assert list(tmp_path.iterdir()) == []

@@ -16,10 +16,8 @@ import os
 import shutil
 import tempfile
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import cache
-from multiprocessing import get_context
 from pathlib import Path
 
 from ..archive.reader import Archive, ArchiveError, read_archive
@@ -27,7 +25,7 @@ from ..archive.verify import config_of
 from ..config import config_hash
 from ..env.world import user_cache_dir
 from ..experiment import ALGORITHMS, RunConfig, load_world
-from ..runner import ARCHIVE, MANIFEST, run_to_dir
+from ..runner import ARCHIVE, MANIFEST
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
 PROTOCOLS: dict[str, dict] = {
@@ -105,26 +103,48 @@ def protocol_config(protocol: str, algorithm: str, base: RunConfig | None = None
     return dataclasses.replace(base or RunConfig(), algorithm=algorithm, movements=PROTOCOLS[protocol]["movements"])
 
 
-def _run_into_cache(args: tuple[RunConfig, int, str]) -> str:
-    cfg, seed, root = args
-    world = load_world(cfg)
-    key = cache_key(cfg, seed, world.data_hash)
-    final = Path(root) / key
+def store_run(root: Path, key: str, cfg: RunConfig, seed: int, rb) -> Path:
+    """Verify a run's bytes (complete, CRC-clean, the config and seed asked for) and write them
+    atomically to ``root / key``; return that folder.
+
+    Raises:
+        RunSelectionError: the bytes are not the run that was asked for.
+    """
+    from ..archive.reader import read_archive_bytes
+
+    final = root / key
     if (final / ARCHIVE).is_file():
-        return key
-    Path(root).mkdir(parents=True, exist_ok=True)
+        return final
+    try:
+        arc = read_archive_bytes(rb.archive, final / ARCHIVE)
+    except ArchiveError as exc:
+        raise RunSelectionError(f"a worker returned a damaged run for {cfg.algorithm} seed {seed}: {exc}") from None
+    st = arc.started()
+    if not arc.complete or st is None or st.seed != seed or st.config_hash != config_hash(cfg):
+        raise RunSelectionError(f"a worker returned the wrong or an incomplete run for {cfg.algorithm} seed {seed}")
+    root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}."))
     try:
-        run_to_dir(cfg, seed, tmp, world=world)
-        made = tmp / f"{cfg.algorithm}-s{seed}"
+        (tmp / ARCHIVE).write_bytes(rb.archive)
+        (tmp / MANIFEST).write_bytes(rb.manifest)
         try:
-            os.rename(made, final)
+            os.rename(tmp, final)
         except OSError:
-            if not (final / ARCHIVE).is_file():  # another process did not win the race: a real error
+            if not (final / ARCHIVE).is_file():
                 raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    return key
+    return final
+
+
+def world_hashes(configs: Iterable[RunConfig]) -> dict:
+    """World data hash per distinct world (env, its config, the world config)."""
+    out = {}
+    for c in configs:
+        k = (c.env, c.tabletop, c.reach, c.world)
+        if k not in out:
+            out[k] = load_world(c).data_hash
+    return out
 
 
 def fresh_runs(
@@ -132,45 +152,40 @@ def fresh_runs(
     seeds: Iterable[int],
     *,
     jobs: int = 1,
+    executor=None,
     cache_dir: Path | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[RunRecord]:
-    """Every (config, seed) run, taken from the cache or made (``jobs`` worker processes, one run each)."""
+    """Every (config, seed) run, from the cache or made by ``executor`` (default: ``jobs`` local processes)."""
+    from .executors import LocalExecutor
+
     root = cache_root(cache_dir)
-    todo = [(c, s, str(root)) for c in configs for s in seeds]
-    worlds = {}
-    keys: list[str | None] = []
-    missing = []
-    for i, (c, s, _) in enumerate(todo):
-        wkey = (c.env, c.tabletop, c.reach, c.world)
-        if wkey not in worlds:
-            worlds[wkey] = load_world(c)
-        k = cache_key(c, s, worlds[wkey].data_hash)
-        if (root / k / ARCHIVE).is_file():
-            keys.append(k)
-        else:
-            keys.append(None)
-            missing.append(i)
+    configs = list(configs)
+    todo = [(c, s) for c in configs for s in seeds]
+    wh = world_hashes(configs)
+    keys = [cache_key(c, s, wh[(c.env, c.tabletop, c.reach, c.world)]) for c, s in todo]
+    missing = [i for i, k in enumerate(keys) if not (root / k / ARCHIVE).is_file()]
     done = len(todo) - len(missing)
     if progress:
         progress(done, len(todo))
     if missing:
-        if jobs > 1:
-            ctx = get_context("fork") if hasattr(os, "fork") else get_context("spawn")
-            with ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
-                for i, k in zip(missing, pool.map(_run_into_cache, [todo[i] for i in missing]), strict=True):
-                    keys[i] = k
-                    done += 1
-                    if progress:
-                        progress(done, len(todo))
-        else:
-            for i in missing:
-                keys[i] = _run_into_cache(todo[i])
-                done += 1
-                if progress:
-                    progress(done, len(todo))
+        ex = executor or LocalExecutor(jobs)
+
+        def on_done(j: int, rb) -> None:
+            nonlocal done
+            i = missing[j]
+            store_run(root, keys[i], *todo[i], rb)
+            done += 1
+            if progress:
+                progress(done, len(todo))
+
+        try:
+            ex.map_runs([todo[i] for i in missing], on_done)
+        finally:
+            if executor is None:
+                ex.close()
     return [
-        RunRecord(c.algorithm, s, c, read_archive(root / k / ARCHIVE)) for (c, s, _), k in zip(todo, keys, strict=True)
+        RunRecord(c.algorithm, s, c, read_archive(root / k / ARCHIVE)) for (c, s), k in zip(todo, keys, strict=True)
     ]
 
 
@@ -203,7 +218,9 @@ def stored_runs(folder: Path) -> list[RunRecord]:
     return sorted(out, key=lambda r: (order.get(r.algorithm, 99), r.seed))
 
 
-def check_selection(runs: list[RunRecord], algorithms: Iterable[str], folder: Path | None = None) -> None:
+def check_selection(
+    runs: list[RunRecord], algorithms: Iterable[str], folder: Path | None = None, group_by: str | None = None
+) -> None:
     """Every needed algorithm present, each with the same seeds, and one config per algorithm apart from it.
 
     Raises:
@@ -215,6 +232,15 @@ def check_selection(runs: list[RunRecord], algorithms: Iterable[str], folder: Pa
     by_alg: dict[str, set[int]] = {}
     for r in runs:
         by_alg.setdefault(r.algorithm, set()).add(r.seed)
+    if group_by is not None:  # every group must hold every algorithm and seed: check per group
+        from .sweep import group_value
+
+        groups: dict[str, list[RunRecord]] = {}
+        for r in runs:
+            groups.setdefault(group_value(r.config, group_by), []).append(r)
+        if len(groups) > 1:
+            for members in groups.values():
+                check_selection(members, algorithms, folder)
     missing = [a for a in algorithms if a not in by_alg]
     seeds = set().union(*by_alg.values()) if by_alg else set()
     if missing:
@@ -230,14 +256,21 @@ def check_selection(runs: list[RunRecord], algorithms: Iterable[str], folder: Pa
             raise RunSelectionError(
                 f"{a} lacks seed(s) {_seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {_seed_text(set(lack))}{where}`"
             )
-    shared = {
-        config_hash(dataclasses.replace(r.config, algorithm="sgim-acts"))
-        for r in runs
-        if r.algorithm in set(algorithms)
-    }
+
+    def neutral(cfg: RunConfig) -> str:
+        cfg = dataclasses.replace(cfg, algorithm="sgim-acts")
+        if group_by is not None:
+            from ..config import apply_values, get_value
+
+            cfg = apply_values(cfg, {group_by: get_value(RunConfig(), group_by)})
+        return config_hash(cfg)
+
+    shared = {neutral(r.config) for r in runs if r.algorithm in set(algorithms)}
     if len(shared) > 1:
         raise RunSelectionError(
-            f"the runs mix {len(shared)} different configs (beyond the algorithm): use one protocol per folder"
+            f"the runs mix {len(shared)} different configs (beyond the algorithm"
+            + (f" and {group_by}" if group_by else "")
+            + "): use one protocol per folder, or --group-by the field that differs"
         )
 
 

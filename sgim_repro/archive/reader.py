@@ -73,7 +73,12 @@ def read_archive(path: str | Path) -> Archive:
     p = Path(path)
     if not p.is_file():
         raise ArchiveError(f"{p}: no such archive")
-    blob = p.read_bytes()
+    return read_archive_bytes(p.read_bytes(), p)
+
+
+def read_archive_bytes(blob: bytes, p: Path) -> Archive:
+    """:func:`read_archive` of bytes in memory (``p`` names them in messages), e.g. a run sent by a worker."""
+    p = Path(p)
     if blob[: len(MAGIC)] != MAGIC:
         raise ArchiveError(f"{p} is not an MCAP archive (it does not start with the MCAP magic bytes)")
     ends_with_magic = len(blob) > 2 * len(MAGIC) and blob[-len(MAGIC) :] == MAGIC

@@ -100,12 +100,24 @@ def run_id(arc: Archive) -> str:
     return f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name
 
 
+def run_ids(archives: list[Archive]) -> list[str]:
+    """The ``run`` column value of each archive: ``<algorithm>-s<seed>``, plus ``-<config hash>`` where
+    several archives share algorithm and seed (a sweep)."""
+    base = [run_id(a) for a in archives]
+    dup = {b for b in base if base.count(b) > 1}
+    out = []
+    for b, a in zip(base, archives, strict=True):
+        st = a.started()
+        out.append(f"{b}-{st.config_hash}" if b in dup and st else b)
+    return out
+
+
 def tables(archives: Iterable[Archive]) -> dict[str, pl.DataFrame]:
     """The eight tables of a set of archives (each concatenated over runs, in the given order)."""
     sch = schemas()
     parts: dict[str, list[pl.DataFrame]] = {n: [] for n in TABLE_NAMES}
-    for arc in archives:
-        rid = run_id(arc)
+    archives = list(archives)
+    for arc, rid in zip(archives, run_ids(archives), strict=True):
         for name, cls in EVENT_TABLES.items():
             msgs = arc.raw.get(cls.TOPIC, [])
             if msgs:

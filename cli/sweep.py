@@ -1,0 +1,105 @@
+"""``sgim-repro sweep``: grids of algorithms x seeds x config overrides, on local processes or Dask."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .common import fail
+from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress, executor_from
+
+app = typer.Typer(help="Sweeps: ablation grids, resumable, on local processes or a Dask cluster.", no_args_is_help=True)
+SweepArg = Annotated[Path, typer.Argument(help="The sweep file (TOML: algorithms, seeds, protocol, [set], [grid]).")]
+
+
+def _load(path: Path):
+    from sgim_repro.analysis.sweep import SweepError, load_sweep
+
+    try:
+        return load_sweep(path)
+    except SweepError as exc:
+        fail(str(exc))
+
+
+@app.command("run")
+def run(
+    sweep_file: SweepArg,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
+    jobs: JobsOpt = None,  # type: ignore[assignment]
+    cache: CacheOpt = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Also copy the runs to OUT/<grid point>/<algorithm>-s<seed>/.")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Run every (grid point, algorithm, seed) of a sweep that is not in the run cache yet.
+
+    Everything is validated before the first run; rerunning a finished sweep starts no run.
+
+    Examples:
+      sgim-repro sweep run window.toml --jobs 2
+      sgim-repro sweep run window.toml --executor dask --scheduler tcp://10.0.0.5:8786
+    """
+    from sgim_repro.analysis.runs import RunSelectionError, fresh_runs
+    from sgim_repro.analysis.sweep import status
+
+    sweep = _load(sweep_file)
+    done, total, _ = status(sweep, cache)
+    typer.echo(
+        f"{sweep.name}: {len(sweep.points)} grid points x {len(sweep.algorithms)} algorithms x {len(sweep.seeds)} seeds = {total} runs, {done} already done"
+    )
+    t0 = time.perf_counter()
+    recs = []
+    if done < total:
+        ex = executor_from(executor, jobs, scheduler)
+        try:
+            with _progress(quiet) as bar:
+                task = bar.add_task("runs", total=total)
+                by_point: dict[str, list] = {}
+                for c, _s, label in sweep.jobs:
+                    if not by_point.get(label) or by_point[label][-1] is not c:
+                        by_point.setdefault(label, []).append(c)
+                configs = [c for cs in by_point.values() for c in cs]
+                recs = fresh_runs(
+                    configs,
+                    sweep.seeds,
+                    executor=ex,
+                    cache_dir=cache,
+                    progress=lambda d, n: bar.update(task, completed=d, total=n),
+                )
+        except RunSelectionError as exc:
+            fail(str(exc))
+        finally:
+            ex.close()
+    typer.echo(f"{total - done} runs made in {time.perf_counter() - t0:.0f} s; {total} of {total} done")
+    if out is not None:
+        if not recs:
+            recs = fresh_runs([c for c, _, _ in sweep.jobs[:: len(sweep.seeds)]], sweep.seeds, cache_dir=cache)
+        labels = [label for _, _, label in sweep.jobs]
+        for r, label in zip(recs, labels, strict=True):
+            dest = out / label / f"{r.algorithm}-s{r.seed}"
+            if not dest.exists():
+                tmp = dest.with_name(f".{dest.name}.tmp")
+                shutil.rmtree(tmp, ignore_errors=True)
+                shutil.copytree(r.archive.path.parent, tmp)
+                tmp.rename(dest)
+        typer.echo(f"runs copied to {out}")
+
+
+@app.command("status")
+def status_command(sweep_file: SweepArg, cache: CacheOpt = None) -> None:
+    """Say how many runs of a sweep are done, and which are missing."""
+    from sgim_repro.analysis.sweep import status
+
+    sweep = _load(sweep_file)
+    done, total, missing = status(sweep, cache)
+    typer.echo(f"{sweep.name}: {done} of {total} runs done")
+    for label, a, s in missing[:20]:
+        typer.echo(f"  missing: {label} {a} seed {s}")
+    if len(missing) > 20:
+        typer.echo(f"  ... and {len(missing) - 20} more")

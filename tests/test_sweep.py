@@ -1,0 +1,211 @@
+import hashlib
+import os
+import signal
+import sys
+import threading
+import time
+
+import pytest
+from typer.testing import CliRunner
+
+from sgim_repro.analysis.executors import DaskExecutor, make_executor
+from sgim_repro.analysis.runs import fresh_runs, protocol_config
+from sgim_repro.analysis.sweep import SweepError, load_sweep, status
+from sgim_repro.cli.app import app
+
+runner = CliRunner()
+
+SWEEP = """
+name = "window"
+algorithms = ["sgim-acts", "sagg-riac"]
+seeds = "0-1"
+protocol = "tiny"
+[set]
+"learner.p3_noise" = 0.04
+[grid]
+"learner.window" = [10, 30]
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    f = tmp_path / "sweep.toml"
+    f.write_text(SWEEP)
+    return f
+
+
+def sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_sweep_expands_the_grid(sweep_file):
+    s = load_sweep(sweep_file)
+    assert [p.label for p in s.points] == ["learner.window=10", "learner.window=30"]
+    assert len(s.jobs) == 2 * 2 * 2
+    assert {c.learner.window for c, _, _ in s.jobs} == {10, 30} and {c.learner.p3_noise for c, _, _ in s.jobs} == {0.04}
+    assert {c.movements for c, _, _ in s.jobs} == {300}
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        ('[grid]\n"learner.windw" = [1]', "unknown field 'learner.windw'"),
+        ('[grid]\n"learner.window" = ["x"]', "LearnerConfig.window = 'x': expected int"),
+        ('[grid]\n"learner.window" = [2]', "LearnerConfig.window = 2: expected >= 4"),
+        ('algorithms = ["sgim"]', "unknown algorithm"),
+        ('seedz = "0"', "unknown key"),
+        ('[grid]\n"learner.window" = 5', "must list at least one value"),
+        ('[set]\nalgorithm = "random"', "cannot be set"),
+    ],
+)
+def test_bad_sweep_files_are_refused_before_any_run(tmp_path, text, needle):
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    with pytest.raises(SweepError, match=needle.replace("(", r"\(").replace(")", r"\)")):
+        load_sweep(f)
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(tmp_path / "c")])
+    assert res.exit_code == 2 and not (tmp_path / "c").exists()
+
+
+def test_sweep_is_resumable_and_figures_group_by_the_swept_field(sweep_file, tmp_path):
+    cache = tmp_path / "cache"
+    res = runner.invoke(
+        app,
+        ["sweep", "run", str(sweep_file), "--cache", str(cache), "--jobs", "2", "-q", "--out", str(tmp_path / "out")],
+    )
+    assert res.exit_code == 0, res.output
+    assert "8 runs made" in res.output
+    assert (tmp_path / "out" / "learner.window=30" / "sagg-riac-s1" / "events.mcap").is_file()
+    res = runner.invoke(app, ["sweep", "run", str(sweep_file), "--cache", str(cache), "-q"])
+    assert "0 runs made" in res.output and "8 already done" in res.output
+    res = runner.invoke(app, ["sweep", "status", str(sweep_file), "--cache", str(cache)])
+    assert "8 of 8 runs done" in res.output
+    res = runner.invoke(
+        app, ["figure", "3", "--runs", str(sweep_file), "--cache", str(cache), "--out", str(tmp_path / "f"), "-q"]
+    )
+    assert res.exit_code == 2 and "--group-by" in res.output
+    res = runner.invoke(
+        app,
+        [
+            "figure",
+            "3",
+            "--runs",
+            str(sweep_file),
+            "--cache",
+            str(cache),
+            "--group-by",
+            "learner.window",
+            "--out",
+            str(tmp_path / "f"),
+            "-q",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    csv = (tmp_path / "f" / "fig3.csv").read_text().splitlines()
+    assert csv[0].startswith("group,algorithm")
+    assert {line.split(",")[0] for line in csv[1:]} == {"learner.window=10", "learner.window=30"}
+
+
+@pytest.fixture(scope="module")
+def dask_executor():
+    ex = DaskExecutor(None, workers=2)
+    yield ex
+    ex.close()
+
+
+def test_dask_runs_are_byte_identical_to_local_runs(dask_executor, tmp_path):
+    cfgs = [protocol_config("tiny", a) for a in ("sgim-acts", "emulation-2")]
+    local = fresh_runs(cfgs, (0, 1), jobs=1, cache_dir=tmp_path / "local")
+    remote = fresh_runs(cfgs, (0, 1), executor=dask_executor, cache_dir=tmp_path / "dask")
+    assert [sha(r.archive.path) for r in local] == [sha(r.archive.path) for r in remote]
+    res_l = runner.invoke(
+        app,
+        [
+            "figure",
+            "5",
+            "--protocol",
+            "tiny",
+            "--cache",
+            str(tmp_path / "local"),
+            "--out",
+            str(tmp_path / "fl"),
+            "-q",
+            "--jobs",
+            "1",
+        ],
+    )
+    res_d = runner.invoke(
+        app,
+        [
+            "figure",
+            "5",
+            "--protocol",
+            "tiny",
+            "--cache",
+            str(tmp_path / "dask"),
+            "--out",
+            str(tmp_path / "fd"),
+            "-q",
+            "--executor",
+            "dask",
+        ],
+    )
+    assert res_l.exit_code == 0 and res_d.exit_code == 0, res_d.output
+    assert (tmp_path / "fl" / "fig5.csv").read_bytes() == (tmp_path / "fd" / "fig5.csv").read_bytes()
+
+
+def test_a_worker_killed_mid_run_is_retried_with_identical_bytes(dask_executor, tmp_path):
+    cfgs = [protocol_config("tiny", "sgim-acts").__class__(algorithm="sgim-acts", movements=3000)]
+    client = dask_executor.client
+    killed = []
+
+    def killer():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not killed:
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            if busy:
+                time.sleep(0.5)  # well inside the run
+                pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+            time.sleep(0.05)
+
+    t = threading.Thread(target=killer)
+    t.start()
+    remote = fresh_runs(cfgs, (0, 1), executor=dask_executor, cache_dir=tmp_path / "dask")
+    t.join()
+    assert killed, "no worker was killed"
+    local = fresh_runs(cfgs, (0, 1), jobs=1, cache_dir=tmp_path / "local")
+    assert [sha(r.archive.path) for r in local] == [sha(r.archive.path) for r in remote]
+    assert not [p for p in (tmp_path / "dask").iterdir() if p.name.startswith(".")]
+
+
+def test_unreachable_scheduler_and_missing_dask_are_clear_errors(monkeypatch, tmp_path):
+    with pytest.raises(RuntimeError, match="cannot reach the Dask scheduler tcp://127.0.0.1:9"):
+        DaskExecutor("tcp://127.0.0.1:9", timeout=2)
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    with pytest.raises(RuntimeError, match=r"pip install 'sgim-repro\[dask\]'"):
+        make_executor("dask")
+    res = runner.invoke(
+        app,
+        [
+            "figure",
+            "5",
+            "--protocol",
+            "tiny",
+            "--executor",
+            "dask",
+            "--cache",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
+    assert res.exit_code == 2 and "sgim-repro[dask]" in res.output
+    with pytest.raises(ValueError, match="--scheduler goes with --executor dask"):
+        make_executor("local", scheduler="tcp://x:1")
+
+
+def test_status_counts_missing(sweep_file, tmp_path):
+    done, total, missing = status(load_sweep(sweep_file), tmp_path)
+    assert (done, total) == (0, 8) and len(missing) == 8
