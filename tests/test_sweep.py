@@ -181,7 +181,7 @@ def test_a_worker_killed_mid_run_is_retried_with_identical_bytes(dask_executor, 
 
 
 def test_unreachable_scheduler_and_missing_dask_are_clear_errors(monkeypatch, tmp_path):
-    with pytest.raises(RuntimeError, match="cannot reach the Dask scheduler tcp://127.0.0.1:9"):
+    with pytest.raises(RuntimeError, match=r"cannot reach the Dask scheduler tcp://127\.0\.0\.1:9"):
         DaskExecutor("tcp://127.0.0.1:9", timeout=2)
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     with pytest.raises(RuntimeError, match=r"pip install 'sgim-repro\[dask\]'"):
