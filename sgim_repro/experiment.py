@@ -6,7 +6,6 @@ as a typed event to a sink. It never imports a viewer or a file format.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
@@ -15,7 +14,7 @@ import numpy as np
 
 from . import __version__
 from .config import Config, ConfigError, config_hash, option, to_dict
-from .env.base import Outcome, OutcomeSpace
+from .env.base import Outcome, OutcomeSpace, normalised_distance
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
 from .env.teachers import Demonstration as Demo
@@ -156,7 +155,9 @@ class _Run:
                     [
                         1.0
                         if i < 0
-                        else _dist(space, tuple(pt), self.env.execute(self.memory.policy(int(i)), self.rng_eval))
+                        else normalised_distance(
+                            space, tuple(pt), self.env.execute(self.memory.policy(int(i)), self.rng_eval)
+                        )
                         for pt, i in zip(pts, ids, strict=True)
                     ]
                 )
@@ -165,12 +166,6 @@ class _Run:
         stored = {k: self.memory.count(k) for k in self.spaces}
         self.last_eval = Evaluation(len(self.memory), self.episode, errors, mean, stored)
         self.sink.emit(self.last_eval)
-
-
-def _dist(space: OutcomeSpace, goal: tuple[float, ...], o: Outcome) -> float:
-    from .env.base import normalised_distance
-
-    return normalised_distance(space, goal, o)
 
 
 def run(
@@ -289,10 +284,3 @@ def run(
     final = RunFinished(len(r.memory), r.episode, r.last_eval.errors, r.last_eval.mean_error)
     sink.emit(final)
     return final
-
-
-def check_seed(seed: int) -> int:
-    """Validate a run seed."""
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0 or not math.isfinite(seed):
-        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    return seed
