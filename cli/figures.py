@@ -115,7 +115,7 @@ def _select(
                 fail(
                     f"{total - done} of the {total} runs of {runs} are missing: run `sgim-repro sweep run {runs}` first"
                 )
-            recs = fresh_runs([c for c, _, _ in sweep.jobs[:: len(sweep.seeds)]], sweep.seeds, cache_dir=cache)
+            recs = fresh_runs(sweep.configs, sweep.seeds, cache_dir=cache)
             algorithms = tuple(a for a in algorithms if a in sweep.algorithms)  # a sweep draws its own algorithms
             source = f"{len(recs)} runs of sweep {sweep.name}"
         elif runs is not None:

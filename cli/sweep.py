@@ -60,13 +60,8 @@ def run(
         try:
             with _progress(quiet) as bar:
                 task = bar.add_task("runs", total=total)
-                by_point: dict[str, list] = {}
-                for c, _s, label in sweep.jobs:
-                    if not by_point.get(label) or by_point[label][-1] is not c:
-                        by_point.setdefault(label, []).append(c)
-                configs = [c for cs in by_point.values() for c in cs]
                 recs = fresh_runs(
-                    configs,
+                    sweep.configs,
                     sweep.seeds,
                     executor=ex,
                     cache_dir=cache,
@@ -79,9 +74,8 @@ def run(
     typer.echo(f"{total - done} runs made in {time.perf_counter() - t0:.0f} s; {total} of {total} done")
     if out is not None:
         if not recs:
-            recs = fresh_runs([c for c, _, _ in sweep.jobs[:: len(sweep.seeds)]], sweep.seeds, cache_dir=cache)
-        labels = [label for _, _, label in sweep.jobs]
-        for r, label in zip(recs, labels, strict=True):
+            recs = fresh_runs(sweep.configs, sweep.seeds, cache_dir=cache)
+        for r, label in zip(recs, sweep.labels, strict=True):
             dest = out / label / f"{r.algorithm}-s{r.seed}"
             if not dest.exists():
                 tmp = dest.with_name(f".{dest.name}.tmp")

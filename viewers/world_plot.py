@@ -120,12 +120,6 @@ def world_figure(world: World, *, samples: int = 6, seed: int = 0):
 
 def save_world_figure(world: World, out: Path, *, samples: int = 6, seed: int = 0) -> list[Path]:
     """Write ``world.png`` and ``world.svg`` under ``out`` (byte-stable); return their paths."""
-    import matplotlib
+    from sgim_repro.plotting import save
 
-    out.mkdir(parents=True, exist_ok=True)
-    fig = world_figure(world, samples=samples, seed=seed)
-    paths = [out / "world.png", out / "world.svg"]
-    with matplotlib.rc_context({"svg.hashsalt": "sgim-repro", "svg.fonttype": "path"}):
-        fig.savefig(paths[0], dpi=110, metadata={"Software": None})
-        fig.savefig(paths[1], metadata={"Date": None, "Creator": None})
-    return paths
+    return save(world_figure(world, samples=samples, seed=seed), out, "world")

@@ -48,7 +48,17 @@ class Sweep:
     seeds: tuple[int, ...]
     points: tuple[Point, ...]
     fields: tuple[str, ...]
-    jobs: tuple[tuple[RunConfig, int, str], ...]  # (config, seed, point label)
+    jobs: tuple[tuple[RunConfig, int, str], ...]  # (config, seed, point label), seeds innermost
+
+    @property
+    def configs(self) -> list[RunConfig]:
+        """Every distinct run config (grid point x algorithm), in job order."""
+        return list(dict.fromkeys(c for c, _, _ in self.jobs))
+
+    @property
+    def labels(self) -> list[str]:
+        """The grid-point label of each job, in job order."""
+        return [label for _, _, label in self.jobs]
 
 
 def load_sweep(path: str | Path) -> Sweep:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..config import Config, canonical_json, config_hash, option, to_dict
 from ..seeding import generator
-from .base import OutcomeSpace, space_by_name
+from .base import rest_distance, space_by_name
 from .oracle import OracleResult, grid_targets, nearest, reach
 from .reach import ReachConfig, ReachingArm
 from .tabletop import LEARNER_BODY, PHYSICS_VERSION, ArmBody, TabletopArm, TabletopConfig
@@ -281,7 +281,7 @@ def build_tabletop_data(tcfg: TabletopConfig, wcfg: WorldConfig, progress: Calla
         demo_targets = [d.target for t in teachers if t["expert"] == space.name for d in t["demos"]]
         reachable = []
         for c in grid_targets(space, wcfg.benchmark_grid):
-            if any(_unit_distance(space, c, d) < wcfg.benchmark_min_demo_distance for d in demo_targets):
+            if any(rest_distance(space, c, d) < wcfg.benchmark_min_demo_distance for d in demo_targets):
                 continue
             r = oracle(c) if oracle is not None else place_oracle(c, full_release)
             if r.ok:
@@ -310,11 +310,6 @@ def build_tabletop_data(tcfg: TabletopConfig, wcfg: WorldConfig, progress: Calla
         ],
         "benchmark": benchmark,
     }
-
-
-def _unit_distance(space: OutcomeSpace, a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    na, nb = space.normalise(a), space.normalise(b)
-    return math.sqrt(sum((x - y) ** 2 for x, y in zip(na, nb, strict=True))) / space.diagonal
 
 
 def tabletop_world_key(tcfg: TabletopConfig, wcfg: WorldConfig) -> str:
