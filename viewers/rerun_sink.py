@@ -63,16 +63,23 @@ def default_blueprint():
     """The layout shipped with the package: scene | error and interest | lanes and log."""
     import rerun.blueprint as rrb
 
+    whole_run = rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+    )
+
+    def series(origin: str, name: str):
+        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole_run])
+
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.Spatial2DView(origin="/world", name="table (m)"),
-                rrb.Spatial2DView(origin="/regions", name="regions"),
+                rrb.Spatial2DView(origin="/regions", name="regions (normalised outcome space; one box per subspace)"),
             ),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="/error", name="benchmark error"),
-                rrb.TimeSeriesView(origin="/competence", name="competence"),
-                rrb.TimeSeriesView(origin="/interest", name="interest"),
+                series("/error", "benchmark error"),
+                series("/competence", "competence"),
+                series("/interest", "interest"),
             ),
             rrb.Vertical(
                 rrb.StateTimelineView(origin="/lanes", name="choices"), rrb.TextLogView(origin="/log", name="log")
@@ -167,7 +174,7 @@ class RerunSink:
             )
             rec.log(
                 f"regions/{s.name}",
-                rr.Boxes2D(mins=[[0, 0]], sizes=[[1, 1]], labels=[f"{s.name}: region"]),
+                rr.Boxes2D(mins=[[1.2 * self._kind_index(s.name), 0]], sizes=[[1, 1]], labels=[f"{s.name} 0"]),
                 static=False,
             )
         for kind, pts in self.world.benchmark.items():
@@ -321,14 +328,19 @@ class RerunSink:
                 self.rec.send_columns(path, indexes=[times], columns=cols)
             self._traces.clear()
 
+    def _kind_index(self, kind: str) -> int:
+        return [s.name for s in self.env.spaces].index(kind)
+
     def _log_regions(self, kind: str) -> None:
+        """The leaves of one subspace as boxes; subspaces side by side (x offset 1.2 each)."""
         boxes = [(rid, lo, hi) for rid, (k, lo, hi) in sorted(self._leaves.items()) if k == kind]
+        x0 = 1.2 * self._kind_index(kind)
         self.rec.log(
             f"regions/{kind}",
             rr.Boxes2D(
-                mins=[lo for _, lo, _ in boxes],
+                mins=[(lo[0] + x0, *lo[1:]) for _, lo, _ in boxes],
                 sizes=[[h - low for low, h in zip(lo, hi, strict=True)] for _, lo, hi in boxes],
-                labels=[f"region {rid}" for rid, _, _ in boxes],
+                labels=[f"{kind} {rid}" for rid, _, _ in boxes],
             ),
         )
 
