@@ -22,6 +22,7 @@ def inspect_command(
     Example: sgim-repro inspect runs/sgim-acts-s0
     """
     from sgim_repro.archive.reader import ArchiveError, read_archive
+    from sgim_repro.archive.tables import RUN_FIELDS
     from sgim_repro.archive.verify import archive_path
 
     path = archive_path(run)
@@ -36,31 +37,13 @@ def inspect_command(
         "bytes": path.stat().st_size,
         "complete": arc.complete,
         "problem": arc.problem,
-        "algorithm": st.algorithm if st else None,
-        "seed": st.seed if st else None,
-        "config_hash": st.config_hash if st else None,
-        "world_key": st.world_key if st else None,
-        "world_data_hash": st.world_data_hash if st else None,
-        "package_version": st.package_version if st else None,
-        "schema_version": st.schema_version if st else None,
+        **{k: getattr(st, k) if st else None for k in (*RUN_FIELDS, "schema_version", "config")},
         "events": arc.counts(),
-        "config": st.config if st else None,
     }
     if as_json:
         typer.echo(json.dumps(info, indent=2, sort_keys=True))
         return
-    for k in (
-        "archive",
-        "sha256",
-        "bytes",
-        "complete",
-        "algorithm",
-        "seed",
-        "config_hash",
-        "world_key",
-        "world_data_hash",
-        "package_version",
-    ):
+    for k in ("archive", "sha256", "bytes", "complete", *RUN_FIELDS):
         typer.echo(f"{k:16s} {info[k]}")
     if arc.problem:
         typer.echo(f"{'problem':16s} {arc.problem}")

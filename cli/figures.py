@@ -86,6 +86,7 @@ def _select(
         check_selection,
         fresh_runs,
         protocol_config,
+        seed_text,
         stored_runs,
     )
     from sgim_repro.analysis.sweep import SweepError, group_value, load_sweep, status
@@ -96,17 +97,13 @@ def _select(
         fail("choose one of --dataset and --runs")
     try:
         if dataset is not None:
-            from sgim_repro.archive.verify import config_of
             from sgim_repro.datasets import DatasetError, load
 
             try:
                 ds = load(dataset)
             except DatasetError as exc:
                 fail(str(exc))
-            recs = []
-            for arc in ds.archives():
-                cfg, seed = config_of(arc)
-                recs.append(RunRecord(cfg.algorithm, seed, cfg, arc))
+            recs = [RunRecord.of(arc) for arc in ds.archives()]
             source = f"{len(recs)} runs of dataset {ds.name}"
         elif runs is not None and runs.suffix == ".toml":
             sweep = load_sweep(runs)
@@ -139,7 +136,7 @@ def _select(
                     )
             finally:
                 ex.close()
-            source = f"{len(recs)} runs of the {protocol} protocol (seeds {seeds or _txt(seed_list)})"
+            source = f"{len(recs)} runs of the {protocol} protocol (seeds {seeds or seed_text(set(seed_list))})"
         check_selection(recs, algorithms, runs if runs is not None and runs.is_dir() else None, group_by=group_by)
         recs = [r for r in recs if r.algorithm in algorithms]
         groups = None
@@ -151,10 +148,6 @@ def _select(
     except ValueError as exc:
         fail(str(exc))
     return tables([r.archive for r in recs]), source, groups
-
-
-def _txt(seeds: list[int]) -> str:
-    return f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
 
 
 def figure_command(

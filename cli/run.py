@@ -48,7 +48,7 @@ def run_command(
       sgim-repro run --algorithm sgim-acts --seeds 0-9
       sgim-repro run -a sagg-riac --env reach --movements 5000 --set learner.window=10
     """
-    from sgim_repro.experiment import load_world
+    from sgim_repro.experiment import load_world, world_id
     from sgim_repro.runner import RunExistsError, parse_seeds, run_to_dir
 
     try:
@@ -83,7 +83,7 @@ def run_command(
         transient=True,
     ) as bar:
         for cfg in cfgs:
-            key = (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
+            key = world_id(cfg)
             if key not in worlds:
                 worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
             for s in seed_list:

@@ -104,8 +104,9 @@ def build(
         "files": [{"path": p, "sha256": _sha256(b), "bytes": len(b)} for p, b in sorted(files.items())],
     }
     files[INDEX] = (canonical_json(index) + "\n").encode()
-    tmp_parent = out.parent if out.parent.exists() else Path(tempfile.gettempdir())
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(
+        parents=True, exist_ok=True
+    )  # temporaries beside the target: the final rename stays on one filesystem
     if out.suffix == ".tar":
         fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
         with os.fdopen(fd, "wb") as f, tarfile.open(fileobj=f, mode="w", format=tarfile.GNU_FORMAT) as tar:
@@ -126,7 +127,7 @@ def build(
             out.unlink()
         os.replace(tmp, out)
     else:
-        tmpd = Path(tempfile.mkdtemp(dir=tmp_parent, prefix=f".{out.name}."))
+        tmpd = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}."))
         for p, b in files.items():
             (tmpd / p).parent.mkdir(parents=True, exist_ok=True)
             (tmpd / p).write_bytes(b)

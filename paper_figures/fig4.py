@@ -6,9 +6,9 @@ run's share per bin is computed, then the mean over runs with a 95% bootstrap ba
 
 from __future__ import annotations
 
-import numpy as np
 import polars as pl
 
+from sgim_repro.analysis.shares import binned_run_shares, decisions_of
 from sgim_repro.analysis.stats import mean_ci
 from sgim_repro.seeding import generator
 
@@ -23,27 +23,14 @@ def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str
 
     Returns columns: label, bin, bin_start, bin_end, share, low, high, runs.
     """
-    runs = tables["runs"].filter(pl.col("algorithm") == "sgim-acts")
-    budget = int(runs["movements"].max())
-    dec = tables["decisions"].join(runs.select("run"), on="run")
-    edges = np.linspace(0, budget, bins + 1)
+    dec = decisions_of(tables, "sgim-acts")
     rng = generator(0, "figure-bootstrap")
-    per_run = {}
-    for rid in sorted(runs["run"].to_list()):
-        d = dec.filter(pl.col("run") == rid)
-        b = np.minimum(np.searchsorted(edges, d["movement"].to_numpy(), side="right") - 1, bins - 1)
-        vals = np.asarray(d[column].to_list(), dtype=object)
-        per_run[rid] = (b, vals)
     rows = []
     for lab in labels:
-        for k in range(bins):
-            shares = []
-            for b, vals in per_run.values():
-                n = int((b == k).sum())
-                if n:
-                    shares.append(float(((b == k) & (vals == lab)).sum()) / n)
-            if shares:
-                m, lo, hi = mean_ci(np.asarray(shares), rng)
+        per_bin, edges = binned_run_shares(dec, pl.col(column) == lab, bins)
+        for k, shares in enumerate(per_bin):
+            if len(shares):
+                m, lo, hi = mean_ci(shares, rng)
                 rows.append((lab, k, int(edges[k]), int(edges[k + 1]), m, lo, hi, len(shares)))
     return pl.DataFrame(
         rows,
@@ -63,7 +50,7 @@ def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str
 
 def data(tables: dict[str, pl.DataFrame], bins: int = BINS) -> pl.DataFrame:
     """Both panels in one table: panel (strategy / outcome_type), label, bin, bin_start, bin_end, share, low, high, runs."""
-    dec = tables["decisions"].join(tables["runs"].filter(pl.col("algorithm") == "sgim-acts").select("run"), on="run")
+    dec = decisions_of(tables, "sgim-acts")
     strategies = [s for s in STRATEGY_COLOUR if s in set(dec["strategy"].to_list())]
     kinds = sorted(set(dec["kind"].to_list()), key=lambda k: (k != "throw", k))
     a = binned_shares(tables, "strategy", strategies, bins).select(pl.lit("strategy").alias("panel"), pl.all())

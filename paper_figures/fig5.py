@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import polars as pl
 
+from sgim_repro.analysis.shares import decisions_of
+
 from .style import KIND_COLOUR, STRATEGY_COLOUR, caption, new_figure
 
 CAPTION = "Share of all SGIM-ACTS episodes (all runs pooled) by the outcome type the learner chose and the strategy (and teacher) it used."
@@ -12,7 +14,7 @@ CAPTION = "Share of all SGIM-ACTS episodes (all runs pooled) by the outcome type
 
 def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
     """Columns: kind, strategy, method, teacher, episodes, share (of all episodes), share_within_kind."""
-    dec = tables["decisions"].join(tables["runs"].filter(pl.col("algorithm") == "sgim-acts").select("run"), on="run")
+    dec = decisions_of(tables, "sgim-acts")
     total = dec.height
     strategies = [s for s in STRATEGY_COLOUR if s in set(dec["strategy"].to_list())]
     kinds = sorted(set(dec["kind"].to_list()), key=lambda k: (k != "throw", k))

@@ -188,20 +188,10 @@ def describe(cls: type) -> list[dict[str, Any]]:
     return rows
 
 
-def replace(cfg: Any, **changes: Any) -> Any:
-    """``dataclasses.replace`` with validation (the constructor validates)."""
-    return dataclasses.replace(cfg, **changes)
-
-
 # Small predicates used by configs' ``check=``.
 def positive(v: Any) -> bool:
     """All numbers > 0 (a number or a tuple of numbers)."""
     return all(x > 0 for x in v) if isinstance(v, tuple) else v > 0
-
-
-def in_range(lo: float, hi: float) -> Callable[[Any], bool]:
-    """A predicate: lo <= v <= hi."""
-    return lambda v: lo <= v <= hi
 
 
 # ----- files and overrides ----------------------------------------------------------------------------

@@ -89,6 +89,11 @@ class RunConfig(Config):
         return self.strategies or ALGORITHMS[self.algorithm]
 
 
+def world_id(cfg: RunConfig) -> tuple:
+    """What determines the world a config runs in (runs with equal ids share teachers and benchmark)."""
+    return (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
+
+
 def load_world(cfg: RunConfig, progress: Callable[[str], None] | None = None) -> World:
     """The world a config runs in (tabletop: shipped or cached teacher data; reach: computed)."""
     if cfg.env == "tabletop":

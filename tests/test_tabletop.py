@@ -1,12 +1,10 @@
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from sgim_repro.env.base import PolicyError, normalised_distance
-from sgim_repro.env.check import outcome_digest
+from sgim_repro.env.check import outcome_digest, subprocess_digest
 from sgim_repro.env.tabletop import ArmBody, TabletopArm, TabletopConfig, slide_closed_form, slide_simulated
 from sgim_repro.seeding import generator
 
@@ -135,17 +133,7 @@ def test_same_policy_same_bits_in_any_order(env):
 
 def test_same_bits_across_processes(env):
     pols = random_policies(20, "proc")
-    code = (
-        "import sys, numpy as np\n"
-        "from sgim_repro.env.check import outcome_digest\n"
-        "from sgim_repro.env.tabletop import TabletopArm\n"
-        "p = np.frombuffer(sys.stdin.buffer.read(), dtype='<f8').reshape(-1, 10)\n"
-        "print(outcome_digest(TabletopArm(), p))\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], input=pols.astype("<f8").tobytes(), capture_output=True, check=True
-    )
-    assert out.stdout.decode().strip() == outcome_digest(env, pols)
+    assert subprocess_digest(pols) == outcome_digest(env, pols)
 
 
 def test_outcomes_vary_smoothly_along_random_lines(env):

@@ -14,6 +14,7 @@ import polars as pl
 
 from ..config import Config, option
 from ..experiment import ALGORITHMS
+from .shares import binned_mean_share, decisions_of
 from .stats import holm, kendall_increasing, mann_whitney_less, wilcoxon_less
 
 
@@ -137,26 +138,10 @@ def _errors(fin: pl.DataFrame, alg: str, kind: str) -> np.ndarray:
     return fin.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("seed")["error"].to_numpy()
 
 
-def _sgim_decisions(tables) -> pl.DataFrame:
-    runs = tables["runs"].filter(pl.col("algorithm") == "sgim-acts").select("run", "movements")
-    return tables["decisions"].join(runs, on="run")
-
-
 def _share_per_run(dec: pl.DataFrame, mask: pl.Expr, within: pl.Expr | None = None) -> np.ndarray:
     d = dec if within is None else dec.filter(within)
     g = d.group_by("run").agg(mask.mean().alias("share")).sort("run")
     return g["share"].to_numpy().astype(np.float64)
-
-
-def _binned_mean_share(dec: pl.DataFrame, mask: pl.Expr, bins: int) -> np.ndarray:
-    budget = int(dec["movements"].max())
-    edges = np.linspace(0, budget, bins + 1)
-    d = dec.with_columns(
-        pl.Series("bin", np.minimum(np.searchsorted(edges, dec["movement"].to_numpy(), side="right") - 1, bins - 1)),
-        mask.alias("hit"),
-    )
-    per = d.group_by("run", "bin").agg(pl.col("hit").mean().alias("share"))
-    return per.group_by("bin").agg(pl.col("share").mean()).sort("bin")["share"].to_numpy()
 
 
 def _mwu_family(fin, pairs: list[tuple[str, str, str]], cfg: ClaimsConfig) -> list[Test]:
@@ -271,9 +256,9 @@ def check_claims(
     else:
         c.available, c.note = False, "needs the mimicry and emulation runs of the tabletop world"
 
-    dec = _sgim_decisions(tables) if "sgim-acts" in have else None
+    dec = decisions_of(tables, "sgim-acts") if "sgim-acts" in have else None
     c = claim(4)
-    if dec is not None and dec.height and "mimicry-3" in set(dec["strategy"].to_list()) | {"mimicry-3"}:
+    if dec is not None and dec.height:
         s = pl.col("strategy")
         t_m3 = _below("mimicry-3 seldom", _share_per_run(dec, s == "mimicry-3"), cfg.seldom)
         t_t1 = _below("teacher 1 little used", _share_per_run(dec, s.is_in(["mimicry-1", "emulation-1"])), cfg.little)
@@ -285,7 +270,7 @@ def check_claims(
             diff,
             holds=diff < cfg.similar,
         )
-        curve = _binned_mean_share(dec, s == "autonomous", cfg.bins)
+        curve = binned_mean_share(dec, s == "autonomous", cfg.bins)
         tau, p = kendall_increasing(curve)
         t_aut = Test(
             "autonomous share grows steadily",
@@ -303,7 +288,7 @@ def check_claims(
 
     c = claim(5)
     if dec is not None and dec.height and "place" in kinds:
-        curve = _binned_mean_share(dec, pl.col("kind") == "place", cfg.bins)
+        curve = binned_mean_share(dec, pl.col("kind") == "place", cfg.bins)
         tau, p = kendall_increasing(curve)
         c.tests = [
             Test(

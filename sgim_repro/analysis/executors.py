@@ -117,10 +117,6 @@ class DaskExecutor:
             i, _ = futs[f.key]
             on_done(i, f.result())
 
-    def worker_pids(self) -> dict[str, int]:
-        """PID of every worker process (tests kill one)."""
-        return self.client.run(os.getpid)
-
     def close(self) -> None:
         """Close the client (and the local cluster, if we started it)."""
         self.client.close()

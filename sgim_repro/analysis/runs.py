@@ -24,7 +24,7 @@ from ..archive.reader import Archive, ArchiveError, read_archive
 from ..archive.verify import config_of
 from ..config import config_hash
 from ..env.world import user_cache_dir
-from ..experiment import ALGORITHMS, RunConfig, load_world
+from ..experiment import ALGORITHMS, RunConfig, load_world, world_id
 from ..runner import ARCHIVE, MANIFEST
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
@@ -47,6 +47,12 @@ class RunRecord:
     seed: int
     config: RunConfig
     archive: Archive
+
+    @classmethod
+    def of(cls, arc: Archive) -> RunRecord:
+        """The record of an archive, its config and seed read from the archive itself."""
+        cfg, seed = config_of(arc)
+        return cls(cfg.algorithm, seed, cfg, arc)
 
 
 #: The package files whose code shapes a run's record; figures, CLI, viewers and docs do not.
@@ -141,7 +147,7 @@ def world_hashes(configs: Iterable[RunConfig]) -> dict:
     """World data hash per distinct world (env, its config, the world config)."""
     out = {}
     for c in configs:
-        k = (c.env, c.tabletop, c.reach, c.world)
+        k = world_id(c)
         if k not in out:
             out[k] = load_world(c).data_hash
     return out
@@ -163,7 +169,7 @@ def fresh_runs(
     configs = list(configs)
     todo = [(c, s) for c in configs for s in seeds]
     wh = world_hashes(configs)
-    keys = [cache_key(c, s, wh[(c.env, c.tabletop, c.reach, c.world)]) for c, s in todo]
+    keys = [cache_key(c, s, wh[world_id(c)]) for c, s in todo]
     missing = [i for i, k in enumerate(keys) if not (root / k / ARCHIVE).is_file()]
     done = len(todo) - len(missing)
     if progress:
@@ -208,8 +214,7 @@ def stored_runs(folder: Path) -> list[RunRecord]:
             raise RunSelectionError(
                 f"{arc.problem}; remake it with `sgim-repro run --algorithm ... --seeds ... --out {folder} --force`"
             )
-        cfg, seed = config_of(arc)
-        out.append(RunRecord(cfg.algorithm, seed, cfg, arc))
+        out.append(RunRecord.of(arc))
     if not out:
         raise RunSelectionError(
             f"no runs in {folder}: make them with `sgim-repro run --algorithm sgim-acts --seeds 0-9 --out {folder}`"
@@ -244,7 +249,7 @@ def check_selection(
     missing = [a for a in algorithms if a not in by_alg]
     seeds = set().union(*by_alg.values()) if by_alg else set()
     if missing:
-        s = _seed_text(seeds)
+        s = seed_text(seeds)
         raise RunSelectionError(
             f"missing algorithm(s) {', '.join(missing)}; make them with `sgim-repro run "
             + " ".join(f"-a {a}" for a in missing)
@@ -254,7 +259,7 @@ def check_selection(
         lack = sorted(seeds - by_alg[a])
         if lack:
             raise RunSelectionError(
-                f"{a} lacks seed(s) {_seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {_seed_text(set(lack))}{where}`"
+                f"{a} lacks seed(s) {seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {seed_text(set(lack))}{where}`"
             )
 
     def neutral(cfg: RunConfig) -> str:
@@ -274,7 +279,7 @@ def check_selection(
         )
 
 
-def _seed_text(seeds: set[int]) -> str:
+def seed_text(seeds: set[int]) -> str:
     s = sorted(seeds)
     if s and s == list(range(s[0], s[-1] + 1)) and len(s) > 2:
         return f"{s[0]}-{s[-1]}"

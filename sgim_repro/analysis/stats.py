@@ -59,14 +59,6 @@ def wilcoxon_less(d: np.ndarray) -> float:
     return float(stats.wilcoxon(d, alternative="less", zero_method="wilcox").pvalue)
 
 
-def wilcoxon_two_sided(d: np.ndarray) -> float:
-    """Two-sided Wilcoxon signed-rank p value for paired differences ``d`` (1.0 when all are zero)."""
-    d = np.asarray(d, dtype=np.float64)
-    if np.all(d == 0):
-        return 1.0
-    return float(stats.wilcoxon(d, alternative="two-sided", zero_method="wilcox").pvalue)
-
-
 def kendall_increasing(y: np.ndarray) -> tuple[float, float]:
     """Kendall's tau of ``y`` against its index and the one-sided p value of an increasing trend."""
     y = np.asarray(y, dtype=np.float64)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import ConfigError, apply_values, get_value
-from ..experiment import ALGORITHMS, RunConfig
+from ..experiment import ALGORITHMS, RunConfig, world_id
 from ..runner import parse_seeds
 from .runs import ARCHIVE, PROTOCOLS, cache_key, cache_root, protocol_config, world_hashes
 
@@ -127,7 +127,7 @@ def status(sweep: Sweep, cache_dir: Path | None = None) -> tuple[int, int, list[
     wh = world_hashes(c for c, _, _ in sweep.jobs)
     missing = []
     for c, s, label in sweep.jobs:
-        if not (root / cache_key(c, s, wh[(c.env, c.tabletop, c.reach, c.world)]) / ARCHIVE).is_file():
+        if not (root / cache_key(c, s, wh[world_id(c)]) / ARCHIVE).is_file():
             missing.append((label, c.algorithm, s))
     return len(sweep.jobs) - len(missing), len(sweep.jobs), missing
 

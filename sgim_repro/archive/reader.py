@@ -15,7 +15,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Footer, Message, Metadata
 from mcap.stream_reader import StreamReader
 
@@ -104,9 +104,7 @@ def read_archive_bytes(blob: bytes, p: Path) -> Archive:
                     f"{p} is corrupt: its records end early although the file ends with the MCAP magic"
                 ) from None
             truncated = True
-        except (McapError, ValueError, KeyError, OSError) as exc:  # CRC, zstd and record errors
-            raise ArchiveError(f"{p} is corrupt: {type(exc).__name__}: {exc}") from None
-        except Exception as exc:  # noqa: BLE001 - a damaged record may fail anywhere in the decoder
+        except Exception as exc:  # noqa: BLE001 - CRC, zstd, record errors: a damaged record may fail anywhere
             raise ArchiveError(f"{p} is corrupt: {type(exc).__name__}: {exc}") from None
     if footer:
         _check_section_crcs(p, blob)

@@ -37,6 +37,8 @@ EVENT_TABLES: dict[str, type[Event]] = {
     "splits": RegionSplit,
 }
 TABLE_NAMES = ("runs", *EVENT_TABLES, "evaluations")
+#: Fields of a run's start event that identify it (the runs table's, and `sgim-repro inspect`'s).
+RUN_FIELDS = ("algorithm", "seed", "config_hash", "world_key", "world_data_hash", "package_version")
 
 RUNS_SCHEMA = {
     "run": pl.String,
@@ -139,12 +141,7 @@ def tables(archives: Iterable[Archive]) -> dict[str, pl.DataFrame]:
                 [
                     {
                         "run": rid,
-                        "algorithm": st.algorithm if st else None,
-                        "seed": st.seed if st else None,
-                        "config_hash": st.config_hash if st else None,
-                        "world_key": st.world_key if st else None,
-                        "world_data_hash": st.world_data_hash if st else None,
-                        "package_version": st.package_version if st else None,
+                        **{k: getattr(st, k) if st else None for k in RUN_FIELDS},
                         "complete": arc.complete,
                         "movements": fin["movements"] if fin else len(arc.raw.get("movement", [])),
                         "episodes": fin["episodes"] if fin else len(arc.raw.get("episode", [])),

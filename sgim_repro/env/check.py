@@ -139,7 +139,7 @@ def outcome_digest(env: TabletopArm, policies: Sequence[Sequence[float]]) -> str
     return h.hexdigest()
 
 
-def _subprocess_digest(policies: np.ndarray) -> str:
+def subprocess_digest(policies: np.ndarray) -> str:
     """The same digest computed by a fresh Python process (default configs)."""
     code = (
         "import sys, numpy as np\n"
@@ -201,7 +201,7 @@ def check_tabletop(world: World, cfg: CheckConfig | None = None, *, subprocess_c
     )
     v["deterministic_in_process"] = in_process
     if subprocess_check:
-        across = _subprocess_digest(det) == outcome_digest(TabletopArm(), det)
+        across = subprocess_digest(det) == outcome_digest(TabletopArm(), det)
         v["deterministic_across_processes"] = across
     else:
         across = True

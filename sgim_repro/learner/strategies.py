@@ -194,12 +194,6 @@ def make_strategy(name: str, n_teachers: int):
     return METHODS[method](None)
 
 
-def split_name(name: str) -> tuple[str, int | None]:
-    """(method, teacher) of a strategy name."""
-    method, _, t = name.partition("-")
-    return method, (int(t) if t else None)
-
-
 def competence(space_of: Callable[[str], OutcomeSpace], kind: str, goal: tuple[float, ...], outcomes) -> float:
     """``-min`` type-aware distance (fraction of the diagonal) from ``goal`` to the outcomes; -1 if none."""
     space = space_of(kind)
