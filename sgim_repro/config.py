@@ -226,6 +226,7 @@ def apply_overrides(cfg: Any, overrides: list[str]) -> Any:
         ConfigError: malformed override, unknown or ambiguous field, or a bad value.
     """
     paths = _nested_fields(type(cfg))
+    changes = []
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--set expects field=value, got {item!r}")
@@ -239,19 +240,29 @@ def apply_overrides(cfg: Any, overrides: list[str]) -> Any:
             if len(matches) > 1:
                 raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
             path = matches[0]
-        cfg = _set_path(cfg, path, parse_value(text))
-    return cfg
+        changes.append((path, parse_value(text)))
+    return _set_paths(cfg, changes)
 
 
-def _set_path(cfg: Any, path: tuple[str, ...], value: Any) -> Any:
+def _set_paths(cfg: Any, changes: list[tuple[tuple[str, ...], Any]]) -> Any:
+    """Set several fields at once, so a constraint across fields (p1 + p2 + p3 = 1) sees them together."""
     hints = typing.get_type_hints(type(cfg))
-    if len(path) == 1:
-        try:
-            return dataclasses.replace(cfg, **{path[0]: _coerce(value, hints[path[0]])})
-        except TypeError as exc:
-            raise ConfigError(f"{type(cfg).__name__}.{path[0]}: {exc}") from None
-    inner = getattr(cfg, path[0])
-    return dataclasses.replace(cfg, **{path[0]: _set_path(inner, path[1:], value)})
+    direct: dict[str, Any] = {}
+    nested: dict[str, list[tuple[tuple[str, ...], Any]]] = {}
+    for path, value in changes:
+        if len(path) == 1:
+            try:
+                direct[path[0]] = _coerce(value, hints[path[0]])
+            except TypeError as exc:
+                raise ConfigError(f"{type(cfg).__name__}.{path[0]}: {exc}") from None
+        else:
+            nested.setdefault(path[0], []).append((path[1:], value))
+    for name, sub in nested.items():
+        direct[name] = _set_paths(getattr(cfg, name), sub)
+    try:
+        return dataclasses.replace(cfg, **direct)
+    except TypeError as exc:
+        raise ConfigError(f"{type(cfg).__name__}: {exc}") from None
 
 
 def load_toml(cls: type, path: Any) -> Any:
@@ -340,9 +351,7 @@ def field_path(cfg: Any, name: str) -> tuple[str, ...]:
 
 def apply_values(cfg: Any, values: Mapping[str, Any]) -> Any:
     """Set fields (dotted or bare unique names) to already-parsed values; validated like the constructor."""
-    for name, value in values.items():
-        cfg = _set_path(cfg, field_path(cfg, name), value)
-    return cfg
+    return _set_paths(cfg, [(field_path(cfg, name), value) for name, value in values.items()])
 
 
 def get_value(cfg: Any, name: str) -> Any:

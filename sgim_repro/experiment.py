@@ -144,7 +144,13 @@ class _Run:
 
     def ask(self, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo:
         t = self.world.teacher(teacher)
-        d = t.nearest_demo(space, goal) if request == "mimicry" else t.random_demo(self.rng_teachers)
+        rule = self.cfg.learner.mimicry_request if request == "mimicry" else "random"
+        if rule == "nearest":
+            d = t.nearest_demo(space, goal)
+        elif rule == "near":
+            d = t.near_demo(space, goal, self.cfg.learner.mimicry_k, self.rng_teachers)
+        else:
+            d = t.random_demo(self.rng_teachers)
         self.sink.emit(
             Demonstration(self.episode, len(self.memory), teacher, request, d.index, d.kind, d.outcome, d.policy)
         )
@@ -233,7 +239,13 @@ def run(
         # 3. the outcome level measures competence and credits it; interest and regions follow
         comp = competence(r.spaces.__getitem__, result.credit_kind, result.credit_goal, result.outcomes)
         region, split = meta.credit(
-            result.credit_kind, result.credit_goal, choice.strategy, comp, r.episode, r.rng_learner
+            result.credit_kind,
+            result.credit_goal,
+            choice.strategy,
+            comp,
+            r.episode,
+            r.rng_learner,
+            random=result.explored_randomly,
         )
         sink.emit(
             EpisodeCompetence(
@@ -250,11 +262,7 @@ def run(
         )
         if split is None:
             h = region.history[strategy.name]
-            sink.emit(
-                InterestUpdate(
-                    r.episode, region.id, strategy.name, region.interest(strategy.name, cfg.learner.window), len(h)
-                )
-            )
+            sink.emit(InterestUpdate(r.episode, region.id, strategy.name, meta.interest(region, strategy.name), len(h)))
         else:
             left, right = meta.tree.by_id(split.left), meta.tree.by_id(split.right)
             sink.emit(
@@ -275,11 +283,7 @@ def run(
             )
             for child in (left, right):
                 for s in names:
-                    sink.emit(
-                        InterestUpdate(
-                            r.episode, child.id, s, child.interest(s, cfg.learner.window), len(child.history[s])
-                        )
-                    )
+                    sink.emit(InterestUpdate(r.episode, child.id, s, meta.interest(child, s), len(child.history[s])))
         r.episode += 1
         if progress is not None:
             progress(len(r.memory), cfg.movements)

@@ -29,7 +29,7 @@ from ..runner import ARCHIVE, MANIFEST
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
 PROTOCOLS: dict[str, dict] = {
-    "paper": {"seeds": tuple(range(10)), "movements": 10_000},
+    "paper": {"seeds": tuple(range(46)), "movements": 10_000},
     "quick": {"seeds": tuple(range(8)), "movements": 2_000},
     "tiny": {"seeds": (0, 1), "movements": 300},
 }

@@ -9,6 +9,10 @@
     [grid]                         # swept fields: every combination of their values
     "learner.window" = [10, 20, 40]
 
+A study names its points instead of crossing fields: ``[[variant]]`` tables, each with a ``name``, an
+optional ``algorithms`` list (default: the file's) and a ``set`` table of overrides (on top of the file's
+``[set]``); a file has either ``[grid]`` or variants. A point's label is its variant name.
+
 Every value is checked (field, type, range) before any run starts. Runs go to the run cache, so a
 rerun of the same sweep does only what is missing.
 """
@@ -55,6 +59,17 @@ class Sweep:
         """Every distinct run config (grid point x algorithm), in job order."""
         return list(dict.fromkeys(c for c, _, _ in self.jobs))
 
+    def point_of(self, cfg: RunConfig) -> str:
+        """The label of the (first) point a run config belongs to.
+
+        Raises:
+            KeyError: the config is not one of this sweep's.
+        """
+        for c, _, label in self.jobs:
+            if c == cfg:
+                return label
+        raise KeyError(f"config {cfg.algorithm} is not in sweep {self.name}")
+
     @property
     def labels(self) -> list[str]:
         """The grid-point label of each job, in job order."""
@@ -74,7 +89,7 @@ def load_sweep(path: str | Path) -> Sweep:
         raise SweepError(f"sweep file {p} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"sweep file {p} is not valid TOML: {exc}") from None
-    known = {"name", "algorithms", "seeds", "protocol", "set", "grid"}
+    known = {"name", "algorithms", "seeds", "protocol", "set", "grid", "variant", "description"}
     unknown = sorted(set(data) - known)
     if unknown:
         raise SweepError(f"{p}: unknown key(s) {', '.join(unknown)}; expected {', '.join(sorted(known))}")
@@ -103,22 +118,70 @@ def load_sweep(path: str | Path) -> Sweep:
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise SweepError(f"{p}: grid field {k!r} must list at least one value, got {v!r}")
+    variants = data.get("variant", [])
+    if variants and grid:
+        raise SweepError(f"{p}: use either [grid] or [[variant]] tables, not both")
+    if not isinstance(variants, list) or not all(isinstance(v, dict) for v in variants):
+        raise SweepError(f"{p}: [[variant]] entries must be tables")
     fields = tuple(sorted(grid))
-    points = []
-    for combo in itertools.product(*(grid[f] for f in fields)):
-        values = dict(zip(fields, combo, strict=True))
-        points.append(Point(",".join(f"{f}={v}" for f, v in values.items()) or "base", values))
+    points: list[tuple[Point, tuple[str, ...], tuple[int, ...]]] = []
+    if variants:
+        seen: set[str] = set()
+        fset: set[str] = set()
+        for i, v in enumerate(variants):
+            extra = sorted(set(v) - {"name", "algorithms", "set", "seeds", "hypothesis"})
+            if extra:
+                raise SweepError(
+                    f"{p}: variant {i + 1}: unknown key(s) {', '.join(extra)}; expected name, algorithms, seeds, set, hypothesis"
+                )
+            name = v.get("name")
+            if not isinstance(name, str) or not name or name in seen:
+                raise SweepError(f"{p}: variant {i + 1}: needs a unique non-empty 'name' (got {name!r})")
+            seen.add(name)
+            algs = v.get("algorithms", algorithms)
+            algs = [algs] if isinstance(algs, str) else list(algs)
+            bad = [a for a in algs if a not in ALGORITHMS]
+            if bad:
+                raise SweepError(f"{p}: variant {name!r}: unknown algorithm(s) {', '.join(bad)}")
+            values = v.get("set", {})
+            if not isinstance(values, dict):
+                raise SweepError(f"{p}: variant {name!r}: 'set' must be a table")
+            fset |= set(values)
+            vseeds = seeds
+            if "seeds" in v:
+                try:
+                    raw = v["seeds"]
+                    vseeds = parse_seeds(raw if isinstance(raw, str) else ",".join(str(int(x)) for x in raw))
+                except (ValueError, TypeError) as exc:
+                    raise SweepError(f"{p}: variant {name!r}: seeds: {exc}") from None
+            points.append((Point(name, dict(values)), tuple(algs), tuple(vseeds)))
+        fields = tuple(sorted(fset))
+    else:
+        for combo in itertools.product(*(grid[f] for f in fields)):
+            values = dict(zip(fields, combo, strict=True))
+            label = ",".join(f"{f}={v}" for f, v in values.items()) or "base"
+            points.append((Point(label, values), tuple(algorithms), tuple(seeds)))
     jobs = []
-    for point in points:
-        for a in algorithms:
+    for point, algs, pseeds in points:
+        for a in algs:
             try:
                 cfg = apply_values(protocol_config(protocol, a), {**fixed, **point.values})
             except ConfigError as exc:
-                raise SweepError(f"{p}: {exc}") from None
+                raise SweepError(f"{p}: {point.label}: {exc}") from None
             if cfg.algorithm != a:
                 raise SweepError(f"{p}: 'algorithm' cannot be set or swept; list the algorithms instead")
-            jobs += [(cfg, s, point.label) for s in seeds]
-    return Sweep(p, str(data.get("name", p.stem)), tuple(algorithms), tuple(seeds), tuple(points), fields, tuple(jobs))
+            jobs += [(cfg, s, point.label) for s in pseeds]
+    algorithms = list(dict.fromkeys(a for _, algs, _ in points for a in algs))
+    seeds = sorted({s for _, _, ps in points for s in ps})
+    return Sweep(
+        p,
+        str(data.get("name", p.stem)),
+        tuple(algorithms),
+        tuple(seeds),
+        tuple(pt for pt, _, _ in points),
+        fields,
+        tuple(jobs),
+    )
 
 
 def status(sweep: Sweep, cache_dir: Path | None = None) -> tuple[int, int, list[tuple[str, str, int]]]:

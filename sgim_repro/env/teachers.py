@@ -53,6 +53,18 @@ class Teacher:
         """A uniformly random demonstration (spec §2: asked for emulation)."""
         return self.demos[int(rng.integers(len(self.demos)))]
 
+    def near_demo(self, space: OutcomeSpace, goal: Sequence[float], k: int, rng: np.random.Generator) -> Demonstration:
+        """A uniformly random one of the ``k`` demonstrations nearest ``goal`` (ranked as :meth:`nearest_demo`)."""
+        ranked = sorted(
+            self.demos,
+            key=lambda d: (
+                normalised_distance(space, goal, d.as_outcome()),
+                rest_distance(space, goal, d.outcome),
+                d.index,
+            ),
+        )[: max(1, k)]
+        return ranked[int(rng.integers(len(ranked)))]
+
     def nearest_demo(self, space: OutcomeSpace, goal: Sequence[float]) -> Demonstration:
         """The demonstration whose outcome is nearest ``goal`` in ``space`` (spec §2: asked for mimicry).
 

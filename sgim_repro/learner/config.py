@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from ..config import Config, option, positive
 
@@ -101,6 +102,49 @@ class LearnerConfig(Config):
         "ours",
         check=lambda v: v >= 0,
         expect=">= 0",
+    )
+    min_episodes: int = option(
+        4,
+        "Interest of a (region, strategy) is 0 (or young_interest) with fewer than this many credited episodes.",
+        "ours",
+        check=lambda v: v >= 2,
+        expect=">= 2",
+    )
+    young_interest: Literal["zero", "max"] = option(
+        "zero",
+        "Weight of a (region, strategy) with fewer than min_episodes episodes: zero, or the largest weight of any "
+        "pair (optimistic: every pair is tried until its interest can be measured). An ablation of interest lock-in.",
+        "ours",
+    )
+    progress_on: Literal["all", "non_random"] = option(
+        "all",
+        "Episodes whose competences make interest: all, or only those that did not explore randomly (random "
+        "episodes still count towards splits). An ablation of interest that follows noise.",
+        "ours",
+    )
+    progress: Literal["absolute", "signed"] = option(
+        "absolute",
+        "Interest: abs(newer half - older half) (SAGG-RIAC), or max(newer - older, 0) (only improvement counts).",
+        "lineage",
+    )
+    subspace_weight: Literal["sum", "mean"] = option(
+        "sum",
+        "Mode p1/p3: pairs drawn by interest over all regions (sum: a subspace split into more regions draws more), "
+        "or a subspace first by its mean interest per region, then a pair within it.",
+        "ours",
+    )
+    mimicry_request: Literal["nearest", "random", "near"] = option(
+        "nearest",
+        "Mimicry asks for the demonstration nearest the chosen goal, a random one, or a random one of the "
+        "mimicry_k nearest the goal.",
+        "ours",
+    )
+    mimicry_k: int = option(
+        10,
+        "Mimicry request 'near': draw among this many demonstrations nearest the goal.",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
     )
     strategy_cost: tuple[tuple[str, float], ...] = option(
         (),

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..env.base import OutcomeSpace
 from .config import LearnerConfig
-from .interest import Region, RegionTree, Split
+from .interest import InterestRule, Region, RegionTree, Split
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,11 @@ class MetaLevel:
         self.kinds = tuple(s.name for s in spaces)
         self.strategies = strategies
         self.costs = [config.cost(s) for s in strategies]
+        self.rule = InterestRule(
+            min_episodes=config.min_episodes,
+            signed=config.progress == "signed",
+            non_random=config.progress_on == "non_random",
+        )
         self.tree = RegionTree(
             {s.name: s.dim for s in spaces},
             strategies,
@@ -52,34 +57,65 @@ class MetaLevel:
             max_goals=config.max_goals,
             cuts_per_dim=config.cuts_per_dim,
             min_child_share=config.min_child_share,
+            rule=self.rule,
         )
         self.refresh_weights()
 
     # ----- interest weights, kept up to date incrementally -------------------------------------------
+    def interest(self, r: Region, strategy: str) -> float:
+        """Interest of (region, strategy) under this learner's rule (before any cost)."""
+        return r.interest(strategy, self.config.window, self.rule)
+
     def _weight(self, r: Region, si: int) -> float:
-        return r.interest(self.strategies[si], self.config.window) / self.costs[si]
+        return self.interest(r, self.strategies[si]) / self.costs[si]
+
+    def _young(self, r: Region, si: int) -> bool:
+        return r.counted(self.strategies[si], self.rule) < self.config.min_episodes
 
     def refresh_weights(self) -> None:
         """Recompute every pair's weight (after a split, or after editing histories by hand)."""
         self._pairs = [(r, si) for r in self.tree.leaves for si in range(len(self.strategies))]
         self._pos = {(r.id, si): i for i, (r, si) in enumerate(self._pairs)}
         self._w = np.asarray([self._weight(r, si) for r, si in self._pairs], dtype=np.float64)
+        self._yng = np.asarray([self._young(r, si) for r, si in self._pairs], dtype=bool)
+        self._kind = np.asarray([self.kinds.index(r.kind) for r, _ in self._pairs], dtype=np.int64)
+
+    def _update(self, region: Region, si: int) -> None:
+        i = self._pos[(region.id, si)]
+        self._w[i] = self._weight(region, si)
+        self._yng[i] = self._young(region, si)
 
     # ----- choice --------------------------------------------------------------------------------
     def pair_weights(self) -> tuple[list[tuple[Region, int]], np.ndarray]:
-        """All (leaf, strategy index) pairs, in leaf order, and their interest / cost."""
+        """All (leaf, strategy index) pairs, in leaf order, and their selection weights.
+
+        The weight is interest / cost; with ``young_interest = "max"``, a pair with fewer than
+        ``min_episodes`` counted episodes weighs as much as the heaviest pair.
+        """
+        if self.config.young_interest == "max" and self._yng.any():
+            w = self._w.copy()
+            w[self._yng] = float(w.max()) if w.max() > 0.0 else 1.0
+            return self._pairs, w
         return self._pairs, self._w
 
-    def _pick_pair(self, rng: np.random.Generator) -> tuple[Region, int]:
-        pairs, w = self.pair_weights()
+    @staticmethod
+    def _draw(w: np.ndarray, rng: np.random.Generator) -> int:
         cum = np.cumsum(w)
         total = float(cum[-1])
         if total > 0.0:
-            i = int(np.searchsorted(cum, rng.random() * total, side="right"))
-            i = min(i, len(pairs) - 1)
-        else:
-            i = int(rng.integers(len(pairs)))
-        return pairs[i]
+            return min(int(np.searchsorted(cum, rng.random() * total, side="right")), len(w) - 1)
+        return int(rng.integers(len(w)))
+
+    def _pick_pair(self, rng: np.random.Generator) -> tuple[Region, int]:
+        pairs, w = self.pair_weights()
+        if self.config.subspace_weight == "sum":
+            return pairs[self._draw(w, rng)]
+        # "mean": a subspace by its mean weight per region, then a pair within it
+        n_regions = np.bincount([self.kinds.index(r.kind) for r in self.tree.leaves], minlength=len(self.kinds))
+        per_kind = np.bincount(self._kind, weights=w, minlength=len(self.kinds)) / np.maximum(n_regions, 1)
+        k = self._draw(per_kind, rng)
+        idx = np.flatnonzero(self._kind == k)
+        return pairs[int(idx[self._draw(w[idx], rng)])]
 
     def choose(self, rng: np.random.Generator) -> Choice:
         """Draw a mode, then (region, strategy, goal) as spec §2 says."""
@@ -114,13 +150,22 @@ class MetaLevel:
 
     # ----- learning ------------------------------------------------------------------------------
     def credit(
-        self, kind: str, goal: tuple[float, ...], strategy: int, comp: float, episode: int, rng: np.random.Generator
+        self,
+        kind: str,
+        goal: tuple[float, ...],
+        strategy: int,
+        comp: float,
+        episode: int,
+        rng: np.random.Generator,
+        *,
+        random: bool = False,
     ) -> tuple[Region, Split | None]:
-        """Record an episode's competence in the region containing ``goal`` (subspace units)."""
+        """Record an episode's competence in the region containing ``goal`` (subspace units); ``random``: the
+        episode explored randomly."""
         unit = self.spaces[kind].normalise(goal)
-        region, split = self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng)
+        region, split = self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng, random=random)
         if split is None:
-            self._w[self._pos[(region.id, strategy)]] = self._weight(region, strategy)
+            self._update(region, strategy)
         else:
             self.refresh_weights()
         return region, split

@@ -14,29 +14,33 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-def interest(competences: list[float], window: int) -> float:
+def interest(competences: list[float], window: int, *, min_episodes: int = 4, signed: bool = False) -> float:
     """Competence progress of a time-ordered competence history (oldest first).
 
-    ``|mean(older half) - mean(newer half)|`` over the last ``window`` values; 0 with fewer than 4; with
+    ``|mean(older half) - mean(newer half)|`` over the last ``window`` values (``signed``:
+    ``max(mean(newer) - mean(older), 0)``, improvement only); 0 with fewer than ``min_episodes``; with
     ``n < window`` values, the last ``2 floor(n / 2)`` in two equal halves.
     """
     n = len(competences)
-    if n < 4:
+    if n < min_episodes or n < 2:
         return 0.0
     m = min(n, window)
     m -= m % 2
     recent = competences[n - m :]
     h = m // 2
+    if signed:
+        return max(sum(recent[h:]) / h - sum(recent[:h]) / h, 0.0)
     return abs(sum(recent[:h]) / h - sum(recent[h:]) / h)
 
 
 @dataclass
 class Entry:
-    """One credited episode: goal (normalised coordinates), competence, episode number."""
+    """One credited episode: goal (normalised coordinates), competence, episode number, random exploration."""
 
     goal: tuple[float, ...]
     competence: float
     episode: int
+    random: bool = False
 
 
 @dataclass
@@ -64,10 +68,46 @@ class Region:
         """Half-open box membership, closed at the subspace's upper bound 1."""
         return all(lo <= v < hi or (v == hi == 1.0) for v, lo, hi in zip(x, self.low, self.high, strict=True))
 
-    def interest(self, strategy: str, window: int) -> float:
-        """Interest of (this region, strategy) (reads only the last ``window`` entries)."""
-        h = self.history.get(strategy, [])
-        return interest([e.competence for e in h[-window:]], window)
+    def interest(self, strategy: str, window: int, rule: InterestRule | None = None) -> float:
+        """Interest of (this region, strategy) (reads only the last ``window`` entries that count)."""
+        return (rule or DEFAULT_RULE).of(self.history.get(strategy, []), window)
+
+    def counted(self, strategy: str, rule: InterestRule | None = None) -> int:
+        """Entries of ``strategy`` that count towards its interest."""
+        return (rule or DEFAULT_RULE).count(self.history.get(strategy, []))
+
+
+@dataclass(frozen=True)
+class InterestRule:
+    """How a history becomes interest (defaults: SAGG-RIAC's absolute progress over every episode).
+
+    Attributes:
+        min_episodes: fewer counted entries give interest 0.
+        signed: improvement only (``max(newer - older, 0)``) instead of ``|newer - older|``.
+        non_random: only entries that did not explore randomly count.
+    """
+
+    min_episodes: int = 4
+    signed: bool = False
+    non_random: bool = False
+
+    def _kept(self, h: list[Entry]) -> list[Entry]:
+        return [e for e in h if not e.random] if self.non_random else h
+
+    def of(self, h: list[Entry], window: int) -> float:
+        """Interest of a time-ordered history: 0 with fewer than ``min_episodes`` counted entries, else the
+        progress over the last ``window`` of them."""
+        kept = self._kept(h)
+        if len(kept) < self.min_episodes:
+            return 0.0
+        return interest([e.competence for e in kept[-window:]], window, min_episodes=2, signed=self.signed)
+
+    def count(self, h: list[Entry]) -> int:
+        """Entries that count."""
+        return len(self._kept(h))
+
+
+DEFAULT_RULE = InterestRule()
 
 
 @dataclass(frozen=True)
@@ -93,6 +133,7 @@ class RegionTree:
         max_goals: split a region holding more than this many goals (g_max).
         cuts_per_dim: random candidate cuts per dimension.
         min_child_share: each child keeps at least this share of the goals.
+        rule: how a history becomes interest (for splits and weights).
     """
 
     def __init__(
@@ -104,7 +145,9 @@ class RegionTree:
         max_goals: int,
         cuts_per_dim: int,
         min_child_share: float,
+        rule: InterestRule | None = None,
     ) -> None:
+        self.rule = rule or DEFAULT_RULE
         self.strategies = strategies
         self.window = window
         self.max_goals = max_goals
@@ -149,14 +192,17 @@ class RegionTree:
         competence: float,
         episode: int,
         rng: np.random.Generator,
+        *,
+        random: bool = False,
     ) -> tuple[Region, Split | None]:
-        """Credit an episode to the leaf containing ``goal``; split it if it is now too full.
+        """Credit an episode (``random``: it explored randomly) to the leaf containing ``goal``; split it if it is
+        now too full.
 
         Returns the leaf credited (before any split) and the split made, if any.
         """
         g = tuple(min(1.0, max(0.0, v)) for v in goal)
         r = self.leaf(kind, g)
-        r.history[strategy].append(Entry(g, competence, episode))
+        r.history[strategy].append(Entry(g, competence, episode, random))
         split = None
         if r.n_goals() > self.max_goals:
             split = self.split(r, rng)
@@ -203,7 +249,7 @@ class RegionTree:
     def _interest_gap(self, r: Region, dim: int, c: float) -> float:
         gap = 0.0
         for s in self.strategies:
-            left = [e.competence for e in r.history[s] if e.goal[dim] < c]
-            right = [e.competence for e in r.history[s] if e.goal[dim] >= c]
-            gap += abs(interest(left, self.window) - interest(right, self.window))
+            left = [e for e in r.history[s] if e.goal[dim] < c]
+            right = [e for e in r.history[s] if e.goal[dim] >= c]
+            gap += abs(self.rule.of(left, self.window) - self.rule.of(right, self.window))
         return gap
