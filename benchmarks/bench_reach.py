@@ -1,47 +1,138 @@
-"""SAGG-RIAC (and random exploration, for reference) on the reaching arm: error after 5,000 and 20,000
-movements, and speed, so anyone can compare with other SAGG-RIAC implementations.
+"""SAGG-RIAC and random exploration on the reaching arm: error after 5,000 and 20,000 movements, in raw
+hand units (as explauto measures it) and normalised (as the learner reports it), and speed, beside
+explauto 1.4's figures.
 
-    python benchmarks/bench_reach.py [--seeds 3]
+    python benchmarks/bench_reach.py [--seeds 3] [--quick]
+
+The benchmark is the world's 100 points spread evenly over the reachable area (``ReachingArm.benchmark``).
+Raw error: the mean Euclidean distance between a benchmark point and the hand position reached by the
+command the learner infers for it (its nearest-neighbour inverse model), that command executed with the
+arm's noise, as explauto's ``Evaluation`` does. The run's events are replayed: its memory is rebuilt from
+the ``Movement`` events, and every evaluation of the run is redone with the run's own evaluation noise
+generator, so the raw and the normalised error come from the same executed commands (the normalised one
+is checked against the run's ``Evaluation`` event).
+
+Variants: our arm (``ReachConfig`` defaults: links shrink by 1.5) and explauto's ``mid_dimensional``
+arm (links shrink by 3); noise 0.02 (default) and 0; ``learner.episode_movements`` 10 (default: one goal
+per 10-movement episode) and 1 (one movement per goal, as explauto).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import time
 
 import numpy as np
 
-from sgim_repro.events import Evaluation
+from sgim_repro.env.base import Outcome, normalised_distance
+from sgim_repro.env.reach import ReachConfig
+from sgim_repro.events import Evaluation, Movement
 from sgim_repro.experiment import RunConfig, load_world, run
-from sgim_repro.sinks import MemorySink
+from sgim_repro.learner.memory import Memory
+from sgim_repro.seeding import generator
+
+MOVEMENTS, EVAL_EVERY, AT = 20_000, 5_000, (5_000, 20_000)
+#: explauto 1.4, tree interest model + nearest neighbour, 7-joint arm, 100 evenly spread points: raw error.
+EXPLAUTO = {(0.02, 5_000): 0.0359, (0.02, 20_000): 0.0344, (0.0, 20_000): 0.0054}
 
 
-class _Evals(MemorySink):
+class _Record:
+    """Keeps the movements and evaluations of a run (cheap: the run is timed with it)."""
+
+    def __init__(self) -> None:
+        self.movements: list[Movement] = []
+        self.evals: list[Evaluation] = []
+
     def emit(self, event) -> None:
-        if isinstance(event, Evaluation):
-            self.events.append(event)
+        if isinstance(event, Movement):
+            self.movements.append(event)
+        elif isinstance(event, Evaluation):
+            self.evals.append(event)
+
+    def close(self) -> None:
+        pass
+
+
+def replay(world, seed: int, rec: _Record) -> dict[int, tuple[float, float]]:
+    """(raw, normalised) error at each evaluation of the run, redone from its movements as ``_Run.evaluate``."""
+    env = world.env
+    (space,) = env.spaces
+    pts = np.asarray(world.benchmark[space.name], dtype=np.float64)
+    memory = Memory(env.spaces, env.policy_dim)
+    rng = generator(seed, "evaluation")  # the run's evaluation stream: same draws, same order
+    out, done = {}, 0
+    for ev in rec.evals:
+        for m in rec.movements[done : ev.movement]:
+            memory.add(np.asarray(m.policy), Outcome(m.kind, m.value))
+        done = ev.movement
+        _, ids = memory.inverse_errors(space, pts)
+        if (ids < 0).any():  # nothing stored yet (movement 0): the run executes nothing either
+            continue
+        reached = [env.execute(memory.policy(int(i)), rng) for i in ids]
+        raw = math.fsum(math.dist(tuple(p), o.value) for p, o in zip(pts, reached, strict=True)) / len(pts)
+        norm = float(np.mean([normalised_distance(space, tuple(p), o) for p, o in zip(pts, reached, strict=True)]))
+        if not math.isclose(norm, ev.mean_error, rel_tol=1e-9, abs_tol=1e-12):
+            raise RuntimeError(f"replay diverged at movement {ev.movement}: {norm} != {ev.mean_error}")
+        out[ev.movement] = (raw, norm)
+    return out
+
+
+def measure(algorithm: str, reach: ReachConfig, episode_movements: int, seeds: int) -> dict:
+    cfg = RunConfig(algorithm=algorithm, env="reach", movements=MOVEMENTS, eval_every=EVAL_EVERY, reach=reach)
+    cfg = dataclasses.replace(cfg, learner=dataclasses.replace(cfg.learner, episode_movements=episode_movements))
+    world = load_world(cfg)
+    raw = {a: [] for a in AT}
+    norm = {a: [] for a in AT}
+    speed = []
+    for seed in range(seeds):
+        rec = _Record()
+        t0 = time.perf_counter()
+        run(cfg, seed, rec, world=world)
+        speed.append(MOVEMENTS / (time.perf_counter() - t0))
+        errors = replay(world, seed, rec)
+        for a in AT:
+            raw[a].append(errors[a][0])
+            norm[a].append(errors[a][1])
+    return {"raw": raw, "norm": norm, "speed": float(np.mean(speed))}
+
+
+def _f(v: list[float]) -> str:
+    return f"{np.mean(v):.4f}±{np.std(v, ddof=1) if len(v) > 1 else 0.0:.4f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="only the defaults (our arm, 10-movement episodes)")
     args = ap.parse_args()
-    print(f"{'algorithm':10s} {'error @5k':>16s} {'error @20k':>16s} {'movements/s':>12s}")
-    for algorithm in ("sagg-riac", "random"):
-        cfg = RunConfig(algorithm=algorithm, env="reach", movements=20_000, eval_every=5_000)
-        world = load_world(cfg)
-        at5, at20, speed = [], [], []
-        for seed in range(args.seeds):
-            sink = _Evals()
-            t0 = time.perf_counter()
-            run(cfg, seed, sink, world=world)
-            speed.append(20_000 / (time.perf_counter() - t0))
-            by = {e.movement: e.mean_error for e in sink.events}
-            at5.append(by[5_000])
-            at20.append(by[20_000])
-        f = lambda v: f"{np.mean(v):.4f} ± {np.std(v, ddof=1) if len(v) > 1 else 0:.4f}"  # noqa: E731
-        print(f"{algorithm:10s} {f(at5):>16s} {f(at20):>16s} {np.mean(speed):12.0f}")
-    print("error: mean distance from the 100 benchmark points to the reached hand position, fraction of the diagonal")
+    arms = {"ours (ratio 1.5)": 1.5} if args.quick else {"ours (ratio 1.5)": 1.5, "explauto (ratio 3)": 3.0}
+    episodes = (10,) if args.quick else (10, 1)
+    print(f"{args.seeds} seeds, mean ± sd; raw: hand units (arm length 1); norm: fraction of the diagonal")
+    head = (
+        f"{'arm':19s} {'noise':>5s} {'N_ep':>4s} {'algorithm':10s} {'raw @5k':>15s} {'raw @20k':>15s} "
+        f"{'norm @5k':>15s} {'norm @20k':>15s} {'mov/s':>7s}  explauto raw @5k, @20k"
+    )
+    print(head)
+    print("-" * len(head))
+    for arm, ratio in arms.items():
+        for noise in (0.02, 0.0):
+            reach = ReachConfig(noise=noise, link_ratio=ratio)
+            for n_ep in episodes:
+                for algorithm in ("sagg-riac", "random"):
+                    r = measure(algorithm, reach, n_ep, args.seeds)
+                    ref = ", ".join(f"{EXPLAUTO[(noise, a)]:.4f}" if (noise, a) in EXPLAUTO else "-" for a in AT)
+                    print(
+                        f"{arm:19s} {noise:5.2f} {n_ep:4d} {algorithm:10s} "
+                        + " ".join(f"{_f(r[k][a]):>15s}" for k in ("raw", "norm") for a in AT)
+                        + f" {r['speed']:7.0f}  {ref if algorithm == 'sagg-riac' else ''}",
+                        flush=True,
+                    )
+    print(
+        "explauto 1.4 reference: tree interest model + nearest neighbour, 7-joint arm (explauto's mid_dimensional,"
+        " links shrink by 3), 100 evenly spread points, one movement per goal"
+    )
 
 
 if __name__ == "__main__":

@@ -104,7 +104,7 @@ class WorldConfig(Config):
     )
     reach_benchmark_size: int = option(
         100,
-        "Reaching arm: benchmark points (outcomes of uniform random commands).",
+        "Reaching arm: benchmark points, spread evenly over the reachable area (farthest points of 100x as many).",
         "lineage",
         check=lambda v: v >= 1,
         expect=">= 1",
@@ -417,7 +417,10 @@ def tabletop_world(tcfg: TabletopConfig | None = None, wcfg: WorldConfig | None 
 
 
 def reach_world(rcfg: ReachConfig | None = None, wcfg: WorldConfig | None = None) -> World:
-    """The reaching arm with its benchmark (no teachers)."""
+    """The reaching arm with its benchmark (no teachers): points spread evenly over the reachable area.
+
+    See :meth:`ReachingArm.benchmark`; drawn from the world seed's ``reach-benchmark`` generator.
+    """
     rcfg, wcfg = rcfg or ReachConfig(), wcfg or WorldConfig()
     env = ReachingArm(rcfg)
     pts = env.benchmark(generator(wcfg.world_seed, "reach-benchmark"), wcfg.reach_benchmark_size)
