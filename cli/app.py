@@ -6,7 +6,7 @@ import typer
 
 from . import config, dataset, env, sweep
 from .archive import inspect_command, verify_command
-from .figures import cache_app, claims_command, figure_command
+from .figures import cache_app, claims_command, figure_command, report_command
 from .run import run_command
 from .view import view_command
 
@@ -25,6 +25,7 @@ app.command("verify")(verify_command)
 app.command("view")(view_command)
 app.command("figure")(figure_command)
 app.command("claims")(claims_command)
+app.command("report")(report_command)
 app.add_typer(cache_app, name="cache")
 app.add_typer(dataset.app, name="dataset")
 app.add_typer(sweep.app, name="sweep")

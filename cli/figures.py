@@ -79,6 +79,39 @@ def _select(
     group_by: str | None = None,
 ):
     """The runs to use (as tables), where they came from, and each run's group label (with --group-by)."""
+    recs, source, groups = _records(
+        dataset,
+        runs,
+        seeds,
+        protocol,
+        jobs,
+        cache,
+        algorithms,
+        quiet,
+        executor=executor,
+        scheduler=scheduler,
+        group_by=group_by,
+    )
+    from sgim_repro.archive.tables import tables
+
+    return tables([r.archive for r in recs]), source, groups
+
+
+def _records(
+    dataset: str | None,
+    runs: Path | None,
+    seeds: str | None,
+    protocol: str,
+    jobs: int | None,
+    cache: Path | None,
+    algorithms: tuple[str, ...],
+    quiet: bool,
+    *,
+    executor: str = "local",
+    scheduler: str | None = None,
+    group_by: str | None = None,
+):
+    """The run records to use, where they came from, and each run's group label (with --group-by)."""
     from sgim_repro.analysis.runs import (
         PROTOCOLS,
         RunRecord,
@@ -90,7 +123,7 @@ def _select(
         stored_runs,
     )
     from sgim_repro.analysis.sweep import SweepError, group_value, load_sweep, status
-    from sgim_repro.archive.tables import run_ids, tables
+    from sgim_repro.archive.tables import run_ids
     from sgim_repro.runner import parse_seeds
 
     if dataset is not None and runs is not None:
@@ -147,7 +180,7 @@ def _select(
         fail(str(exc))
     except ValueError as exc:
         fail(str(exc))
-    return tables([r.archive for r in recs]), source, groups
+    return recs, source, groups
 
 
 def figure_command(
@@ -210,6 +243,97 @@ def figure_command(
     typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
 
 
+GroupByOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--group-by",
+        help="A study or sweep (--runs STUDY.toml, or a folder of <point>/<algorithm>-s<seed>/ runs): one result "
+        "per point ('variant', or a swept field).",
+    ),
+]
+
+
+def _study_points(runs: Path, cache: Path | None, group_by: str):
+    """The points of a study: a sweep file's (from the cache) or a folder's subfolders."""
+    from sgim_repro.analysis.runs import RunSelectionError
+    from sgim_repro.analysis.study import points_of_folder, points_of_sweep
+    from sgim_repro.analysis.sweep import SweepError, load_sweep
+
+    try:
+        if runs.suffix == ".toml":
+            sweep = load_sweep(runs)
+            if group_by not in ("variant", "point", *sweep.fields):
+                fail(
+                    f"--group-by {group_by!r}: a sweep's claims group by its points: use variant or one of {', '.join(sweep.fields) or '(no fields)'}"
+                )
+            return points_of_sweep(runs, cache)
+        if group_by not in ("variant", "point"):
+            fail(f"--group-by {group_by!r}: a folder of point folders groups by folder: use variant")
+        return points_of_folder(runs)
+    except (RunSelectionError, SweepError) as exc:
+        fail(str(exc))
+
+
+def _points(dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by):
+    """(points, source, protocol): the study's points with --group-by, else one point of the selected runs."""
+    from sgim_repro.analysis.runs import PROTOCOLS
+    from sgim_repro.analysis.study import build_points
+    from sgim_repro.experiment import ALGORITHMS
+
+    if group_by is not None:
+        if runs is None:
+            fail("--group-by needs --runs STUDY.toml or a folder of point folders")
+        raw = _study_points(runs, cache, group_by)
+        source = f"{sum(len(r) for _, r in raw)} runs in {len(raw)} points of {runs}"
+    else:
+        recs, source, _ = _records(
+            dataset,
+            runs,
+            seeds,
+            protocol,
+            jobs,
+            cache,
+            tuple(ALGORITHMS),
+            quiet,
+            executor=executor,
+            scheduler=scheduler,
+        )
+        raw = [(protocol if runs is None and dataset is None else "runs", recs)]
+    points = build_points(raw)
+    budget = int(points[0].tables["runs"]["movements"].max())
+    if runs is not None or dataset is not None:
+        protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
+    return points, source, protocol
+
+
+def _print_claims(results, protocol: str, source: str) -> None:
+    typer.echo(f"claims on {source} (protocol {protocol})")
+    if protocol != "paper":
+        typer.echo(
+            f"  the {protocol} protocol is for looking: too few seeds or movements to decide claims "
+            "(docs/claims.md); verdicts are reported, none is expected"
+        )
+    for r in results:
+        need = (
+            ""
+            if r.seeds_needed is None
+            else f"; seeds needed {r.seeds_needed:.0f}"
+            if r.seeds_needed < 1e9
+            else "; seeds needed inf"
+        )
+        typer.echo(
+            f"\nclaim {r.claim}: {r.verdict.upper()} ({r.parts} tests hold{need}){' (expected)' if r.expected else ''}"
+        )
+        typer.echo(f'  "{r.sentence}"')
+        if r.note:
+            typer.echo(f"  {r.note}")
+        for t in r.tests:
+            p = "" if t.p is None else f" p={t.p:.2g} holm={t.p_holm:.2g}"
+            eff = "" if t.effect is None else f" effect {t.effect:+.3g} [{t.low:+.3g}, {t.high:+.3g}] d={t.d:+.2f}"
+            nd = "" if t.needed is None else f" needs {t.needed:.0f}" if t.needed < 1e9 else " needs inf"
+            typer.echo(f"  [{t.verdict[0]}] {t.name} (n={t.n}): mean {t.value:.4g}{p}{eff}{nd}")
+
+
 def claims_command(
     dataset: DatasetOpt = None,
     runs: RunsOpt = None,
@@ -217,63 +341,132 @@ def claims_command(
     protocol: ProtocolOpt = "quick",
     jobs: JobsOpt = None,  # type: ignore[assignment]
     cache: CacheOpt = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list, one object per claim.")] = False,
+    group_by: GroupByOpt = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print JSON: one object per claim (per point with --group-by).")
+    ] = False,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
-    """Check the paper's six claims on runs, each with its statistic, and print the final errors.
+    """Decide the paper's eight claims on runs, each by its statistic (docs/claims.md), and print the final errors.
 
-    Exit status 1 when a claim the protocol is expected to show fails (quick: claims 1 and 4; paper:
-    all six); the others are reported only. With --runs, the protocol is read from the runs' budget.
+    Each claim is holds, fails or undecided (too few seeds for the effect seen; the seeds it would need
+    are printed). Exit status 1 when a claim the protocol is expected to show fails: only the paper
+    protocol expects claims (all eight); quick and tiny are for looking. With --runs, the protocol is
+    read from the runs' budget. With --group-by, one column per point of a study: the claims atlas.
 
-    Example: sgim-repro claims --protocol paper --jobs 2
+    Examples:
+      sgim-repro claims --dataset quick --json
+      sgim-repro claims --protocol paper --jobs 2
+      sgim-repro claims --runs docs/study/paper.toml --group-by variant
     """
     import polars as pl
 
-    from sgim_repro.analysis.claims import check_claims, final_errors
-    from sgim_repro.analysis.runs import PROTOCOLS
+    from sgim_repro.analysis.claims import final_errors
+    from sgim_repro.analysis.study import atlas
     from sgim_repro.experiment import ALGORITHMS
 
-    tabs, source, _ = _select(
-        dataset, runs, seeds, protocol, jobs, cache, tuple(ALGORITHMS), quiet, executor=executor, scheduler=scheduler
+    points, source, protocol = _points(
+        dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by
     )
-    if runs is not None or dataset is not None:
-        budget = int(tabs["runs"]["movements"].max())
-        protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
-    results = check_claims(tabs, protocol=protocol)
-    failed = [r.claim for r in results if r.expected and not r.holds]
-    if as_json:
-        typer.echo(json.dumps([r.to_dict() for r in results], indent=2))
+    if group_by is not None:
+        if as_json:
+            typer.echo(
+                json.dumps(
+                    [
+                        {"point": p.label, "borrowed": list(p.borrowed), "claims": [c.to_dict() for c in p.claims]}
+                        for p in points
+                    ],
+                    indent=2,
+                )
+            )
+        else:
+            at = atlas(points)
+            labels = [p.label for p in points]
+            typer.echo(f"claims atlas on {source}: verdict (tests holding) per point")
+            w = max(16, *(len(x) for x in labels))
+            typer.echo(f"  {'claim':5s} " + " ".join(f"{x:>{w}s}" for x in labels))
+            for n in sorted(set(at["claim"].to_list())):
+                cells = []
+                for lab in labels:
+                    x = at.filter((pl.col("claim") == n) & (pl.col("variant") == lab))
+                    cells.append(f"{x['verdict'][0]} {x['parts'][0]}" if x.height else "-")
+                typer.echo(f"  {n:<5d} " + " ".join(f"{c:>{w}s}" for c in cells))
+        failed = [c.claim for c in points[0].claims if c.expected and c.verdict == "fails"]
     else:
-        typer.echo(
-            f"claims on {source} (protocol {protocol}; expected to show: {[r.claim for r in results if r.expected] or 'none'})"
-        )
-        for r in results:
-            mark = "holds" if r.holds else ("n/a" if not r.available else "DOES NOT HOLD")
-            typer.echo(f"\nclaim {r.claim}: {mark}{' (expected)' if r.expected else ''}: {r.text}")
-            if r.note:
-                typer.echo(f"  {r.note}")
-            for t in r.tests:
-                p = "" if t.p is None else f" p={t.p:.2g}" + ("" if t.p_holm is None else f" holm={t.p_holm:.2g}")
-                eff = "" if t.effect is None else f" effect P(X<Y)={t.effect:.2f}"
-                typer.echo(f"  [{'x' if t.holds else ' '}] {t.name}: {t.statistic} = {t.value:.4g}{p}{eff}")
-        fin = final_errors(tabs)
-        summary = fin.group_by("algorithm", "kind").agg(
-            pl.col("error").mean().alias("mean"), pl.col("error").std().alias("sd"), pl.len().alias("runs")
-        )
-        typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = both subspaces):")
-        kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
-        typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
-        for a in [a for a in ALGORITHMS if a in set(summary["algorithm"].to_list())]:
-            cells = []
-            for k in kinds:
-                row = summary.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
-                cells.append(f"{row['mean'][0]:.4f} ± {row['sd'][0] or 0:.4f}" if row.height else "")
-            typer.echo(f"  {a:12s} " + " ".join(f"{c:>18s}" for c in cells))
+        results = points[0].claims
+        failed = [r.claim for r in results if r.expected and r.verdict == "fails"]
+        if as_json:
+            typer.echo(json.dumps([r.to_dict() for r in results], indent=2))
+        else:
+            _print_claims(results, protocol, source)
+            fin = final_errors(points[0].tables)
+            summary = fin.group_by("algorithm", "kind").agg(
+                pl.col("error").mean().alias("mean"), pl.col("error").std().alias("sd"), pl.len().alias("runs")
+            )
+            typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = both subspaces):")
+            kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
+            typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
+            for a in [a for a in ALGORITHMS if a in set(summary["algorithm"].to_list())]:
+                cells = []
+                for k in kinds:
+                    row = summary.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
+                    cells.append(f"{row['mean'][0]:.4f} ± {row['sd'][0] or 0:.4f}" if row.height else "")
+                typer.echo(f"  {a:12s} " + " ".join(f"{c:>18s}" for c in cells))
     if failed:
-        typer.echo(f"expected claim(s) {failed} do not hold", err=True)
+        typer.echo(
+            f"claim(s) {failed}, expected on the {protocol} protocol, fail (a finding; see docs/reproduction.md)",
+            err=True,
+        )
         raise typer.Exit(1)
+
+
+def report_command(
+    out: Annotated[
+        Path, typer.Option("--out", help="Folder for reproduction.md, reproduction.html and reproduction_files/.")
+    ],
+    dataset: DatasetOpt = None,
+    runs: RunsOpt = None,
+    seeds: SeedsOpt = None,
+    protocol: ProtocolOpt = "quick",
+    jobs: JobsOpt = None,  # type: ignore[assignment]
+    cache: CacheOpt = None,
+    group_by: GroupByOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report in --out.")] = False,
+    executor: ExecutorOpt = "local",
+    scheduler: SchedulerOpt = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Write the reproduction report: for each of the paper's result sentences, our figure, the claim's
+    statistic and verdict, its row of the claims atlas (with --group-by over a study), and the runs'
+    provenance. Markdown (figures beside it) and one self-contained HTML page; the same runs give the same bytes.
+
+    Examples:
+      sgim-repro report --dataset quick --out report/
+      sgim-repro report --runs docs/study/paper.toml --group-by variant --out docs/
+    """
+    from sgim_repro.paper_figures.report import write_report
+
+    targets = [out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"]
+    if not force and any(t.exists() for t in targets):
+        fail(
+            f"{out} already holds a report ({', '.join(t.name for t in targets if t.exists())}); pass --force to overwrite it"
+        )
+    t0 = time.perf_counter()
+    points, source, protocol = _points(
+        dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by
+    )
+    if dataset is not None:
+        how = f"--dataset {dataset}"
+    elif runs is not None:
+        how = f"--runs {runs.as_posix()}" + (f" --group-by {group_by}" if group_by else "")
+    else:
+        how = f"--protocol {protocol}" + (f" --seeds {seeds}" if seeds else "")
+    command = f"sgim-repro report {how} --out {out.as_posix()} --force"
+    for p in write_report(points, out, command):
+        typer.echo(f"wrote {p}")
+    typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
 
 
 cache_app = typer.Typer(help="The run cache of fresh figure runs.", no_args_is_help=True)

@@ -1,6 +1,6 @@
 """Fig. 3: benchmark error against movements, one curve per algorithm (3a: both subspaces; 3b: each).
 
-Curves are the mean over runs with a 95% percentile-bootstrap band (2,000 resamples of runs); the
+Curves are the mean over runs with a 95% Student t band (mean +- t s / sqrt(n) over runs); the
 legend gives the final variance across runs (Delta), as the paper does.
 """
 
@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import polars as pl
 
-from sgim_repro.analysis.stats import mean_ci
+from sgim_repro.analysis.stats import mean_t_interval
 from sgim_repro.experiment import ALGORITHMS
-from sgim_repro.seeding import generator
 
 from .style import ALGORITHM_STYLE, caption, new_figure
 
-CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% bootstrap interval of the mean; Delta: final variance across runs."
+CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
 
 
 def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) -> pl.DataFrame:
@@ -32,7 +31,6 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
             parts.append(data(sub).select(pl.lit(label).alias("group"), pl.all()))
         return pl.concat(parts)
     ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm"), on="run")
-    rng = generator(0, "figure-bootstrap")
     rows = []
     order = [a for a in ALGORITHMS if a in set(ev["algorithm"].to_list())]
     kinds = ["mean", *sorted(k for k in set(ev["kind"].to_list()) if k != "mean")]
@@ -44,7 +42,7 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
             var = float(fin.var(ddof=1)) if len(fin) > 1 else 0.0
             for m in sorted(set(sub["movement"].to_list())):
                 x = sub.filter(pl.col("movement") == m)["error"].to_numpy()
-                mean, lo, hi = mean_ci(x, rng)
+                mean, lo, hi = mean_t_interval(x)
                 rows.append((alg, "both" if kind == "mean" else kind, m, mean, lo, hi, len(x), var))
     return pl.DataFrame(
         rows,

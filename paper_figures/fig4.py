@@ -1,7 +1,7 @@
 """Fig. 4: SGIM-ACTS's choices over time (4a: share of episodes per strategy; 4b: per chosen outcome type).
 
 Episodes are binned by the movement at which they start (``bins`` equal bins over the budget); each
-run's share per bin is computed, then the mean over runs with a 95% bootstrap band.
+run's share per bin is computed, then the mean over runs with a 95% Student t band.
 """
 
 from __future__ import annotations
@@ -9,13 +9,12 @@ from __future__ import annotations
 import polars as pl
 
 from sgim_repro.analysis.shares import binned_run_shares, decisions_of
-from sgim_repro.analysis.stats import mean_ci
-from sgim_repro.seeding import generator
+from sgim_repro.analysis.stats import mean_t_interval
 
 from .style import KIND_COLOUR, STRATEGY_COLOUR, caption, new_figure
 
 BINS = 10
-CAPTION = "Share of SGIM-ACTS's episodes in each time bin: mean over runs, band: 95% bootstrap interval; outcome type = the type the learner chose."
+CAPTION = "Share of SGIM-ACTS's episodes in each time bin: mean over runs, band: 95% Student t interval over runs; outcome type = the type the learner chose."
 
 
 def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str], bins: int = BINS) -> pl.DataFrame:
@@ -24,13 +23,12 @@ def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str
     Returns columns: label, bin, bin_start, bin_end, share, low, high, runs.
     """
     dec = decisions_of(tables, "sgim-acts")
-    rng = generator(0, "figure-bootstrap")
     rows = []
     for lab in labels:
         per_bin, edges = binned_run_shares(dec, pl.col(column) == lab, bins)
         for k, shares in enumerate(per_bin):
             if len(shares):
-                m, lo, hi = mean_ci(shares, rng)
+                m, lo, hi = mean_t_interval(shares)
                 rows.append((lab, k, int(edges[k]), int(edges[k + 1]), m, lo, hi, len(shares)))
     return pl.DataFrame(
         rows,

@@ -60,3 +60,15 @@ def test_reference_pages_are_up_to_date():
     for name, make in PAGES.items():
         page = Path(__file__).parent.parent / "docs" / name
         assert page.read_text() == make() + "\n", f"regenerate: python -m sgim_repro.docs docs/ ({name})"
+
+
+def test_constrained_fields_change_together():
+    from sgim_repro.config import ConfigError, apply_overrides, apply_values
+    from sgim_repro.experiment import RunConfig
+
+    cfg = apply_overrides(RunConfig(), ["learner.p1=0.5", "learner.p2=0.4"])
+    assert (cfg.learner.p1, cfg.learner.p2, cfg.learner.p3) == (0.5, 0.4, 0.1)
+    cfg = apply_values(RunConfig(), {"p1": 0.6, "p2": 0.3, "movements": 5})
+    assert (cfg.learner.p1, cfg.movements) == (0.6, 5)
+    with pytest.raises(ConfigError, match="p1 \\+ p2 \\+ p3"):
+        apply_overrides(RunConfig(), ["learner.p1=0.5"])

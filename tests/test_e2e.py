@@ -1,4 +1,4 @@
-"""The one quick-protocol end-to-end test: the README's main command and the claims it must show."""
+"""The one quick-protocol end-to-end test: the README's main command, and the claims from fresh and shipped runs."""
 
 import json
 
@@ -11,7 +11,7 @@ runner = CliRunner()
 
 
 @pytest.mark.slow
-def test_quick_protocol_figure_3_and_claim_1(tmp_path):
+def test_quick_protocol_figure_3_and_claims(tmp_path):
     cache = tmp_path / "cache"
     res = runner.invoke(
         app,
@@ -37,8 +37,14 @@ def test_quick_protocol_figure_3_and_claim_1(tmp_path):
     assert res.exit_code == 0, res.output
     assert (tmp_path / "ds" / "fig3.csv").read_bytes() == (tmp_path / "fig" / "fig3.csv").read_bytes()
     res = runner.invoke(app, ["claims", "--protocol", "quick", "--cache", str(cache), "--json", "-q"])
-    claims = {c["claim"]: c for c in json.loads(res.stdout)}
-    assert claims[1]["expected"] and claims[1]["holds"], claims[1]
-    # claim 4 is expected of the quick protocol too; whether it holds is a finding (see the README),
-    # and the exit status says so
-    assert res.exit_code == (0 if claims[4]["holds"] else 1)
+    assert res.exit_code == 0, res.output  # the quick protocol is for looking: it expects no claim
+    claims = json.loads(res.stdout)
+    assert [c["claim"] for c in claims] == list(range(1, 9))
+    assert all(not c["expected"] and c["verdict"] in ("holds", "fails", "undecided") for c in claims)
+    for c in claims:
+        for t in c["tests"]:
+            assert t["p"] is None or (0 <= t["p"] <= 1 and t["ci95"][0] <= t["effect"] <= t["ci95"][1])
+    # the same runs from the shipped dataset: the same claims, to the last digit
+    res = runner.invoke(app, ["claims", "--dataset", "quick", "--json", "-q"])
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.stdout) == claims

@@ -6,7 +6,6 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from sgim_repro.analysis.claims import ClaimsConfig, check_claims, final_errors
 from sgim_repro.analysis.runs import (
     PROTOCOLS,
     RunSelectionError,
@@ -16,12 +15,10 @@ from sgim_repro.analysis.runs import (
     protocol_config,
     stored_runs,
 )
-from sgim_repro.analysis.stats import holm, kendall_increasing, mann_whitney_less, mean_ci
 from sgim_repro.archive.tables import tables
 from sgim_repro.cli.app import app
 from sgim_repro.experiment import ALGORITHMS
 from sgim_repro.paper_figures import FIGURES, fig3, fig4, fig5, make
-from sgim_repro.seeding import generator
 
 runner = CliRunner()
 
@@ -33,18 +30,6 @@ def tiny(tmp_path_factory):
     cfgs = [protocol_config("tiny", a) for a in ALGORITHMS]
     recs = fresh_runs(cfgs, PROTOCOLS["tiny"]["seeds"], jobs=2, cache_dir=cache)
     return cache, recs, tables([r.archive for r in recs])
-
-
-def test_stats_hand_computed():
-    assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
-    p, eff = mann_whitney_less(np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0]))
-    assert p == pytest.approx(1 / 20) and eff == 1.0
-    tau, p = kendall_increasing(np.array([0.1, 0.2, 0.3, 0.4, 0.5]))
-    assert tau == pytest.approx(1.0) and p == pytest.approx(1 / 120)
-    m, lo, hi = mean_ci(np.array([1.0, 1.0, 1.0]), generator(0, "b"))
-    assert (m, lo, hi) == (1.0, 1.0, 1.0)
-    m, lo, hi = mean_ci(np.array([0.0, 1.0]), generator(0, "b"))
-    assert m == 0.5 and 0.0 <= lo <= 0.5 <= hi <= 1.0
 
 
 def test_fig3_table_matches_a_hand_check(tiny):
@@ -181,47 +166,7 @@ def test_claims_cli_on_tiny_runs(tiny):
     res = runner.invoke(app, ["claims", "--protocol", "tiny", "--cache", str(cache), "--json", "-q"])
     assert res.exit_code == 0, res.output  # tiny expects no claim
     data = json.loads(res.stdout)
-    assert [c["claim"] for c in data] == [1, 2, 3, 4, 5, 6]
-    assert all(c["tests"] for c in data)
+    assert [c["claim"] for c in data] == [1, 2, 3, 4, 5, 6, 7, 8]
+    assert all(c["tests"] and c["verdict"] in ("holds", "fails", "undecided") for c in data)
     res = runner.invoke(app, ["claims", "--protocol", "tiny", "--cache", str(cache), "-q"])
     assert "final errors" in res.output and "sgim-acts" in res.output
-
-
-def _synthetic(errors: dict[str, list[float]]) -> dict[str, pl.DataFrame]:
-    runs, evs = [], []
-    for alg, vals in errors.items():
-        for seed, v in enumerate(vals):
-            rid = f"{alg}-s{seed}"
-            runs.append({"run": rid, "algorithm": alg, "seed": seed, "movements": 100})
-            for kind, e in (("mean", v), ("throw", v), ("place", v)):
-                evs += [
-                    {"run": rid, "movement": 0, "episode": 0, "kind": kind, "error": 1.0},
-                    {"run": rid, "movement": 100, "episode": 9, "kind": kind, "error": e},
-                ]
-    return {
-        "runs": pl.DataFrame(runs),
-        "evaluations": pl.DataFrame(evs),
-        "decisions": pl.DataFrame(
-            schema={
-                "run": pl.String,
-                "movement": pl.Int64,
-                "strategy": pl.String,
-                "kind": pl.String,
-                "movements": pl.Int64,
-            }
-        ),
-    }
-
-
-def test_claim1_hand_made_runs():
-    good = {a: [0.5 + 0.01 * s for s in range(6)] for a in ALGORITHMS}
-    good["sgim-acts"] = [0.1 + 0.01 * s for s in range(6)]
-    c1 = check_claims(_synthetic(good), ClaimsConfig(), "paper")[0]
-    assert c1.holds and c1.expected
-    # one rank-sum over 6 vs 6 separated runs: p = 1 / C(12, 6) = 1/924; Holm over 8 tests: 8/924
-    assert c1.tests[0].p == pytest.approx(1 / 924) and c1.tests[0].p_holm == pytest.approx(8 / 924)
-    tied = dict(good)
-    tied["emulation-2"] = list(good["sgim-acts"])
-    assert not check_claims(_synthetic(tied), ClaimsConfig(), "paper")[0].holds
-    fin = final_errors(_synthetic(good))
-    assert fin.filter(pl.col("algorithm") == "sgim-acts")["error"].max() == pytest.approx(0.15)

@@ -191,3 +191,73 @@ def test_probabilities_must_sum_to_one():
 
     with pytest.raises(ConfigError, match="p1 \\+ p2 \\+ p3"):
         LearnerConfig(p1=0.5)
+
+
+def test_interest_rules_hand_computed():
+    from sgim_repro.learner.interest import InterestRule
+
+    h = [
+        Entry((0.5,), c, i, r)
+        for i, (c, r) in enumerate(
+            [(-1.0, True), (-0.8, False), (-1.0, True), (-0.6, False), (-0.4, False), (-0.2, False)]
+        )
+    ]
+    # all six: last 6 in halves (-1, -0.8, -1) / (-0.6, -0.4, -0.2): |-0.933 + 0.4| = 0.5333
+    assert InterestRule().of(h, 20) == pytest.approx(abs((-2.8 / 3) - (-1.2 / 3)))
+    # non-random only: (-0.8, -0.6) / (-0.4, -0.2) -> 0.4
+    assert InterestRule(non_random=True).of(h, 20) == pytest.approx(0.4)
+    assert InterestRule(non_random=True).count(h) == 4 and InterestRule().count(h) == 6
+    # signed: a fall in competence is no progress
+    falling = [Entry((0.5,), c, i) for i, c in enumerate([-0.2, -0.2, -0.6, -0.6])]
+    assert InterestRule().of(falling, 20) == pytest.approx(0.4)
+    assert InterestRule(signed=True).of(falling, 20) == 0.0
+    assert interest([-0.6, -0.6, -0.2, -0.2], 20, signed=True) == pytest.approx(0.4)
+    # min_episodes 6: four entries are not enough; larger than the window is allowed
+    assert InterestRule(min_episodes=6).of(falling, 20) == 0.0
+    assert InterestRule(min_episodes=6).of(h, 4) == pytest.approx(0.5)  # (-1, -0.6) / (-0.4, -0.2)
+
+
+def test_young_pairs_weigh_as_the_heaviest_with_young_interest_max():
+    cfg = LearnerConfig(young_interest="max")
+    meta = MetaLevel(cfg, (A, B), ("s0", "s1"))
+    meta.tree.leaves[0].history["s0"] = [Entry((0.2, 0.2), c, i) for i, c in enumerate([-0.9, -0.9, -0.6, -0.6])]
+    meta.refresh_weights()
+    _, w = meta.pair_weights()
+    # (a, s0) has interest 0.3; the three young pairs weigh 0.3 too
+    assert list(w) == pytest.approx([0.3, 0.3, 0.3, 0.3])
+    _, w0 = MetaLevel(LearnerConfig(), (A, B), ("s0", "s1")).pair_weights()
+    assert list(w0) == [0.0] * 4
+
+
+def test_subspace_weight_mean_draws_a_subspace_by_its_mean_interest():
+    """a cut in 3 regions each of interest 0.3, b one region of interest 0.3: sum favours a 3:1, mean 1:1."""
+    out = {}
+    for rule in ("sum", "mean"):
+        meta = MetaLevel(LearnerConfig(p1=1.0, p2=0.0, p3=0.0, subspace_weight=rule), (A, B), ("s0",))
+        rng = generator(5, "split")
+        for i in range(12):
+            meta.tree.add("a", (0.04 + 0.08 * i, 0.5), "s0", -1.0, i, rng)
+        meta.tree.split(meta.tree.leaves[0], rng)
+        meta.tree.split(meta.tree.leaves[0], rng)
+        assert [r.kind for r in meta.tree.leaves] == ["a", "a", "a", "b"]
+        for r in meta.tree.leaves:
+            r.history["s0"] = [Entry(r.low, c, i) for i, c in enumerate([-0.9, -0.9, -0.6, -0.6])]
+        meta.refresh_weights()
+        rng = generator(7, rule)
+        picks = [meta.choose(rng).kind for _ in range(4000)]
+        out[rule] = picks.count("a") / 4000
+    assert out["sum"] == pytest.approx(0.75, abs=0.035)
+    assert out["mean"] == pytest.approx(0.5, abs=0.035)
+
+
+def test_mimicry_request_rules(world):
+    from sgim_repro.env.tabletop import TabletopArm  # noqa: F401  (the world's environment)
+
+    t = world.teacher(2)
+    space = world.env.spaces[1] if world.env.spaces[1].name == "place" else world.env.spaces[0]
+    goal = t.demos[17].outcome
+    assert t.nearest_demo(space, goal).index == 17
+    near = {t.near_demo(space, goal, 5, generator(i, "near")).index for i in range(60)}
+    ranked = sorted(t.demos, key=lambda d: math.dist(space.normalise(d.outcome), space.normalise(goal)))[:5]
+    assert near == {d.index for d in ranked}
+    assert t.near_demo(space, goal, 1, generator(0, "near")).index == 17

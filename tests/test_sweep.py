@@ -1,5 +1,6 @@
 import hashlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -209,3 +210,50 @@ def test_unreachable_scheduler_and_missing_dask_are_clear_errors(monkeypatch, tm
 def test_status_counts_missing(sweep_file, tmp_path):
     done, total, missing = status(load_sweep(sweep_file), tmp_path)
     assert (done, total) == (0, 8) and len(missing) == 8
+
+
+STUDY = """
+name = "study"
+protocol = "tiny"
+seeds = "0-2"
+algorithms = ["sgim-acts", "sagg-riac"]
+[[variant]]
+name = "base"
+[[variant]]
+name = "young"
+algorithms = ["sgim-acts"]
+seeds = [0, 1]
+set = { "learner.young_interest" = "max", "learner.p1" = 0.5, "learner.p2" = 0.4 }
+"""
+
+
+def test_study_variants_have_their_own_algorithms_seeds_and_overrides(tmp_path):
+    f = tmp_path / "study.toml"
+    f.write_text(STUDY)
+    s = load_sweep(f)
+    assert [p.label for p in s.points] == ["base", "young"]
+    assert [(c.algorithm, seed, label) for c, seed, label in s.jobs][-2:] == [
+        ("sgim-acts", 0, "young"),
+        ("sgim-acts", 1, "young"),
+    ]
+    assert len(s.jobs) == 2 * 3 + 2 and s.seeds == (0, 1, 2)
+    young = next(c for c, _, label in s.jobs if label == "young")
+    assert young.learner.young_interest == "max" and young.learner.p2 == 0.4
+    assert s.point_of(young) == "young"
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        ('[[variant]]\nname = "base"\n', "unique non-empty 'name'"),
+        ('[[variant]]\nname = "x"\nalgorithms = ["nope"]\n', "unknown algorithm"),
+        ('[[variant]]\nname = "x"\nset = { "learner.window" = 2 }\n', "x: LearnerConfig.window"),
+        ('[[variant]]\nname = "x"\ncolour = 3\n', "unknown key(s) colour"),
+        ('[grid]\n"learner.window" = [10]\n', "either [grid] or [[variant]]"),
+    ],
+)
+def test_bad_variants_are_refused(tmp_path, extra, needle):
+    f = tmp_path / "study.toml"
+    f.write_text(STUDY + extra)
+    with pytest.raises(SweepError, match=re.escape(needle)):
+        load_sweep(f)

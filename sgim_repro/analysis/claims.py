@@ -1,21 +1,31 @@
-"""The paper's six claims (spec §7), each checked on runs with a stated statistic.
+"""The paper's eight claims (spec §7), each decided on runs by the statistic docs/claims.md states.
 
-Words like "seldom", "little", "similar", "steadily" and "nearly flat" are the documented thresholds of
-:class:`ClaimsConfig`. Within a claim, p values are Holm-corrected; a claim holds when every one of its
-tests and checks does.
+The run (seed) is the unit of replication: every test compares per-run numbers. Within a claim, p values
+are Holm-corrected; every test reports an effect with a 95% interval and the seeds its observed effect
+would need. A test *holds* (Holm p < alpha), *fails* (not significant although the effect points the
+other way or the seeds were enough for it) or is *undecided* (too few seeds for the effect it saw); a
+claim holds when all its tests hold, fails when one fails, and is undecided otherwise. Words like
+"seldom", "little", "similar" and "nearly flat" are the documented thresholds of :class:`ClaimsConfig`.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
+from scipy import stats as sps
 
 from ..config import Config, option
 from ..experiment import ALGORITHMS
-from .shares import binned_mean_share, decisions_of
-from .stats import holm, kendall_increasing, mann_whitney_less, wilcoxon_less
+from .shares import decisions_of
+from .stats import cohen_d, holm, mann_whitney_less, mean_t_interval, seeds_needed, welch_interval, wilcoxon_less
+
+
+def _share(v: float) -> bool:
+    return 0 < v < 1
 
 
 @dataclass(frozen=True)
@@ -23,69 +33,125 @@ class ClaimsConfig(Config):
     """Thresholds and tests of the claims (all ours: the paper states the claims in words)."""
 
     alpha: float = option(
-        0.01,
-        "Significance level, after Holm's correction within each claim.",
-        "ours",
-        check=lambda v: 0 < v < 1,
-        expect="in (0, 1)",
+        0.01, "Significance level, after Holm's correction within each claim.", "ours", check=_share, expect="in (0, 1)"
+    )
+    power: float = option(
+        0.8, "Power asked of a test when counting the seeds it needs.", "ours", check=_share, expect="in (0, 1)"
     )
     seldom: float = option(
         1 / 7,
         "'Seldom': a share of episodes below this (1/7: less than a uniform choice among 7 strategies).",
         "ours",
-        check=lambda v: 0 < v < 1,
+        check=_share,
         expect="in (0, 1)",
     )
     little: float = option(
         2 / 7,
         "'Little' use of a teacher (two strategies): a share below this.",
         "ours",
-        check=lambda v: 0 < v < 1,
+        check=_share,
         expect="in (0, 1)",
     )
     never: float = option(
-        1 / 14, "'Does not' use a strategy: a share below this.", "ours", check=lambda v: 0 < v < 1, expect="in (0, 1)"
+        1 / 14, "'Does not' use a strategy: a share below this.", "ours", check=_share, expect="in (0, 1)"
     )
     similar: float = option(
         0.05,
-        "'Similar proportions': mean shares differ by less than this.",
+        "'Same proportion': the per-run difference of two shares lies within +- this (equivalence test).",
         "ours",
-        check=lambda v: 0 < v < 1,
+        check=_share,
         expect="in (0, 1)",
-    )
-    steady_tau: float = option(
-        0.6,
-        "'Grows steadily': Kendall's tau of the binned share against time at least this (and significant).",
-        "ours",
-        check=lambda v: -1 <= v <= 1,
-        expect="in [-1, 1]",
     )
     flat: float = option(
         0.02,
-        "'Nearly flat': the mean error falls by less than this (fraction of the diagonal) from 20% of the budget to the end.",
+        "'Almost flat': the per-run change of error from early to final lies within +- this (fraction of the diagonal).",
         "ours",
         check=lambda v: v > 0,
         expect="> 0",
     )
-    bins: int = option(10, "Time bins for trends of shares.", "ours", check=lambda v: v >= 3, expect=">= 3")
+    early_fraction: float = option(
+        0.1,
+        "The 'early' error: the first evaluation at or after this fraction of the budget (movement 0 is 1 by definition).",
+        "ours",
+        check=_share,
+        expect="in (0, 1)",
+    )
+    phase: float = option(
+        0.2,
+        "Claim 5: the first and last this fraction of the budget are 'early' and 'in the end'.",
+        "ours",
+        check=lambda v: 0 < v <= 0.5,
+        expect="in (0, 0.5]",
+    )
+    bins: int = option(
+        10, "Time bins of a run's share for its trend (claim 4).", "ours", check=lambda v: v >= 3, expect=">= 3"
+    )
 
 
-#: Claims each protocol is expected to show (a failure of these makes `sgim-repro claims` exit non-zero).
-EXPECTED = {"paper": (1, 2, 3, 4, 5, 6), "quick": (1, 4), "tiny": ()}
+#: Claims each protocol is expected to show (a failure of these makes `sgim-repro claims` exit 1). Only the
+#: paper protocol has the seeds to decide claims; quick and tiny are for looking.
+EXPECTED = {"paper": (1, 2, 3, 4, 5, 6, 7, 8), "quick": (), "tiny": ()}
 
-TEXT = {
-    1: "SGIM-ACTS has the lowest final error overall, below every other algorithm, and decreases the error for both throwing and placing.",
-    2: "Throwing: mimicry and emulation of teacher 1 reduce error; of teachers 2 and 3, error stays high.",
-    3: "Placing: mimicry of teacher 2 and emulation of teachers 2 and 3 give low error; mimicry of teachers 3 and 1 poor results; mimicry curves are nearly flat.",
-    4: "SGIM-ACTS seldom mimics teacher 3, uses teacher 1 little, emulates teachers 2 and 3 in similar proportions, and its autonomous share grows steadily.",
-    5: "Over the run SGIM-ACTS concentrates more on placing, the harder kind.",
-    6: "For placing SGIM-ACTS seldom asks teacher 1 and does not mimic teacher 3; for throwing it uses autonomous exploration more.",
+#: The paper's sentences (Results), quoted; spec §7 numbers them.
+SENTENCE = {
+    1: "SGIM-ACTS decreases its cumulative error for both placing and throwing. It performs better than autonomous "
+    "exploration by random search or intrinsic motivation, and better than mimicry or emulation with any teacher.",
+    2: "While mimicking and emulating teacher 1 decreases the error as expected, mimicking and emulating a teacher who "
+    "is expert in another kind of outcomes and is bad in that outcome leaves a high error rate.",
+    3: "Mimicking the teacher 2, and emulating teachers 2 and 3 enhances low error rates, while mimicking a teacher "
+    "with correspondence problem (teacher 3) or an expert on another outcome (teacher 1) gives poor result. We also "
+    "note that for both outcomes, mimicry does not lead to important learning progress, and the error curve is "
+    "almost flat.",
+    4: "Mimicry of teacher 3, which lacks efficiency because of the correspondence problem, is seldom chosen by "
+    "SGIM-ACTS. Mimicry and emulation of teacher 1 is also little used [...]. Teachers 2 and 3 [...] are emulated in "
+    "the same proportion. [...] his percentage of autonomous learning increases steadily.",
+    5: "He concentrates in the end more on placing, which are more difficult.",
+    6: "For the placing outcomes, he seldom requests help from the teacher 1 [...]. Likewise, because of the "
+    "correspondence problems, he does not mimic teacher 3. [...] For the throwing outcomes, he uses slightly more "
+    "the autonomous exploration sampling modes.",
+    7: "For throwing, SGIM-ACTS performs the best in terms of error rate and speed.",
+    8: "For placing, SGIM-ACTS makes less error than all other algorithms.",
 }
+#: What each claim tests, in one line (docs/claims.md has the whole statement).
+TEXT = {
+    1: "SGIM-ACTS has the lowest final error overall, and its error falls after the bootstrap for throwing and placing.",
+    2: "Throwing: mimicry and emulation of teacher 1 reduce error and end below those of teachers 2 and 3.",
+    3: "Placing: mimicry-2, emulation-2 and -3 end below mimicry-1 and -3; mimicry curves are almost flat.",
+    4: "SGIM-ACTS seldom mimics teacher 3, uses teacher 1 little, emulates teachers 2 and 3 alike, and its "
+    "autonomous share grows in every run.",
+    5: "SGIM-ACTS chooses places more in the end than early, and more than throws in the end.",
+    6: "Placing: teacher 1 seldom asked, teacher 3 not mimicked; throwing: more autonomous than placing.",
+    7: "Throwing: SGIM-ACTS has the lowest final throw error and the lowest mean throw error over the run.",
+    8: "Placing: SGIM-ACTS has the lowest final place error.",
+}
+VERDICTS = ("holds", "fails", "undecided")
+
+
+def _num(v) -> float | None:
+    """A JSON-safe float (None for missing or infinite values)."""
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
 
 
 @dataclass
 class Test:
-    """One statistic of a claim."""
+    """One statistic of a claim.
+
+    Attributes:
+        name, statistic: what is tested, and how.
+        value: the per-run mean of the tested quantity (the first algorithm's, for comparisons).
+        p, p_holm: one-sided p value, and Holm-corrected within the claim.
+        effect, low, high: difference of means in the test's units, and its 95% t interval.
+        d: the standardised effect, positive when it points the way the claim says.
+        prob: Mann-Whitney's P(A < B) + P(A = B) / 2 (comparisons only).
+        n: runs used (the smaller group for comparisons).
+        needed: seeds per algorithm that ``d`` would need (inf: the effect points the other way).
+        verdict: holds, fails or undecided.
+        kind: the test (``mann-whitney`` or ``signed-rank``), for the seeds it needs.
+        contradicted: the 95% interval of the effect lies wholly on the side the claim denies.
+    """
 
     name: str
     statistic: str
@@ -93,237 +159,460 @@ class Test:
     p: float | None = None
     p_holm: float | None = None
     effect: float | None = None
-    holds: bool = False
+    low: float | None = None
+    high: float | None = None
+    d: float | None = None
+    prob: float | None = None
+    n: int = 0
+    needed: float | None = None
+    verdict: str = "undecided"
+    kind: str = "signed-rank"
+    contradicted: bool = False
+
+    @property
+    def holds(self) -> bool:
+        """The test holds."""
+        return self.verdict == "holds"
+
+    def to_dict(self) -> dict:
+        """JSON-able (plain floats; infinities as None)."""
+        return {
+            "name": self.name,
+            "statistic": self.statistic,
+            "value": _num(self.value),
+            "p": _num(self.p),
+            "p_holm": _num(self.p_holm),
+            "effect": _num(self.effect),
+            "ci95": [_num(self.low), _num(self.high)],
+            "d": _num(self.d),
+            "prob_less": _num(self.prob),
+            "runs": int(self.n),
+            "seeds_needed": _num(self.needed),
+            "verdict": self.verdict,
+            "holds": self.holds,
+        }
 
 
 @dataclass
 class ClaimResult:
-    """A claim, its tests, and whether it holds."""
+    """A claim, its tests and its verdict."""
 
     claim: int
     text: str
+    sentence: str = ""
     tests: list[Test] = field(default_factory=list)
     expected: bool = False
     available: bool = True
     note: str = ""
 
     @property
+    def verdict(self) -> str:
+        """holds (every test holds), fails (one fails), undecided (otherwise), or n/a (runs missing)."""
+        if not self.available or not self.tests:
+            return "n/a"
+        vs = {t.verdict for t in self.tests}
+        return "holds" if vs == {"holds"} else "fails" if "fails" in vs else "undecided"
+
+    @property
     def holds(self) -> bool:
         """Every test holds."""
-        return self.available and bool(self.tests) and all(t.holds for t in self.tests)
+        return self.verdict == "holds"
+
+    @property
+    def parts(self) -> str:
+        """Tests holding, of all: ``3/4``."""
+        return f"{sum(t.holds for t in self.tests)}/{len(self.tests)}"
+
+    @property
+    def seeds_needed(self) -> float | None:
+        """Seeds per algorithm that every test's observed effect would need (inf: some effect points the wrong way)."""
+        return max((t.needed for t in self.tests if t.needed is not None), default=None)
 
     def to_dict(self) -> dict:
         """JSON-able."""
         return {
             "claim": self.claim,
+            "sentence": self.sentence,
             "text": self.text,
+            "verdict": self.verdict,
             "holds": self.holds,
+            "parts": self.parts,
+            "seeds_needed": _num(self.seeds_needed),
             "expected": self.expected,
             "available": self.available,
             "note": self.note,
-            "tests": [t.__dict__ for t in self.tests],
+            "tests": [t.to_dict() for t in self.tests],
         }
 
 
-# ----- per-run summaries ------------------------------------------------------------------------------
-def final_errors(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
-    """Per run: algorithm, seed, kind (both subspaces as ``mean``), final error."""
-    ev = tables["evaluations"]
-    last = ev.group_by("run").agg(pl.col("movement").max().alias("last"))
-    fin = ev.join(last, on="run").filter(pl.col("movement") == pl.col("last")).drop("last")
-    return fin.join(tables["runs"].select("run", "algorithm", "seed"), on="run").sort("algorithm", "seed", "kind")
+# ----- tests: each returns a Test whose p is one-sided in the claimed direction -----------------------
+def _less(name: str, a: np.ndarray, b: np.ndarray, what: str) -> Test:
+    """Mann-Whitney: per-run values of ``a`` below those of ``b`` (two algorithms, unpaired)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if len(a) == 0 or len(b) == 0:
+        return Test(name, f"one-sided exact Mann-Whitney, {what}", math.nan, kind="mann-whitney")
+    p, prob = mann_whitney_less(a, b)
+    eff, lo, hi = welch_interval(a, b)
+    return Test(
+        name,
+        f"one-sided exact Mann-Whitney, {what}",
+        float(a.mean()),
+        p,
+        effect=eff,
+        low=lo,
+        high=hi,
+        d=-cohen_d(a, b),
+        prob=prob,
+        n=min(len(a), len(b)),
+        kind="mann-whitney",
+        contradicted=lo > 0.0,
+    )
 
 
-def _errors(fin: pl.DataFrame, alg: str, kind: str) -> np.ndarray:
-    return fin.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("seed")["error"].to_numpy()
+def _below(name: str, x: np.ndarray, threshold: float, what: str) -> Test:
+    """Signed-rank: per-run ``x`` below ``threshold`` (``x`` may be a paired difference, threshold 0)."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) == 0:
+        return Test(name, f"one-sided exact Wilcoxon signed-rank, {what}", math.nan)
+    dx = x - threshold
+    eff, lo, hi = mean_t_interval(dx)
+    return Test(
+        name,
+        f"one-sided exact Wilcoxon signed-rank, {what}",
+        float(x.mean()),
+        wilcoxon_less(dx),
+        effect=eff,
+        low=lo,
+        high=hi,
+        d=-cohen_d(dx),
+        n=len(x),
+        contradicted=lo > 0.0,
+    )
 
 
-def _share_per_run(dec: pl.DataFrame, mask: pl.Expr, within: pl.Expr | None = None) -> np.ndarray:
-    d = dec if within is None else dec.filter(within)
-    g = d.group_by("run").agg(mask.mean().alias("share")).sort("run")
-    return g["share"].to_numpy().astype(np.float64)
+def _above(name: str, x: np.ndarray, threshold: float, what: str) -> Test:
+    """Signed-rank: per-run ``x`` above ``threshold``."""
+    t = _below(name, -np.asarray(x, dtype=np.float64), -threshold, what)
+    if t.n:
+        t.value, t.effect, t.low, t.high = -t.value, -t.effect, -t.high, -t.low
+        t.contradicted = t.high < 0.0
+    return t
 
 
-def _mwu_family(fin, pairs: list[tuple[str, str, str]], cfg: ClaimsConfig) -> list[Test]:
-    tests = []
-    for better, worse, kind in pairs:
-        p, eff = mann_whitney_less(_errors(fin, better, kind), _errors(fin, worse, kind))
-        tests.append(
-            Test(
-                f"{better} < {worse} ({'both' if kind == 'mean' else kind})",
-                "one-sided exact Mann-Whitney, final error",
-                float(np.mean(_errors(fin, better, kind))),
-                p,
-                None,
-                eff,
-            )
-        )
-    for t, q in zip(tests, holm([t.p for t in tests]), strict=True):
+def _within(name: str, x: np.ndarray, margin: float, what: str) -> Test:
+    """Equivalence (TOST, two one-sided signed-rank tests): per-run ``x`` within +- ``margin``; p = the larger."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) == 0:
+        return Test(name, f"equivalence (two one-sided Wilcoxon signed-rank), {what}", math.nan)
+    p = max(wilcoxon_less(x - margin), wilcoxon_less(-margin - x))
+    m, lo, hi = mean_t_interval(x)
+    sd = float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    gap = margin - abs(m)
+    d = (math.copysign(math.inf, gap) if gap else 0.0) if sd == 0.0 else gap / sd
+    return Test(
+        name,
+        f"equivalence (two one-sided Wilcoxon signed-rank) within +-{margin:g}, {what}",
+        m,
+        p,
+        effect=m,
+        low=lo,
+        high=hi,
+        d=d,
+        n=len(x),
+        contradicted=lo > margin or hi < -margin,
+    )
+
+
+def _decide(tests: list[Test], cfg: ClaimsConfig) -> list[Test]:
+    """Holm within the family, then each test's verdict and the seeds it needs (docs/claims.md).
+
+    holds: Holm p < alpha. fails: not significant, and the effect's interval lies wholly on the side the
+    claim denies, or the runs already number the seeds an effect of the observed size (either sign) would
+    need. undecided: otherwise. ``needed`` is for the observed effect in the claimed direction (inf if it
+    points the other way).
+    """
+    level = cfg.alpha / max(len(tests), 1)
+    ps = [1.0 if t.p is None or math.isnan(t.p) else t.p for t in tests]
+    for t, q in zip(tests, holm(ps), strict=True):
+        if t.p is None or not t.n:
+            t.verdict, t.needed = "undecided", None
+            continue
         t.p_holm = q
-        t.holds = q < cfg.alpha
+        d = t.d if t.d is not None else 0.0
+        t.needed = seeds_needed(d, t.kind, level, cfg.power)
+        if q < cfg.alpha:
+            t.verdict = "holds"
+        elif t.contradicted or t.n >= seeds_needed(abs(d), t.kind, level, cfg.power):
+            t.verdict = "fails"
+        else:
+            t.verdict = "undecided"
     return tests
 
 
-def _below(name: str, shares: np.ndarray, threshold: float) -> Test:
-    p = wilcoxon_less(shares - threshold)
-    return Test(name, f"one-sided Wilcoxon signed-rank of per-run share - {threshold:.3f}", float(shares.mean()), p)
+# ----- per-run numbers ---------------------------------------------------------------------------------
+def final_errors(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
+    """Per run: run, algorithm, seed, kind (both subspaces as ``mean``), final error."""
+    ev = tables["evaluations"]
+    last = ev.group_by("run").agg(pl.col("movement").max().alias("last"))
+    fin = ev.join(last, on="run").filter(pl.col("movement") == pl.col("last")).drop("last")
+    return fin.join(tables["runs"].select("run", "algorithm", "seed"), on="run").sort("algorithm", "run", "kind")
+
+
+class _Runs:
+    """Per-run error numbers of every algorithm, keyed by run id (never by position)."""
+
+    def __init__(self, tables: dict[str, pl.DataFrame], cfg: ClaimsConfig) -> None:
+        ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm", "movements"), on="run")
+        self.fin = final_errors(tables)
+        early = ev.filter(pl.col("movement") >= cfg.early_fraction * pl.col("movements"))
+        first = early.group_by("run").agg(pl.col("movement").min().alias("first"))
+        self.early = early.join(first, on="run").filter(pl.col("movement") == pl.col("first"))
+        self.auc = ev.group_by("run", "algorithm", "kind").agg(pl.col("error").mean())
+
+    @staticmethod
+    def _of(df: pl.DataFrame, alg: str, kind: str) -> pl.DataFrame:
+        return df.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).select("run", "error").sort("run")
+
+    def final(self, alg: str, kind: str) -> np.ndarray:
+        """Final errors of ``alg``'s runs for ``kind`` (``mean``: both subspaces)."""
+        return self._of(self.fin, alg, kind)["error"].to_numpy()
+
+    def mean_over_run(self, alg: str, kind: str) -> np.ndarray:
+        """Each run's mean error over all its evaluations (the area under its curve, per movement)."""
+        return self._of(self.auc, alg, kind)["error"].to_numpy()
+
+    def change(self, alg: str, kind: str) -> np.ndarray:
+        """Per run, final error minus early error (negative: the error fell), paired by run id."""
+        j = self._of(self.fin, alg, kind).join(self._of(self.early, alg, kind), on="run", suffix="_early")
+        return (j["error"] - j["error_early"]).to_numpy()
+
+
+def _run_shares(dec: pl.DataFrame, hit: pl.Expr, within: pl.Expr | None = None) -> pl.DataFrame:
+    """Per run (sorted by id): the share of its episodes (``within`` those) for which ``hit`` holds.
+
+    A run with no episode ``within`` is absent.
+    """
+    d = dec if within is None else dec.filter(within)
+    return d.group_by("run").agg(hit.cast(pl.Float64).mean().alias("share")).sort("run")
+
+
+def _trend_per_run(dec: pl.DataFrame, hit: pl.Expr, bins: int) -> np.ndarray:
+    """Per run, Kendall's tau of its share of ``hit`` in ``bins`` equal time bins against time (0 if constant)."""
+    taus = []
+    for _, d in sorted(dec.group_by("run"), key=lambda kv: kv[0]):
+        budget = int(d["movements"].max())
+        b = np.minimum((d["movement"].to_numpy() * bins) // max(budget, 1), bins - 1)
+        h = d.select(hit.alias("h"))["h"].to_numpy()
+        xs, ys = [], []
+        for k in range(bins):
+            n = int((b == k).sum())
+            if n:
+                xs.append(k)
+                ys.append(float(((b == k) & h).sum()) / n)
+        if len(ys) < 3 or len(set(ys)) == 1:
+            taus.append(0.0)
+            continue
+        taus.append(float(sps.kendalltau(xs, ys).statistic))
+    return np.asarray(taus, dtype=np.float64)
+
+
+def _phase_share(dec: pl.DataFrame, hit: pl.Expr, start: float, end: float) -> pl.DataFrame:
+    """Per run, the share of ``hit`` among episodes starting in [start, end) of the budget (fractions)."""
+    m, b = pl.col("movement"), pl.col("movements")
+    return _run_shares(dec, hit, (m >= start * b) & (m < end * b))
 
 
 # ----- the claims ---------------------------------------------------------------------------------------
 def check_claims(
     tables: dict[str, pl.DataFrame], cfg: ClaimsConfig | None = None, protocol: str | None = None
 ) -> list[ClaimResult]:
-    """Evaluate the six claims on the runs in ``tables`` (all nine algorithms for claims 1-3)."""
+    """Decide the eight claims on the runs in ``tables`` (docs/claims.md)."""
     cfg = cfg or ClaimsConfig()
-    fin = final_errors(tables)
     have = set(tables["runs"]["algorithm"].to_list())
-    kinds = sorted(set(fin["kind"].to_list()) - {"mean"})
+    r = _Runs(tables, cfg)
+    kinds = set(r.fin["kind"].to_list()) - {"mean"}
     expected = set(EXPECTED.get(protocol or "", ()))
-    out = []
-
-    def claim(n: int) -> ClaimResult:
-        r = ClaimResult(n, TEXT[n], expected=n in expected)
-        out.append(r)
-        return r
-
-    c = claim(1)
-    others = [a for a in ALGORITHMS if a != "sgim-acts"]
-    if {"sgim-acts", *others} <= have:
-        c.tests = _mwu_family(fin, [("sgim-acts", a, "mean") for a in others], cfg)
-        ev = tables["evaluations"].join(
-            tables["runs"].filter(pl.col("algorithm") == "sgim-acts").select("run"), on="run"
-        )
-        for kind in kinds:
-            first = ev.filter((pl.col("kind") == kind) & (pl.col("movement") == 0)).sort("run")["error"].to_numpy()
-            last = _errors(fin, "sgim-acts", kind)
-            frac = float(np.mean(last < first)) if len(first) == len(last) else 0.0
-            c.tests.append(
-                Test(
-                    f"error decreases for {kind}",
-                    "share of runs whose final error is below the initial one",
-                    frac,
-                    holds=frac == 1.0,
-                )
-            )
-    else:
-        c.available, c.note = False, "needs all nine algorithms"
-
-    c = claim(2)
-    if {
-        "mimicry-1",
-        "emulation-1",
-        "mimicry-2",
-        "mimicry-3",
-        "emulation-2",
-        "emulation-3",
-    } <= have and "throw" in kinds:
-        c.tests = _mwu_family(
-            fin,
-            [
-                (g, b, "throw")
-                for g in ("mimicry-1", "emulation-1")
-                for b in ("mimicry-2", "mimicry-3", "emulation-2", "emulation-3")
-            ],
-            cfg,
-        )
-    else:
-        c.available, c.note = False, "needs the mimicry and emulation runs of the tabletop world"
-
-    c = claim(3)
-    if {"mimicry-1", "mimicry-2", "mimicry-3", "emulation-2", "emulation-3"} <= have and "place" in kinds:
-        c.tests = _mwu_family(
-            fin,
-            [(g, b, "place") for g in ("mimicry-2", "emulation-2", "emulation-3") for b in ("mimicry-1", "mimicry-3")],
-            cfg,
-        )
-        ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm", "movements"), on="run")
-        for n in (1, 2, 3):
-            e = ev.filter((pl.col("algorithm") == f"mimicry-{n}") & (pl.col("kind") == "mean"))
-            budget = int(e["movements"].max())
-            start = min(e["movement"].unique().to_list(), key=lambda m: abs(m - 0.2 * budget))
-            drop = float(
-                e.filter(pl.col("movement") == start)["error"].mean()
-                - e.filter(pl.col("movement") == budget)["error"].mean()
-            )
-            c.tests.append(
-                Test(
-                    f"mimicry-{n} curve nearly flat",
-                    f"mean error drop from movement {start} to {budget} (< {cfg.flat})",
-                    drop,
-                    holds=drop < cfg.flat,
-                )
-            )
-    else:
-        c.available, c.note = False, "needs the mimicry and emulation runs of the tabletop world"
-
     dec = decisions_of(tables, "sgim-acts") if "sgim-acts" in have else None
-    c = claim(4)
+    others = [a for a in ALGORITHMS if a != "sgim-acts"]
+    s, k = pl.col("strategy"), pl.col("kind")
+
+    def need(algs, need_kinds=("throw", "place")):
+        return set(algs) <= have and set(need_kinds) <= kinds
+
+    builders: dict[int, tuple[Callable[[], list[Test]], bool, str]] = {
+        1: (
+            lambda: (
+                [
+                    _less(f"sgim-acts < {a} (both)", r.final("sgim-acts", "mean"), r.final(a, "mean"), "final error")
+                    for a in others
+                ]
+                + [
+                    _below(f"sgim-acts's {kd} error falls", r.change("sgim-acts", kd), 0.0, "final - early error")
+                    for kd in ("throw", "place")
+                ]
+            ),
+            need(ALGORITHMS),
+            "needs all nine algorithms on the tabletop world",
+        ),
+        2: (
+            lambda: (
+                [
+                    _below(f"{g} throw error falls", r.change(g, "throw"), 0.0, "final - early error")
+                    for g in ("mimicry-1", "emulation-1")
+                ]
+                + [
+                    _less(f"{g} < {b} (throw)", r.final(g, "throw"), r.final(b, "throw"), "final throw error")
+                    for g in ("mimicry-1", "emulation-1")
+                    for b in ("mimicry-2", "mimicry-3", "emulation-2", "emulation-3")
+                ]
+            ),
+            need(["mimicry-1", "mimicry-2", "mimicry-3", "emulation-1", "emulation-2", "emulation-3"]),
+            "needs the mimicry and emulation runs of the tabletop world",
+        ),
+        3: (
+            lambda: (
+                [
+                    _less(f"{g} < {b} (place)", r.final(g, "place"), r.final(b, "place"), "final place error")
+                    for g in ("mimicry-2", "emulation-2", "emulation-3")
+                    for b in ("mimicry-1", "mimicry-3")
+                ]
+                + [
+                    _within(
+                        f"mimicry-{n} {kd} curve almost flat",
+                        r.change(f"mimicry-{n}", kd),
+                        cfg.flat,
+                        "final - early error",
+                    )
+                    for n in (1, 2, 3)
+                    for kd in ("throw", "place")
+                ]
+            ),
+            need(["mimicry-1", "mimicry-2", "mimicry-3", "emulation-2", "emulation-3"]),
+            "needs the mimicry and emulation runs of the tabletop world",
+        ),
+    }
     if dec is not None and dec.height:
-        s = pl.col("strategy")
-        t_m3 = _below("mimicry-3 seldom", _share_per_run(dec, s == "mimicry-3"), cfg.seldom)
-        t_t1 = _below("teacher 1 little used", _share_per_run(dec, s.is_in(["mimicry-1", "emulation-1"])), cfg.little)
-        e2, e3 = _share_per_run(dec, s == "emulation-2"), _share_per_run(dec, s == "emulation-3")
-        diff = float(abs(e2.mean() - e3.mean()))
-        t_sim = Test(
-            "emulation-2 and emulation-3 similar",
-            f"|mean share difference| (< {cfg.similar})",
-            diff,
-            holds=diff < cfg.similar,
-        )
-        curve = binned_mean_share(dec, s == "autonomous", cfg.bins)
-        tau, p = kendall_increasing(curve)
-        t_aut = Test(
-            "autonomous share grows steadily",
-            f"Kendall's tau of the binned mean share (>= {cfg.steady_tau}), one-sided",
-            tau,
-            p,
-            holds=tau >= cfg.steady_tau,
-        )
-        c.tests = [t_m3, t_t1, t_sim, t_aut]
-        for t, q in zip([t_m3, t_t1, t_aut], holm([t_m3.p, t_t1.p, t_aut.p]), strict=True):
-            t.p_holm = q
-            t.holds = q < cfg.alpha and (t is not t_aut or tau >= cfg.steady_tau)
-    else:
-        c.available, c.note = False, "needs SGIM-ACTS runs"
 
-    c = claim(5)
-    if dec is not None and dec.height and "place" in kinds:
-        curve = binned_mean_share(dec, pl.col("kind") == "place", cfg.bins)
-        tau, p = kendall_increasing(curve)
-        c.tests = [
-            Test(
-                "place share increases",
-                "Kendall's tau of the binned mean share of chosen places, one-sided",
-                tau,
-                p,
-                p,
-                holds=p < cfg.alpha and curve[-1] > curve[0],
-            )
-        ]
-    else:
-        c.available, c.note = False, "needs SGIM-ACTS runs on the tabletop world"
+        def shares(hit, within=None):
+            return _run_shares(dec, hit, within)["share"].to_numpy()
 
-    c = claim(6)
-    if dec is not None and dec.height and "place" in kinds:
-        s, k = pl.col("strategy"), pl.col("kind")
-        t1 = _below(
-            "placing: teacher 1 seldom asked",
-            _share_per_run(dec, s.is_in(["mimicry-1", "emulation-1"]), k == "place"),
-            cfg.seldom,
+        def aut_gap() -> np.ndarray:
+            t = _run_shares(dec, s == "autonomous", k == "throw")
+            p = _run_shares(dec, s == "autonomous", k == "place")
+            j = t.join(p, on="run", suffix="_place")
+            return (j["share"] - j["share_place"]).to_numpy()
+
+        def place_change() -> np.ndarray:
+            early = _phase_share(dec, k == "place", 0.0, cfg.phase)
+            late = _phase_share(dec, k == "place", 1.0 - cfg.phase, 1.0 + 1e-9)
+            j = late.join(early, on="run", suffix="_early")
+            return (j["share"] - j["share_early"]).to_numpy()
+
+        builders[4] = (
+            lambda: [
+                _below("mimicry-3 seldom", shares(s == "mimicry-3"), cfg.seldom, f"per-run share < {cfg.seldom:.3f}"),
+                _below(
+                    "teacher 1 little used",
+                    shares(s.is_in(["mimicry-1", "emulation-1"])),
+                    cfg.little,
+                    f"per-run share < {cfg.little:.3f}",
+                ),
+                _within(
+                    "emulation-2 and -3 in the same proportion",
+                    shares(s == "emulation-2") - shares(s == "emulation-3"),
+                    cfg.similar,
+                    "per-run share of emulation-2 - emulation-3",
+                ),
+                _above(
+                    "autonomous share increases steadily",
+                    _trend_per_run(dec, s == "autonomous", cfg.bins),
+                    0.0,
+                    f"per-run Kendall tau of the share in {cfg.bins} time bins > 0",
+                ),
+            ],
+            True,
+            "",
         )
-        t2 = _below("placing: teacher 3 not mimicked", _share_per_run(dec, s == "mimicry-3", k == "place"), cfg.never)
-        aut_t = _share_per_run(dec, s == "autonomous", k == "throw")
-        aut_p = _share_per_run(dec, s == "autonomous", k == "place")
-        t3 = Test(
-            "throwing: more autonomous than placing",
-            "one-sided Wilcoxon signed-rank, per-run autonomous share (place - throw) < 0",
-            float(aut_t.mean() - aut_p.mean()),
-            wilcoxon_less(aut_p - aut_t),
+        builders[5] = (
+            lambda: [
+                _above(
+                    "more places in the end than early",
+                    place_change(),
+                    0.0,
+                    f"per-run place share, last {cfg.phase:.0%} - first {cfg.phase:.0%} > 0",
+                ),
+                _above(
+                    "more places than throws in the end",
+                    _phase_share(dec, k == "place", 1.0 - cfg.phase, 1.0 + 1e-9)["share"].to_numpy(),
+                    0.5,
+                    f"per-run place share in the last {cfg.phase:.0%} > 0.5",
+                ),
+            ],
+            "place" in kinds,
+            "needs SGIM-ACTS runs on the tabletop world",
         )
-        c.tests = [t1, t2, t3]
-        for t, q in zip(c.tests, holm([t.p for t in c.tests]), strict=True):
-            t.p_holm = q
-            t.holds = q < cfg.alpha
-    else:
-        c.available, c.note = False, "needs SGIM-ACTS runs on the tabletop world"
+        builders[6] = (
+            lambda: [
+                _below(
+                    "placing: teacher 1 seldom asked",
+                    shares(s.is_in(["mimicry-1", "emulation-1"]), k == "place"),
+                    cfg.seldom,
+                    f"per-run share among place episodes < {cfg.seldom:.3f}",
+                ),
+                _below(
+                    "placing: teacher 3 not mimicked",
+                    shares(s == "mimicry-3", k == "place"),
+                    cfg.never,
+                    f"per-run share among place episodes < {cfg.never:.3f}",
+                ),
+                _above(
+                    "throwing: more autonomous than placing",
+                    aut_gap(),
+                    0.0,
+                    "per-run autonomous share, throw - place episodes > 0",
+                ),
+            ],
+            {"throw", "place"} <= kinds,
+            "needs SGIM-ACTS runs on the tabletop world",
+        )
+    for n in (4, 5, 6):
+        builders.setdefault(n, (list, False, "needs SGIM-ACTS runs on the tabletop world"))
+    builders[7] = (
+        lambda: (
+            [
+                _less(
+                    f"sgim-acts < {a} (throw)", r.final("sgim-acts", "throw"), r.final(a, "throw"), "final throw error"
+                )
+                for a in others
+            ]
+            + [
+                _less(
+                    f"sgim-acts faster than {a} (throw)",
+                    r.mean_over_run("sgim-acts", "throw"),
+                    r.mean_over_run(a, "throw"),
+                    "throw error averaged over the run",
+                )
+                for a in others
+            ]
+        ),
+        need(ALGORITHMS),
+        "needs all nine algorithms on the tabletop world",
+    )
+    builders[8] = (
+        lambda: [
+            _less(f"sgim-acts < {a} (place)", r.final("sgim-acts", "place"), r.final(a, "place"), "final place error")
+            for a in others
+        ],
+        need(ALGORITHMS),
+        "needs all nine algorithms on the tabletop world",
+    )
+    out = []
+    for n in sorted(builders):
+        build, ok, why = builders[n]
+        c = ClaimResult(n, TEXT[n], SENTENCE[n], expected=n in expected)
+        if ok:
+            c.tests = _decide(build(), cfg)
+        else:
+            c.available, c.note = False, why
+        out.append(c)
     return out

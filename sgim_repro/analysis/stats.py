@@ -1,4 +1,5 @@
-"""Shared statistics: bootstrap intervals, one-sided rank tests with Holm's correction, trend tests.
+"""Shared statistics: t intervals, one-sided rank tests with Holm's correction, trend tests, effect
+sizes and the seeds a test needs (docs/claims.md states how each is used).
 
 Pure functions of arrays; every random draw comes from an explicit ``numpy.random.Generator``.
 """
@@ -11,21 +12,81 @@ import numpy as np
 from scipy import stats
 
 
-def mean_ci(
-    x: np.ndarray, rng: np.random.Generator, *, n_boot: int = 2000, level: float = 0.95
-) -> tuple[float, float, float]:
-    """Mean of ``x`` (shape (runs,)) and its percentile-bootstrap interval.
+def mean_t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """Mean of ``x`` (shape (runs,)) and its Student t interval ``mean +- t(1 - a/2, n - 1) s / sqrt(n)``.
 
-    Returns (mean, low, high); with one value, the interval is that value.
+    Returns (mean, low, high); with one value, or none that differ, the interval is the mean.
     """
     x = np.asarray(x, dtype=np.float64)
     m = float(x.mean())
     if len(x) < 2:
         return m, m, m
-    idx = rng.integers(0, len(x), size=(n_boot, len(x)))
-    boots = x[idx].mean(axis=1)
-    a = (1.0 - level) / 2.0
-    return m, float(np.quantile(boots, a)), float(np.quantile(boots, 1.0 - a))
+    half = float(stats.t.ppf(0.5 + level / 2.0, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    return m, m - half, m + half
+
+
+def welch_interval(x: np.ndarray, y: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """``mean(x) - mean(y)`` and its Welch t interval (Welch-Satterthwaite degrees of freedom).
+
+    Returns (difference, low, high); the interval is the difference when both variances are 0.
+    """
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    d = float(x.mean() - y.mean())
+    if len(x) < 2 or len(y) < 2:
+        return d, d, d
+    vx, vy = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
+    se = math.sqrt(vx + vy)
+    if se == 0.0:
+        return d, d, d
+    df = (vx + vy) ** 2 / (vx**2 / (len(x) - 1) + vy**2 / (len(y) - 1))
+    half = float(stats.t.ppf(0.5 + level / 2.0, df) * se)
+    return d, d - half, d + half
+
+
+def cohen_d(x: np.ndarray, y: np.ndarray | None = None) -> float:
+    """Standardised effect: ``(mean(x) - mean(y)) / pooled s.d.``; one sample: ``mean(x) / s.d.(x)``.
+
+    Infinite (signed) when the spread is 0 and the difference is not; 0 when both are 0.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if y is None:
+        diff, sd = float(x.mean()), float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    else:
+        y = np.asarray(y, dtype=np.float64)
+        diff = float(x.mean() - y.mean())
+        vx = x.var(ddof=1) if len(x) > 1 else 0.0
+        vy = y.var(ddof=1) if len(y) > 1 else 0.0
+        sd = math.sqrt(((len(x) - 1) * vx + (len(y) - 1) * vy) / max(len(x) + len(y) - 2, 1))
+    if sd == 0.0:
+        return 0.0 if diff == 0.0 else math.copysign(math.inf, diff)
+    return diff / sd
+
+
+#: Asymptotic relative efficiency of the rank tests against the t test (normal data).
+RANK_EFFICIENCY = 3.0 / math.pi
+
+
+def smallest_exact_n(test: str, level: float) -> int:
+    """The fewest seeds (per algorithm) whose exact one-sided test can reach p < ``level`` at all.
+
+    ``test``: ``"mann-whitney"`` (n vs n: smallest p 1 / C(2n, n)) or ``"signed-rank"`` (smallest p 1 / 2^n).
+    """
+    n = 1
+    while (1.0 / math.comb(2 * n, n) if test == "mann-whitney" else 0.5**n) >= level:
+        n += 1
+    return n
+
+
+def seeds_needed(d: float, test: str, level: float, power: float = 0.8) -> float:
+    """Seeds per algorithm for ``power`` at one-sided ``level``, given the standardised effect ``d`` in the
+    claimed direction (normal approximation, divided by :data:`RANK_EFFICIENCY`; at least
+    :func:`smallest_exact_n`). ``inf`` when ``d <= 0``.
+    """
+    if not d > 0.0:
+        return math.inf
+    z = float(stats.norm.ppf(1.0 - level) + stats.norm.ppf(power))
+    n = (2.0 if test == "mann-whitney" else 1.0) * z * z / (d * d) / RANK_EFFICIENCY
+    return float(max(math.ceil(n), smallest_exact_n(test, level)))
 
 
 def mann_whitney_less(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:

@@ -114,13 +114,26 @@ def run_ids(archives: list[Archive]) -> list[str]:
     return out
 
 
-def tables(archives: Iterable[Archive]) -> dict[str, pl.DataFrame]:
-    """The eight tables of a set of archives (each concatenated over runs, in the given order)."""
+def tables(archives: Iterable[Archive], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
+    """The eight tables of a set of archives (each concatenated over runs, in the given order).
+
+    ``only``: build just these tables (``runs`` and ``evaluations`` are always built).
+
+    Raises:
+        ValueError: an unknown table name in ``only``.
+    """
     sch = schemas()
-    parts: dict[str, list[pl.DataFrame]] = {n: [] for n in TABLE_NAMES}
+    want = set(TABLE_NAMES if only is None else (*only, "runs", "evaluations"))
+    if want - set(TABLE_NAMES):
+        raise ValueError(
+            f"unknown table(s) {', '.join(sorted(want - set(TABLE_NAMES)))}; expected {', '.join(TABLE_NAMES)}"
+        )
+    parts: dict[str, list[pl.DataFrame]] = {n: [] for n in TABLE_NAMES if n in want}
     archives = list(archives)
     for arc, rid in zip(archives, run_ids(archives), strict=True):
         for name, cls in EVENT_TABLES.items():
+            if name not in want:
+                continue
             msgs = arc.raw.get(cls.TOPIC, [])
             if msgs:
                 df = pl.read_ndjson(io.BytesIO(b"\n".join(msgs)), schema=event_schema(cls))

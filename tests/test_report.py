@@ -1,0 +1,90 @@
+"""The claims atlas over a study and the reproduction report, on a tiny study."""
+
+import hashlib
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from sgim_repro.cli.app import app
+
+runner = CliRunner()
+
+STUDY = """
+name = "tiny-study"
+protocol = "tiny"
+seeds = "0-1"
+algorithms = ["random", "sagg-riac", "mimicry-1", "mimicry-2", "mimicry-3", "emulation-1", "emulation-2", "emulation-3", "sgim-acts"]
+[[variant]]
+name = "base"
+[[variant]]
+name = "signed"
+algorithms = ["sgim-acts"]
+set = { "learner.progress" = "signed" }
+"""
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    d = tmp_path_factory.mktemp("study")
+    f = d / "study.toml"
+    f.write_text(STUDY)
+    cache = d / "cache"
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--jobs", "2"])
+    assert res.exit_code == 0, res.output
+    return f, cache
+
+
+def test_claims_atlas_over_a_study(study):
+    f, cache = study
+    res = runner.invoke(
+        app, ["claims", "--runs", str(f), "--group-by", "variant", "--cache", str(cache), "--json", "-q"]
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert [p["point"] for p in data] == ["base", "signed"]
+    assert (
+        data[1]["borrowed"] == [a for a in data[1]["borrowed"] if a != "sgim-acts"] and "random" in data[1]["borrowed"]
+    )
+    assert all(len(p["claims"]) == 8 for p in data)
+    res = runner.invoke(app, ["claims", "--runs", str(f), "--group-by", "variant", "--cache", str(cache), "-q"])
+    assert res.exit_code == 0 and "claims atlas" in res.output and "signed" in res.output
+    res = runner.invoke(app, ["claims", "--runs", str(f), "--group-by", "learner.window", "--cache", str(cache)])
+    assert res.exit_code == 2 and "use variant" in res.output
+    res = runner.invoke(app, ["claims", "--group-by", "variant"])
+    assert res.exit_code == 2 and "needs --runs" in res.output
+
+
+def test_report_is_byte_stable_and_never_overwrites_without_force(study, tmp_path):
+    f, cache = study
+    args = ["report", "--runs", str(f), "--group-by", "variant", "--cache", str(cache), "-q"]
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "a")])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "b")])
+    assert res.exit_code == 0, res.output
+
+    def digest(d):
+        return {
+            p.relative_to(d).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*"))
+            if p.is_file()
+        }
+
+    a, b = digest(tmp_path / "a"), digest(tmp_path / "b")
+    assert a.keys() == b.keys() and {"reproduction.md", "reproduction.html", "reproduction_files/fig3a.png"} <= a.keys()
+    md_a = (tmp_path / "a" / "reproduction.md").read_text().replace(str(tmp_path / "a"), "OUT")
+    md_b = (tmp_path / "b" / "reproduction.md").read_text().replace(str(tmp_path / "b"), "OUT")
+    assert md_a == md_b  # only the --out in the regeneration line differs
+    assert {k: v for k, v in a.items() if k.startswith("reproduction_files")} == {
+        k: v for k, v in b.items() if k.startswith("reproduction_files")
+    }
+    for n in range(1, 9):
+        assert f"## Claim {n}: " in md_a
+    assert "## The claims atlas" in md_a and "| claim | base | signed |" in md_a and "### signed" in md_a
+    page = (tmp_path / "a" / "reproduction.html").read_text()
+    assert page.count("data:image/png;base64,") >= 8 and "<table>" in page
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "a")])
+    assert res.exit_code == 2 and "--force" in res.output
+    assert digest(tmp_path / "a") == a
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "a"), "--force"])
+    assert res.exit_code == 0
