@@ -11,7 +11,7 @@ import polars as pl
 from sgim_repro.analysis.stats import mean_t_interval
 from sgim_repro.experiment import ALGORITHMS
 
-from .style import ALGORITHM_STYLE, caption, new_figure
+from .style import ALGORITHM_MARKER, ALGORITHM_STYLE, caption, new_figure
 
 CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
 
@@ -68,8 +68,18 @@ def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
         colour, style = ALGORITHM_STYLE.get(alg, ("#333333", "-"))
         m = sub["movement"].to_numpy()
         ax.fill_between(m, sub["low"].to_numpy(), sub["high"].to_numpy(), color=colour, alpha=0.15, lw=0)
+        marker, first = ALGORITHM_MARKER.get(alg, ("", 0))
         ax.plot(
-            m, sub["mean"].to_numpy(), style, color=colour, lw=1.8, label=f"{alg} (Δ={sub['final_variance'][0]:.1e})"
+            m,
+            sub["mean"].to_numpy(),
+            linestyle=style,
+            color=colour,
+            lw=2.6 if alg == "sgim-acts" else 1.6,
+            marker=marker or None,
+            markevery=(first, 4),
+            markersize=4,
+            markerfacecolor="none",
+            label=f"{alg} (Δ={sub['final_variance'][0]:.1e})",
         )
     ax.set_yscale("log")
     ax.set_xlabel("movements")
@@ -84,7 +94,7 @@ def plot_a(table: pl.DataFrame):
         _curves(ax, table if g is None else table.filter(pl.col("group") == g), "both")
         ax.set_ylabel("mean error, both subspaces")
         ax.set_title("Fig. 3a: error over both subspaces" + ("" if g is None else f"\n{g}"))
-        ax.legend(fontsize=7, ncols=2)
+        ax.legend(fontsize=7, ncols=2, handlelength=4)
     caption(fig, CAPTION)
     return fig
 
@@ -101,7 +111,7 @@ def plot_b(table: pl.DataFrame):
             _curves(ax, sub, s)
             ax.set_title(f"Fig. 3b: {s}" + ("" if g is None else f" ({g})"))
             ax.set_ylabel(f"error, {s}")
-        row[-1].legend(fontsize=7, ncols=2)
+        row[-1].legend(fontsize=7, ncols=2, handlelength=4)
     caption(fig, CAPTION)
     return fig
 

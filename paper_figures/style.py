@@ -4,19 +4,22 @@ from __future__ import annotations
 
 from sgim_repro.plotting import new_figure, save
 
-__all__ = ["ALGORITHM_STYLE", "KIND_COLOUR", "STRATEGY_COLOUR", "caption", "new_figure", "save"]
+__all__ = ["ALGORITHM_MARKER", "ALGORITHM_STYLE", "KIND_COLOUR", "STRATEGY_COLOUR", "caption", "new_figure", "save"]
 
-ALGORITHM_STYLE: dict[str, tuple[str, str]] = {
+ALGORITHM_STYLE: dict[str, tuple[str, str | tuple]] = {
     "random": ("#7f7f7f", ":"),
     "sagg-riac": ("#000000", "--"),
-    "mimicry-1": ("#d62728", "-."),
-    "mimicry-2": ("#1f77b4", "-."),
-    "mimicry-3": ("#2ca02c", "-."),
+    "mimicry-1": ("#d62728", (0, (7, 2, 1.5, 2))),
+    "mimicry-2": ("#1f77b4", (0, (7, 2, 1.5, 2))),
+    "mimicry-3": ("#2ca02c", (0, (7, 2, 1.5, 2))),
     "emulation-1": ("#ff9896", "--"),
     "emulation-2": ("#aec7e8", "--"),
     "emulation-3": ("#98df8a", "--"),
     "sgim-acts": ("#9467bd", "-"),
 }
+#: Markers (marker, first marked point) for curves that often lie on top of each other: emulation of
+#: teachers 2 and 3, who demonstrate the same outcomes, so both stay visible where they coincide.
+ALGORITHM_MARKER: dict[str, tuple[str, int]] = {"emulation-2": ("o", 0), "emulation-3": ("x", 2)}
 STRATEGY_COLOUR: dict[str, str] = {
     "autonomous": "#000000",
     "random": "#7f7f7f",
