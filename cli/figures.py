@@ -464,6 +464,8 @@ def report_command(
     else:
         how = f"--protocol {protocol}" + (f" --seeds {seeds}" if seeds else "")
     command = f"sgim-repro report {how} --out {out.as_posix()} --force"
+    if runs is not None and runs.suffix == ".toml":
+        command = f"sgim-repro sweep run {runs.as_posix()} --jobs 2 && {command}"
     for p in write_report(points, out, command):
         typer.echo(f"wrote {p}")
     typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
