@@ -19,7 +19,7 @@ from pathlib import Path
 import polars as pl
 
 from sgim_repro.analysis.claims import ClaimResult
-from sgim_repro.analysis.study import Point, atlas, compare_to_base, final_error_table
+from sgim_repro.analysis.study import Point, atlas, compare_to_base, final_error_table, run_measures
 from sgim_repro.experiment import ALGORITHMS
 
 #: The figure that shows each claim (spec §6-7).
@@ -162,6 +162,24 @@ def markdown(points: list[Point], figures: dict[str, Path], command: str, files:
             cells.append(str(sub.filter(pl.col("algorithm") == a)["runs"][0]))
             frows.append(cells)
     lines += [_table(["variant", "algorithm", "both", "throw", "place", "runs"], frows), ""]
+    meas = run_measures(base)
+    stored = meas.filter(pl.col("measure").str.starts_with("stored "))
+    if stored.height:
+        kinds = sorted(set(stored["measure"].to_list()))
+        lines += [
+            f"## Stored outcomes ({base.label})",
+            "",
+            "Mean over runs of the distinct outcomes stored per type at the end (a replayed policy stores a "
+            "duplicate once). In this deterministic world the "
+            "benchmark error is also the coverage of the benchmark: the inverse model's outcome for a point is "
+            "the nearest stored outcome of its type.",
+            "",
+        ]
+        srows = []
+        for a in [a for a in ALGORITHMS if a in set(stored["algorithm"].to_list())]:
+            sub = stored.filter(pl.col("algorithm") == a)
+            srows.append([a, *(f"{sub.filter(pl.col('measure') == k)['value'].mean():.0f}" for k in kinds)])
+        lines += [_table(["algorithm", *(k.removeprefix("stored ") for k in kinds)], srows), ""]
     if len(points) > 1:
         cmp = compare_to_base(points)
         lines += [
