@@ -34,7 +34,9 @@ SeedsOpt = Annotated[
 ProtocolOpt = Annotated[
     str,
     typer.Option(
-        "--protocol", help="Fresh runs: quick (8 seeds x 2,000 movements), paper (10 x 10,000) or tiny (2 x 300)."
+        "--protocol",
+        help="Fresh runs: quick (8 seeds x 2,000 movements, for looking), paper (46 x 10,000: decides the claims) or "
+        "tiny (2 x 300).",
     ),
 ]
 JobsOpt = Annotated[
