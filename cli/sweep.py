@@ -13,7 +13,10 @@ from .common import fail
 from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress, executor_from
 
 app = typer.Typer(help="Sweeps: ablation grids, resumable, on local processes or a Dask cluster.", no_args_is_help=True)
-SweepArg = Annotated[Path, typer.Argument(help="The sweep file (TOML: algorithms, seeds, protocol, [set], [grid]).")]
+SweepArg = Annotated[
+    Path,
+    typer.Argument(help="The sweep file (TOML: algorithms, seeds, protocol, \\[set], \\[grid] or \\[\\[variant]])."),
+]
 
 
 def _load(path: Path):

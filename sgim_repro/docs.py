@@ -22,6 +22,11 @@ from .learner.config import LearnerConfig
 CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, ClaimsConfig, CheckConfig)
 
 
+def _type_name(tp) -> str:
+    """A type as written in code: ``str``, ``dict[str, float]``, ``int | None`` (not ``<class 'str'>``)."""
+    return tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", "")
+
+
 def parameters_page() -> str:
     """The Markdown page listing every config field (tags: paper, lineage, ours)."""
     out = [
@@ -79,7 +84,7 @@ def record_page() -> str:
             "|---|---|---|",
         ]
         for name, prop in sch["properties"].items():
-            tp = str(hints[name]).replace("typing.", "")
+            tp = _type_name(hints[name])
             out.append(f"| `{name}` | `{tp}` | `{prop['type']}` |")
         out.append("")
     out += [
