@@ -26,7 +26,7 @@ def build(
     force: Annotated[bool, typer.Option("--force", help="Overwrite --out.")] = False,
 ) -> None:
     """Build a dataset from complete runs (deterministic: the same runs give the same bytes) and print
-    its registry entry.
+    a registry file for it.
 
     Example: sgim-repro dataset build runs/ --name my-ablation --version 1 --out my-ablation-1.tar
     """
@@ -37,15 +37,15 @@ def build(
         p = build_dataset(
             list(runs), name=name, version=version, out=out, description=description, licence=licence, force=force
         )
+        typer.echo(f"wrote {p}")
+        if p.suffix == ".tar":
+            from sgim_repro.datasets.registry import entry_for_tar
+
+            entry = entry_for_tar(p, name=name, version=version, urls=["https://YOUR-HOST/" + p.name])
+            typer.echo("a registry file for it (save it, put your URL in, and name it in $SGIM_REPRO_REGISTRY):")
+            typer.echo(json.dumps({"datasets": [entry]}, indent=2, sort_keys=True))
     except DatasetError as exc:
         fail(str(exc))
-    typer.echo(f"wrote {p}")
-    if p.suffix == ".tar":
-        from sgim_repro.datasets.registry import entry_for_tar
-
-        entry = entry_for_tar(p, name=name, version=version, urls=["https://YOUR-HOST/" + p.name])
-        typer.echo("registry entry (put it in a file named by $SGIM_REPRO_REGISTRY, with your URL):")
-        typer.echo(json.dumps(entry, indent=2, sort_keys=True))
 
 
 @app.command("list")
@@ -58,7 +58,8 @@ def list_() -> None:
     except DatasetError as exc:
         fail(str(exc))
     for e in entries:
-        typer.echo(f"{e['name']}@{e['version']:8s} {e['bytes'] / 1e6:8.1f} MB  {e.get('description', '')}")
+        spec = f"{e['name']}@{e['version']}"
+        typer.echo(f"{spec:20s} {e['bytes'] / 1e6:8.1f} MB  {e.get('description', '')}")
 
 
 @app.command()

@@ -1,60 +1,82 @@
 """The registry of published datasets and their verified download (with pooch) into the user cache.
 
 The registry shipped with the package (``data/registry.json``) can be extended with more registry files
-named in ``$SGIM_REPRO_REGISTRY`` (paths separated by ``os.pathsep``). An entry: name, version,
-description, licence, sha256 and size of the dataset ``.tar``, and URLs tried in order: ``package:FILE``
-(shipped with the package), ``http(s)://...`` (downloaded by pooch: retried, verified before use, moved
-into place only when complete) or a local path.
+named in ``$SGIM_REPRO_REGISTRY`` (paths separated by ``os.pathsep``). A file is ``{"datasets": [ENTRY,
+...]}`` (a bare list or entry is refused); an entry: name, version, description, licence, sha256 and size
+of the dataset ``.tar``, and URLs tried in order: ``package:FILE`` (shipped with the package),
+``http(s)://...`` (downloaded by pooch: retried, verified before use, moved into place only when complete)
+or a local path. Every file is checked as a whole by :func:`~sgim_repro.datasets.schema.check_registry`
+before any entry is used (docs/reliability.md, "Datasets and registries").
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import shutil
 import tempfile
 from importlib import resources
 from pathlib import Path
 
-from .format import INDEX, DatasetError, unpack, verify_folder
+from .format import INDEX, DatasetError, _read_index, sha256_file, unpack, verify_folder
+from .schema import check_name, check_registry, check_version, confined, parse_json, show
 
 
 def _package_file(name: str) -> Path:
-    return Path(str(resources.files("sgim_repro.datasets") / "data" / name))
+    folder = Path(str(resources.files("sgim_repro.datasets") / "data"))
+    return confined(folder / check_name(name, f"package file {show(name)}"), folder, "a package file")
+
+
+def registry_files() -> list[Path]:
+    """The registry files read, in order: the shipped one, then those named in ``$SGIM_REPRO_REGISTRY``."""
+    extra = os.environ.get("SGIM_REPRO_REGISTRY", "")
+    return [_package_file("registry.json"), *(Path(p) for p in extra.split(os.pathsep) if p)]
 
 
 def registry() -> list[dict]:
-    """Every registry entry (shipped first, then ``$SGIM_REPRO_REGISTRY`` files)."""
-    files = [_package_file("registry.json")]
-    extra = os.environ.get("SGIM_REPRO_REGISTRY", "")
-    files += [Path(p) for p in extra.split(os.pathsep) if p]
-    out = []
-    for f in files:
+    """Every registry entry (shipped first, then ``$SGIM_REPRO_REGISTRY`` files), checked and normalised.
+
+    Raises:
+        DatasetError: a file that is unreadable, not UTF-8, not JSON or not of the registry's shape (see
+            :func:`~sgim_repro.datasets.schema.check_registry`), or two files giving one ``NAME@VERSION``
+            different contents. The same entry twice is listed once.
+    """
+    out: list[dict] = []
+    seen: dict[tuple[str, str], tuple[dict, Path]] = {}
+    for f in registry_files():
         try:
-            data = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+            raw = f.read_bytes()
+        except OSError as exc:
             raise DatasetError(f"registry file {f} is unreadable: {exc}") from None
-        for e in data.get("datasets", []):
-            missing = [k for k in ("name", "version", "sha256", "bytes", "urls") if k not in e]
-            if missing:
-                raise DatasetError(f"registry file {f}: entry {e.get('name', '?')} lacks {', '.join(missing)}")
+        for e in check_registry(parse_json(raw, f"registry file {f}"), str(f)):
+            key = (e["name"], e["version"])
+            if key in seen:
+                first, where = seen[key]
+                if (first["sha256"], first["bytes"]) != (e["sha256"], e["bytes"]):
+                    raise DatasetError(
+                        f"registry file {f}: {key[0]}@{key[1]} is also in {where} with another sha256 or size: "
+                        "remove one of them"
+                    )
+                continue
+            seen[key] = (e, f)
             out.append(e)
     return out
 
 
-def _version_key(v: str) -> tuple:
-    return tuple(int(x) if x.isdigit() else x for x in str(v).replace("-", ".").split("."))
-
-
 def resolve(spec: str) -> dict:
-    """The entry for ``NAME`` (its newest version) or ``NAME@VERSION``."""
-    name, _, version = spec.partition("@")
-    entries = [e for e in registry() if e["name"] == name and (not version or str(e["version"]) == version)]
-    if not entries:
-        known = sorted({f"{e['name']}@{e['version']}" for e in registry()})
+    """The entry for ``NAME`` (its newest version) or ``NAME@VERSION``.
+
+    Raises:
+        DatasetError: a spec that is not a valid name (and version), or names no entry.
+    """
+    name, at, version = str(spec).partition("@")
+    check_name(name, f"dataset {show(spec)}: the name")
+    if at:
+        version = check_version(version, f"dataset {show(spec)}: the version")
+    entries = registry()
+    found = [e for e in entries if e["name"] == name and (not at or e["version"] == version)]
+    if not found:
+        known = sorted({f"{e['name']}@{e['version']}" for e in entries})
         raise DatasetError(f"no dataset {spec!r} in the registry; known: {', '.join(known) or 'none'}")
-    return max(entries, key=lambda e: _version_key(e["version"]))
+    return max(found, key=lambda e: int(e["version"]))
 
 
 def datasets_dir() -> Path:
@@ -64,12 +86,13 @@ def datasets_dir() -> Path:
     return user_cache_dir() / "datasets"
 
 
-def _sha256_file(p: Path) -> str:
-    h = hashlib.sha256()
-    with open(p, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+def ensure_dir(folder: Path) -> Path:
+    """``folder``, created if need be; a one-line :class:`DatasetError` if it cannot be."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise DatasetError(f"{folder}: cannot create the datasets cache: {exc}") from None
+    return folder
 
 
 def _download(url: str, entry: dict, into: Path, progress: bool) -> Path:
@@ -85,20 +108,24 @@ def _download(url: str, entry: dict, into: Path, progress: bool) -> Path:
 def fetch(spec: str, *, progress: bool = False) -> Path:
     """Make dataset ``spec`` (``NAME[@VERSION]``) available in the cache; return its verified folder.
 
+    The folder is ``NAME-VERSION`` inside the cache (both checked before any path is built, the result
+    confined to the cache); a damaged copy there is replaced only once a good one is unpacked.
+
     Raises:
-        DatasetError: unknown dataset, or no URL gave a file with the registered sha256 (nothing is left
-            where a good file is expected).
+        DatasetError: unknown dataset, or no URL gave a file with the registered sha256 and size (nothing is
+            left where a good file is expected).
     """
     entry = resolve(spec)
-    root = datasets_dir()
-    root.mkdir(parents=True, exist_ok=True)
-    folder = root / f"{entry['name']}-{entry['version']}"
+    root = ensure_dir(datasets_dir())
+    stem = f"{entry['name']}-{entry['version']}"
+    folder = root / stem
+    confined(folder, root, f"dataset {stem}")
     if (folder / INDEX).is_file():
         try:
             verify_folder(folder)
             return folder
         except DatasetError:
-            shutil.rmtree(folder)  # damaged in the cache: fetch again
+            pass  # damaged in the cache: fetch again; unpack replaces it once the new copy is verified
     errors = []
     for url in entry["urls"]:
         try:
@@ -110,7 +137,10 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
                 tar = Path(url.removeprefix("file://"))
             if not tar.is_file():
                 raise DatasetError(f"{tar} does not exist")
-            got = _sha256_file(tar)
+            size = tar.stat().st_size
+            if size != entry["bytes"]:
+                raise DatasetError(f"{url}: {size} bytes, the registry says {entry['bytes']}")
+            got = sha256_file(tar)
             if got != entry["sha256"]:
                 raise DatasetError(f"{url}: sha256 {got} differs from the registry's {entry['sha256']}")
             return unpack(tar, folder)
@@ -118,22 +148,35 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
             errors.append(f"{url}: {exc}")
         except Exception as exc:  # noqa: BLE001 - a network library may raise anything; try the next URL
             errors.append(f"{url}: {type(exc).__name__}: {exc}")
-    for leftover in root.glob(f"{entry['name']}-{entry['version']}.tar*"):
-        if leftover.is_file() and _sha256_file(leftover) != entry["sha256"]:
-            leftover.unlink()
+    for leftover in root.glob(f"{stem}.tar*"):
+        try:
+            if leftover.is_file() and not leftover.is_symlink() and sha256_file(leftover) != entry["sha256"]:
+                leftover.unlink()
+        except OSError:
+            pass  # best effort: a partial download that cannot be read is left to the next fetch
     raise DatasetError(f"could not fetch {entry['name']}@{entry['version']}: " + "; ".join(errors))
 
 
 def entry_for_tar(tar: Path, *, name: str, version: str, urls: list[str], description: str = "") -> dict:
-    """A registry entry for a built dataset ``.tar`` (to publish it: add it to a registry file)."""
+    """A registry entry for a built dataset ``.tar`` (to publish it: add it to a registry file).
+
+    Raises:
+        DatasetError: a bad name or version, or a ``.tar`` that is not a good dataset.
+    """
+    tar = Path(tar)
     with tempfile.TemporaryDirectory() as tmp:
-        index = json.loads(unpack(tar, Path(tmp) / "x").joinpath(INDEX).read_text())
-    return {
+        index = _read_index(unpack(tar, Path(tmp) / "x"))
+    try:
+        sha, size = sha256_file(tar), tar.stat().st_size
+    except OSError as exc:
+        raise DatasetError(f"{tar} is unreadable: {exc}") from None
+    entry = {
         "name": name,
         "version": version,
         "description": description or index.get("description", ""),
         "licence": index.get("licence", ""),
-        "sha256": _sha256_file(tar),
-        "bytes": tar.stat().st_size,
+        "sha256": sha,
+        "bytes": size,
         "urls": urls,
     }
+    return check_registry({"datasets": [entry]}, f"(the entry for {tar})")[0]
