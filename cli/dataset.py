@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from .common import fail
+from .common import fail, refuse_overwrite
 
 app = typer.Typer(
     help="Published datasets: archived runs with a verified index, loadable into polars.", no_args_is_help=True
@@ -33,6 +33,7 @@ def build(
     from sgim_repro.datasets import DatasetError
     from sgim_repro.datasets import build as build_dataset
 
+    refuse_overwrite([out], force)
     try:
         p = build_dataset(
             list(runs), name=name, version=version, out=out, description=description, licence=licence, force=force

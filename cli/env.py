@@ -11,6 +11,8 @@ import typer
 
 from sgim_repro.config import ConfigError
 
+from .common import refuse_overwrite
+
 app = typer.Typer(help="The environment: check its properties, draw it, rebuild the teachers.", no_args_is_help=True)
 
 
@@ -70,11 +72,7 @@ def show(
     """
     from sgim_repro.viewers.world_plot import save_world_figure
 
-    targets = [out / "world.png", out / "world.svg"]
-    existing = [str(p) for p in targets if p.exists()]
-    if existing and not force:
-        typer.echo(f"error: {', '.join(existing)} exist(s); pass --force to overwrite", err=True)
-        raise typer.Exit(2)
+    refuse_overwrite([out / "world.png", out / "world.svg"], force)
     world = _world("tabletop")
     paths = save_world_figure(world, out, samples=samples, seed=seed)
     for p in paths:
@@ -105,9 +103,7 @@ def build(
         write_json_atomic,
     )
 
-    if out is not None and out.exists() and not force:
-        typer.echo(f"error: {out} exists; pass --force to overwrite", err=True)
-        raise typer.Exit(2)
+    refuse_overwrite([out] if out is not None else [], force)
     try:
         wcfg = WorldConfig(world_seed=world_seed)
     except ConfigError as exc:

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from .common import fail
+from .common import fail, refuse_overwrite
 
 DatasetOpt = Annotated[
     str | None,
@@ -204,12 +204,13 @@ def figure_command(
     ] = None,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite the figure's existing files in --out.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Draw a figure of the paper from run archives: stored (--runs) or fresh seeded runs (cached).
 
-    Writes figN.csv (the numbers plotted) and the images under --out. The same runs always give the
-    same bytes, whether stored or fresh.
+    Writes figN.csv (the numbers plotted) and the images under --out; existing ones are never
+    overwritten without --force. The same runs always give the same bytes, whether stored or fresh.
 
     Examples:
       sgim-repro figure 3                        # quick protocol, fresh runs (cached for next time)
@@ -226,6 +227,7 @@ def figure_command(
     t0 = time.perf_counter()
     if group_by is not None and numbers != ["3"]:
         fail("--group-by is for figure 3")
+    refuse_overwrite(_figure_files(out, numbers), force)
     tabs, source, groups = _select(
         dataset,
         runs,
@@ -243,6 +245,14 @@ def figure_command(
         for p in make(n, tabs, out, groups):
             typer.echo(f"wrote {p}")
     typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
+
+
+def _figure_files(out: Path, numbers: list[str]) -> list[Path]:
+    """The files of figures ``numbers`` that exist in ``out``: figN.csv and the images figN[a-z].png/.svg."""
+    import re
+
+    names = re.compile(rf"fig({'|'.join(map(re.escape, numbers))})[a-z]?\.(csv|png|svg)")
+    return sorted(p for p in out.iterdir() if names.fullmatch(p.name)) if out.is_dir() else []
 
 
 GroupByOpt = Annotated[
@@ -473,23 +483,56 @@ def report_command(
     typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
 
 
+def _count(n: int, one: str, many: str) -> str:
+    return f"{n} {one if n == 1 else many}"
+
+
 cache_app = typer.Typer(help="The run cache of fresh figure runs.", no_args_is_help=True)
 
 
 @cache_app.command("list")
 def cache_list(cache: CacheOpt = None) -> None:
-    """List cached runs (key, algorithm, seed, size)."""
-    from sgim_repro.analysis.runs import cache_root, list_cache
+    """List cached runs (key, algorithm, seed, size); a broken entry is one line saying what is wrong.
+
+    Only manifests are read: archives are checked when a figure uses them (a bad entry is then moved
+    aside to .damaged/ and recomputed).
+    """
+    from sgim_repro.analysis.runs import DAMAGED, cache_root, list_cache, set_aside_entries
 
     rows = list_cache(cache)
     for r in rows:
-        typer.echo(f"{r['key']}  {r['algorithm']:12s} seed {r['seed']:<3} {r['bytes'] / 1e6:7.2f} MB")
-    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}")
+        size = f"{r['bytes'] / 1e6:7.2f} MB"
+        if r["problem"]:
+            typer.echo(f"{r['key']}  broken: {r['problem']} ({size.strip()})")
+        else:
+            done = "" if r["complete"] else "  incomplete"
+            typer.echo(f"{r['key']}  {r['algorithm']!s:12s} seed {r['seed']!s:<3} {size}{done}")
+    aside = len(set_aside_entries(cache))
+    more = f"; {_count(aside, 'bad entry', 'bad entries')} set aside in {DAMAGED}/ (cache clear deletes them)"
+    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}{more if aside else ''}")
 
 
 @cache_app.command("clear")
 def cache_clear(cache: CacheOpt = None) -> None:
-    """Delete every cached run."""
-    from sgim_repro.analysis.runs import cache_root, clear_cache
+    """Delete the cached runs, and the bad entries set aside in .damaged/.
 
-    typer.echo(f"deleted {clear_cache(cache)} cached runs from {cache_root(cache)}")
+    Only what is recognisably the cache's own is deleted (entry folders named by their key holding only
+    events.mcap and manifest.json, and our dot-named temporaries); anything else is left and named. A
+    folder that is not a run cache (no CACHEDIR.TAG of sgim-repro, no run entries) is refused (exit 2).
+    """
+    from sgim_repro.analysis.runs import CacheError, cache_root, clear_cache
+
+    root = cache_root(cache)
+    if not root.exists() and not root.is_symlink():
+        typer.echo(f"no run cache at {root}: nothing deleted")
+        return
+    try:
+        res = clear_cache(cache)
+    except CacheError as exc:
+        fail(str(exc))
+    extra = [_count(res.set_aside, "set-aside bad entry", "set-aside bad entries")] if res.set_aside else []
+    extra += [_count(res.temporaries, "temporary", "temporaries")] if res.temporaries else []
+    typer.echo(f"deleted {res.entries} cached runs" + "".join(f", {x}" for x in extra) + f" from {root}")
+    if res.kept:
+        names = ", ".join(res.kept[:5]) + (f" and {len(res.kept) - 5} more" if len(res.kept) > 5 else "")
+        typer.echo(f"left {len(res.kept)} item(s) that are not cache entries untouched: {names}")

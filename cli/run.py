@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from .common import build_config, fail
+from .common import build_config, fail, refuse_overwrite
 
 ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts"
 
@@ -58,11 +58,7 @@ def run_command(
     if viewer not in ("none", "save", "spawn", "serve"):
         fail(f"--viewer must be none, save, spawn or serve, got {viewer!r}")
     cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
-    for cfg in cfgs:
-        for s in seed_list:
-            d = out / f"{cfg.algorithm}-s{s}"
-            if d.exists() and not force:
-                fail(f"run directory {d} exists; pass --force to overwrite it")
+    refuse_overwrite([out / f"{cfg.algorithm}-s{s}" for cfg in cfgs for s in seed_list], force)
     worlds: dict = {}
     from rich.progress import (
         BarColumn,

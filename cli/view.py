@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from .common import fail
+from .common import fail, refuse_overwrite
 
 
 def view_command(
@@ -38,8 +38,7 @@ def view_command(
         fail(f"--trace must be first, all or none, got {trace!r}")
     if save is not None and serve:
         fail("choose one of --save and --serve")
-    if save is not None and save.exists() and not force:
-        fail(f"{save} exists; pass --force to overwrite it")
+    refuse_overwrite([save] if save is not None else [], force)
     mode = "save" if save is not None else "serve" if serve else "spawn"
     if mode == "spawn" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         fail("no display for the native viewer: use --save FILE.rrd or --serve")
