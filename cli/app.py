@@ -1,14 +1,61 @@
-"""The ``sgim-repro`` Typer application: one module per command group, joined here."""
+"""The ``sgim-repro`` Typer application: one module per command group, joined here.
+
+Every command runs under one handler (:class:`_App`): SIGINT and SIGTERM raise
+:class:`~sgim_repro.cli.common.Interrupted` (so cleanup paths run; a command that was not done says
+``interrupted by SIGTERM`` and exits 128 + the signal); an exception that comes from the user's input or a
+damaged file (a missing, unreadable or malformed path, a bad config or archive) becomes one line
+``error: ...`` and exit 2; any other exception is reported in one line as a bug, exit 70. ``--debug`` (or
+``SGIM_REPRO_DEBUG=1``) shows the traceback instead.
+"""
 
 from __future__ import annotations
 
+import os
+from typing import Annotated
+
 import typer
+from typer.core import TyperGroup
+from typer.exceptions import TyperException
 
 from . import config, dataset, env, sweep
 from .archive import inspect_command, verify_command
+from .common import describe_error, fail, handle_signals
 from .figures import cache_app, claims_command, figure_command, report_command
 from .run import run_command
 from .view import view_command
+
+#: exit status of an unexpected exception (a bug, not the user's input): sysexits' EX_SOFTWARE
+EXIT_BUG = 70
+
+
+class _App(TyperGroup):
+    """The top-level group: signals as exceptions, and one line (never a traceback) for an error."""
+
+    def invoke(self, ctx):
+        debug = bool(ctx.params.get("debug")) or os.environ.get("SGIM_REPRO_DEBUG", "") not in ("", "0")
+        with handle_signals():
+            try:
+                return super().invoke(ctx)
+            except (typer.Exit, typer.Abort, TyperException):  # --help, usage errors, fail(): typer's own
+                raise
+            except KeyboardInterrupt as exc:
+                if debug:
+                    raise
+                import signal
+
+                signum = getattr(exc, "signum", signal.SIGINT)
+                fail(f"interrupted by {signal.Signals(signum).name}", 128 + signum)
+            except Exception as exc:
+                if debug:
+                    raise
+                line = describe_error(exc)
+                if line is None:
+                    fail(
+                        f"unexpected {type(exc).__name__}: {exc} (a bug: please report it; --debug shows the traceback)",
+                        EXIT_BUG,
+                    )
+                fail(line.replace("\n", " "))
+
 
 app = typer.Typer(
     name="sgim-repro",
@@ -16,7 +63,19 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    cls=_App,
 )
+
+
+@app.callback()
+def _options(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show the Python traceback of an error instead of one line.")
+    ] = False,
+) -> None:
+    pass  # read by _App.invoke
+
+
 app.add_typer(env.app, name="env")
 app.add_typer(config.app, name="config")
 app.command("run")(run_command)

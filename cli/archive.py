@@ -19,26 +19,38 @@ def inspect_command(
 ) -> None:
     """Print a run's config, hashes, event counts and whether its archive is complete.
 
+    Every message is checked against its schema; a damaged or foreign archive is one line and exit 2. The
+    manifest beside the archive is summarised (a damaged one is named, and does not stop the inspection).
+
     Example: sgim-repro inspect runs/sgim-acts-s0
     """
     from sgim_repro.archive.reader import ArchiveError, read_archive
     from sgim_repro.archive.tables import RUN_FIELDS
-    from sgim_repro.archive.verify import archive_path
+    from sgim_repro.archive.verify import archive_path, config_of, read_manifest
 
     path = archive_path(run)
     try:
         arc = read_archive(path)
+        arc.check()  # every message against its schema: a foreign or damaged record is an error, not a table
+        st = arc.started()
+        cfg = config_of(arc)[0] if st else None
     except ArchiveError as exc:
         fail(str(exc))
-    st = arc.started()
+    try:
+        m, m_problem = read_manifest(path), None
+    except ArchiveError as exc:
+        m, m_problem = None, str(exc)
+    blob = path.read_bytes()
     info = {
         "archive": str(path),
-        "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-        "bytes": path.stat().st_size,
+        "sha256": hashlib.sha256(blob).hexdigest(),
+        "bytes": len(blob),
         "complete": arc.complete,
         "problem": arc.problem,
         **{k: getattr(st, k) if st else None for k in (*RUN_FIELDS, "schema_version", "config")},
         "events": arc.counts(),
+        "manifest": None if m is None else {k: m.get(k) for k in ("complete", "interrupted")},
+        "manifest_problem": m_problem,
     }
     if as_json:
         typer.echo(json.dumps(info, indent=2, sort_keys=True))
@@ -48,28 +60,71 @@ def inspect_command(
     if arc.problem:
         typer.echo(f"{'problem':16s} {arc.problem}")
     typer.echo("events          " + ", ".join(f"{k} {v}" for k, v in info["events"].items()))
-    if st:
-        from sgim_repro.archive.verify import config_of
+    if m_problem or m is not None:
+        said = m_problem or ", ".join(f"{k} {v}" for k, v in info["manifest"].items() if v is not None)
+        typer.echo(f"{'manifest':16s} {said}")
+    if cfg is not None:
         from sgim_repro.config import to_commented_toml
 
-        typer.echo("\n# resolved config\n" + to_commented_toml(config_of(arc)[0]))
+        typer.echo("\n# resolved config\n" + to_commented_toml(cfg))
 
 
-def verify_command(run: RunArg) -> None:
+def verify_command(
+    run: RunArg,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress report (bar or log lines).")] = False,
+) -> None:
     """Re-run an archived run from its own config and seed; compare event by event and by sha256.
 
     Exit 0 when identical; otherwise prints the first differing event and the likely cause (code
-    version, world data, platform fingerprint) and exits 1.
+    version, world data, platform fingerprint) and exits 1. The archive and its manifest are checked
+    before the re-run, which shows its progress on stderr (bounded by the run's budget).
 
     Example: sgim-repro verify runs/sgim-acts-s0
     """
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
     from sgim_repro.archive.reader import ArchiveError
     from sgim_repro.archive.verify import verify
 
+    console = Console(stderr=True)
+    bar = Progress(
+        TextColumn("re-running"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        transient=True,
+    )
+    task = bar.add_task("verify", total=None)
+    tenth = [1]
+
+    def progress(done: int, total: int) -> None:
+        if quiet:
+            return
+        if console.is_terminal:  # a bar, started once the re-run is under way (an error before it: one line)
+            if not bar.live.is_started:
+                bar.start()
+            bar.update(task, completed=done, total=total)
+        elif done * 10 >= tenth[0] * total:  # a log: one line per tenth of the budget
+            typer.echo(f"verify: re-ran {done} of {total} movements", err=True)
+            tenth[0] = done * 10 // total + 1
+
     try:
-        res = verify(run)
+        res = verify(run, progress=progress)
     except ArchiveError as exc:
         fail(str(exc))
+    finally:
+        if bar.live.is_started:
+            bar.stop()
     if res.identical:
         typer.echo(f"identical: {res.n_events} events, sha256 {res.archived_sha256}")
         return

@@ -46,3 +46,120 @@ def build_config(algorithm: str | None, config: Path | None, overrides: list[str
     except ConfigError as exc:
         fail(str(exc))
     return cfg
+
+
+def writable_folder(path: Path, option: str) -> Path:
+    """Make sure ``path`` is (or can be made) a folder this process can write into; else fail naming it."""
+    import os
+
+    if path.exists() and not path.is_dir():
+        fail(f"{option} {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        fail(f"{option} {path}: cannot create the folder ({exc.strerror or exc})")
+    if not os.access(path, os.W_OK | os.X_OK):
+        fail(f"{option} {path}: the folder is not writable")
+    return path
+
+
+# ----- signals: SIGINT and SIGTERM both raise Interrupted (a KeyboardInterrupt) so every cleanup path runs ----
+class Interrupted(KeyboardInterrupt):
+    """SIGINT (Ctrl-C) or SIGTERM, raised in the main thread; ``signum`` says which."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class _SignalState:
+    pid: int | None = None  # the process that installed the handler (a forked worker does not inherit it)
+    deferring = 0
+    pending: int | None = None
+
+
+def _on_signal(signum: int, frame) -> None:
+    import os
+    import signal
+
+    if os.getpid() != _SignalState.pid:  # a forked child: behave as if no handler had been installed
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        signal.signal(signum, signal.SIG_DFL)
+        os.kill(os.getpid(), signum)
+        return
+    if _SignalState.deferring and _SignalState.pending is None:
+        _SignalState.pending = signum  # raised at the next safe point (check_signals); a second one raises now
+        return
+    raise Interrupted(signum)
+
+
+def handle_signals():
+    """A context manager: within, SIGINT and SIGTERM raise :class:`Interrupted` (main thread only)."""
+    import contextlib
+    import os
+    import signal
+    import threading
+
+    @contextlib.contextmanager
+    def installed():
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        outer, _SignalState.pid = _SignalState.pid, os.getpid()
+        try:
+            for s in old:
+                signal.signal(s, _on_signal)
+            yield
+        finally:
+            for s, h in old.items():
+                signal.signal(s, h if h is not None else signal.SIG_DFL)
+            _SignalState.pid, _SignalState.pending = outer, None
+
+    return installed()
+
+
+def deferred_signals():
+    """A context manager: a first SIGINT or SIGTERM within it is held until the next :func:`check_signals`
+    (called at safe points, e.g. between a run's episodes, and after the block); a second one raises at once."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def deferring():
+        _SignalState.deferring += 1
+        try:
+            yield
+        finally:
+            _SignalState.deferring -= 1
+
+    return deferring()
+
+
+def check_signals() -> None:
+    """Raise :class:`Interrupted` for a signal held by :func:`deferred_signals`."""
+    signum, _SignalState.pending = _SignalState.pending, None
+    if signum is not None:
+        raise Interrupted(signum)
+
+
+def describe_error(exc: BaseException) -> str | None:
+    """One line for an exception that comes from the user's input or a damaged file (None for a bug)."""
+    import json
+    import tomllib
+
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        other = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
+        return f"{where}{exc.strerror or exc}{other}"
+    if isinstance(exc, UnicodeDecodeError):
+        return f"a file is not UTF-8 text ({exc.reason} at byte {exc.start})"
+    if isinstance(exc, json.JSONDecodeError):
+        return f"a file is not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+    if isinstance(exc, tomllib.TOMLDecodeError):
+        return f"a file is not valid TOML ({exc})"
+    if isinstance(exc, ValueError):  # ConfigError, ArchiveError, DatasetError, ... name their file themselves
+        return str(exc) or type(exc).__name__
+    return None

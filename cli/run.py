@@ -7,7 +7,9 @@ from typing import Annotated
 
 import typer
 
-from .common import build_config, fail, refuse_overwrite
+from sgim_repro.config import MAX_MOVEMENTS
+
+from .common import Interrupted, build_config, check_signals, deferred_signals, fail, refuse_overwrite, writable_folder
 
 ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts"
 
@@ -21,7 +23,8 @@ def run_command(
     ] = None,
     seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5.")] = "0",
     movements: Annotated[
-        int | None, typer.Option(min=1, help="Movement budget per run (default: the config's, 10000).")
+        int | None,
+        typer.Option(min=1, help=f"Movement budget per run (default: the config's, 10000; at most {MAX_MOVEMENTS:_})."),
     ] = None,
     env: Annotated[str | None, typer.Option(help="Environment: tabletop or reach.")] = None,
     config: Annotated[
@@ -41,15 +44,16 @@ def run_command(
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
 
-    Each run goes to OUT/<algorithm>-s<seed>/ (events.jsonl and manifest.json); an existing run
+    Each run goes to OUT/<algorithm>-s<seed>/ (events.mcap and manifest.json); an existing run
     directory is never overwritten without --force. Prints final errors per subspace and strategy shares.
+    Ctrl-C or SIGTERM stops the run in progress: its archive keeps every event so far and is flagged
+    incomplete (exit 130 or 143).
 
     Examples:
       sgim-repro run --algorithm sgim-acts --seeds 0-9
       sgim-repro run -a sagg-riac --env reach --movements 5000 --set learner.window=10
     """
-    from sgim_repro.experiment import load_world, world_id
-    from sgim_repro.runner import RunExistsError, parse_seeds, run_to_dir
+    from sgim_repro.runner import RunInterrupted, parse_seeds
 
     try:
         seed_list = parse_seeds(seeds)
@@ -59,6 +63,32 @@ def run_command(
         fail(f"--viewer must be none, save, spawn or serve, got {viewer!r}")
     cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
     refuse_overwrite([out / f"{cfg.algorithm}-s{s}" for cfg in cfgs for s in seed_list], force)
+    writable_folder(out, "--out")
+    state: dict = {"done": [], "current": None}
+    try:
+        _run_all(cfgs, seed_list, out, force, viewer, quiet, state)
+    except RunInterrupted as exc:
+        fail(exc.message(), exc.exit_code)
+    except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
+        n, left = len(state["done"]), len(cfgs) * len(seed_list) - len(state["done"])
+        now = state["current"]
+        where = f"{now / 'events.mcap'} is an incomplete prefix" if now else "no run was in progress"
+        fail(f"interrupted by {exc}: {n} run(s) complete, {left} not; {where}", 128 + exc.signum)
+
+    if viewer == "serve":
+        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
+
+        serve_until_interrupted(typer.echo)
+
+
+def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, quiet: bool, state: dict) -> None:
+    """Every (config, seed) run in turn, with a progress bar; signals are acted on between episodes.
+
+    ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
+    """
+    from sgim_repro.experiment import load_world, world_id
+    from sgim_repro.runner import RunExistsError, run_to_dir
+
     worlds: dict = {}
     from rich.progress import (
         BarColumn,
@@ -85,18 +115,22 @@ def run_command(
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
                 extra = _viewer_sink(viewer, cfg, s, out, worlds[key])
+                state["current"] = out / f"{cfg.algorithm}-s{s}"
                 try:
-                    summary = run_to_dir(
-                        cfg,
-                        s,
-                        out,
-                        force=force,
-                        world=worlds[key],
-                        extra_sink=extra,
-                        progress=lambda done, total, t=task: bar.update(t, completed=done),
-                    )
+                    with deferred_signals():  # a signal stops the run at the end of an episode, never mid-event
+                        summary = run_to_dir(
+                            cfg,
+                            s,
+                            out,
+                            force=force,
+                            world=worlds[key],
+                            extra_sink=extra,
+                            progress=lambda n, total, t=task: (bar.update(t, completed=n), check_signals()),
+                        )
                 except RunExistsError as exc:
                     fail(str(exc))
+                state["done"].append(summary.path)
+                state["current"] = None
                 bar.remove_task(task)
                 f = summary.final
                 errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
@@ -106,11 +140,7 @@ def run_command(
                     f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
                     f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
                 )
-
-    if viewer == "serve":
-        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
-
-        serve_until_interrupted(typer.echo)
+                check_signals()  # a signal held since the run's last episode: stop before the next run
 
 
 def _viewer_sink(viewer: str, cfg, seed: int, out: Path, world):

@@ -38,6 +38,11 @@ def view_command(
         fail(f"--trace must be first, all or none, got {trace!r}")
     if save is not None and serve:
         fail("choose one of --save and --serve")
+    if save is not None and save.is_dir():
+        fail(f"--save {save} is a folder; give the .rrd file to write")
+    if save is not None and not save.parent.is_dir():
+        what = "is not a folder" if save.parent.exists() else "does not exist"
+        fail(f"--save {save}: its folder {save.parent} {what}")
     refuse_overwrite([save] if save is not None else [], force)
     mode = "save" if save is not None else "serve" if serve else "spawn"
     if mode == "spawn" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):

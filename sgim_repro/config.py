@@ -25,6 +25,10 @@ from typing import Any, Literal, get_args, get_origin
 
 TAGS = ("paper", "lineage", "ours")
 
+#: The largest movement budget a run accepts (``RunConfig.movements``): 100 times the default 10,000, some
+#: tens of minutes of a run on one core and an archive of about 170 MB; beyond it is a typo (docs/reliability.md).
+MAX_MOVEMENTS = 1_000_000
+
 
 class ConfigError(ValueError):
     """A config field has a value of the wrong type or range, or is unknown."""
@@ -272,9 +276,15 @@ def load_toml(cls: type, path: Any) -> Any:
 
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
+        data = tomllib.loads(p.read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"config file {p} does not exist") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {p} is a folder, not a TOML file") from None
+    except OSError as exc:
+        raise ConfigError(f"config file {p} cannot be read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"config file {p} is not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
     return from_nested(cls, data, str(p))

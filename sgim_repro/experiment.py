@@ -13,7 +13,7 @@ from typing import Literal
 import numpy as np
 
 from . import __version__
-from .config import Config, ConfigError, config_hash, option, to_dict
+from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
 from .env.base import Outcome, OutcomeSpace, normalised_distance
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
@@ -66,8 +66,8 @@ class RunConfig(Config):
         10_000,
         "Movement budget per run (the last episode is cut at the budget).",
         "ours",
-        check=lambda v: v >= 1,
-        expect=">= 1",
+        check=lambda v: 1 <= v <= MAX_MOVEMENTS,
+        expect=f"between 1 and {MAX_MOVEMENTS:_} (the documented maximum)",
     )
     eval_every: int = option(
         250,

@@ -2,16 +2,24 @@
 
 ``events.mcap`` is the canonical record (byte-identical for the same config and seed);
 ``manifest.json`` holds what must not enter it: wall-clock times, host, platform fingerprint, versions,
-the git commit and dirty flag of the code. A run directory is never overwritten without ``force``; a
-run killed midway leaves its flushed chunks and a manifest that says ``"complete": false``.
+the git commit and dirty flag of the code. A run directory is never overwritten without ``force``.
+
+A run stopped midway by an exception (Ctrl-C's ``KeyboardInterrupt``, a SIGTERM turned into one by the
+CLI, an error) is finalised as incomplete: the archive gets an ``interrupted`` metadata record and its
+summary and footer, so it reads back with every event emitted so far and ``complete = False``; the
+manifest says ``"complete": false`` and, under ``"interrupted"``, why and at which movement. A run killed
+outright (SIGKILL, power loss) leaves its flushed chunks (at most ``flush_every`` movements lost) and the
+manifest written at its start, which already says ``"complete": false``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
 import shutil
+import signal
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -21,7 +29,7 @@ from pathlib import Path
 from . import __version__
 from .archive.writer import McapSink, versions
 from .config import config_hash
-from .events import Decision, RunFinished
+from .events import Decision, Movement, RunFinished
 from .experiment import RunConfig, run
 from .fingerprint import platform_fingerprint
 from .sinks import Sink, Tee
@@ -29,6 +37,42 @@ from .sinks import Sink, Tee
 
 class RunExistsError(FileExistsError):
     """A run directory already exists and ``force`` was not given."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by a signal (SIGINT: Ctrl-C; SIGTERM); its archive was finalised as incomplete.
+
+    Attributes:
+        signum: the signal.
+        run_dir: the run directory.
+        movements: movements recorded (the archive reads back up to this movement).
+        budget: the run's movement budget.
+    """
+
+    def __init__(self, signum: int, run_dir: Path, movements: int, budget: int) -> None:
+        super().__init__(signal_name(signum))
+        self.signum, self.run_dir, self.movements, self.budget = signum, run_dir, movements, budget
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's convention: 128 + the signal number (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + self.signum
+
+    def message(self) -> str:
+        """One line for the terminal."""
+        return (
+            f"interrupted by {signal_name(self.signum)} at movement {self.movements} of {self.budget}: "
+            f"{self.run_dir / ARCHIVE} is an incomplete prefix (flagged in it and in {MANIFEST}); "
+            "rerun with --force to remake it"
+        )
+
+
+def signal_name(signum: int) -> str:
+    """``SIGINT``, ``SIGTERM``, ... (the number for an unknown signal)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -84,9 +128,12 @@ class _StrategyCounter:
     def __init__(self) -> None:
         self.strategies: Counter[str] = Counter()
         self.kinds: Counter[str] = Counter()
+        self.movements = 0
 
     def emit(self, event) -> None:
-        if isinstance(event, Decision):
+        if isinstance(event, Movement):
+            self.movements = event.index + 1
+        elif isinstance(event, Decision):
             self.strategies[event.strategy] += 1
             self.kinds[event.kind] += 1
 
@@ -119,6 +166,8 @@ def run_to_dir(
 
     Raises:
         RunExistsError: the directory exists and ``force`` is false.
+        RunInterrupted: a ``KeyboardInterrupt`` stopped the run (with a ``signum`` attribute for another
+            signal than SIGINT); the archive and manifest were finalised as incomplete.
     """
     d = out / run_dir_name(cfg.algorithm, seed)
     if d.exists():
@@ -146,10 +195,19 @@ def run_to_dir(
     tee = Tee(archive, *others)
     try:
         final = run(cfg, seed, tee, world=world, progress=progress)
-    except BaseException:
-        archive.abandon()  # no summary: the archive reads back as incomplete, up to its last flush
-        for s in others:
-            s.close()
+    except BaseException as exc:
+        signum = getattr(exc, "signum", signal.SIGINT) if isinstance(exc, KeyboardInterrupt) else None
+        why = (
+            {"signal": signal_name(signum), "movements": str(counter.movements)}
+            if signum is not None
+            else {"error": f"{type(exc).__name__}: {exc}"[:500], "movements": str(counter.movements)}
+        )
+        _stop(archive, others, why)
+        manifest.update(complete=False, interrupted=why, finished_unix=time.time(), seconds=time.time() - started)
+        with contextlib.suppress(OSError):
+            _write_manifest(d, manifest)
+        if signum is not None:
+            raise RunInterrupted(signum, d, counter.movements, cfg.movements) from exc
         raise
     tee.close()
     manifest.update(complete=True, finished_unix=time.time(), seconds=time.time() - started)
@@ -162,6 +220,18 @@ def run_to_dir(
         {k: v / n for k, v in sorted(counter.kinds.items())},
         time.time() - started,
     )
+
+
+def _stop(archive: McapSink, others: list, why: dict[str, str]) -> None:
+    """Finalise the archive as incomplete and close the other sinks; never raises over the first exception."""
+    try:
+        archive.close_incomplete(why)
+    except Exception:  # noqa: BLE001 - e.g. the disk is full: keep what was flushed
+        with contextlib.suppress(Exception):
+            archive.abandon()
+    for s in others:
+        with contextlib.suppress(Exception):  # a viewer that fails to close must not hide why the run stopped
+            s.close()
 
 
 def _write_manifest(d: Path, manifest: dict) -> None:

@@ -194,3 +194,68 @@ def test_copied_run_dir_reads_the_same(recorded, tmp_path):
     path, events = recorded
     shutil.copy(path, tmp_path / "events.mcap")
     assert read_archive(tmp_path / "events.mcap").events() == events
+
+
+def test_strict_end_of_file(recorded, tmp_path):
+    path, events = recorded
+    data = path.read_bytes()
+    for name, blob, why in [
+        ("appended.mcap", data + bytes(64), "64 unexpected byte(s) follow its MCAP footer"),
+        ("short1.mcap", data[:-1], "cut 1 byte(s) short, inside its closing MCAP magic"),
+        ("short8.mcap", data[:-8], "cut 8 byte(s) short"),
+        ("short9.mcap", data[:-9], "the file was cut"),
+    ]:
+        f = tmp_path / name
+        f.write_bytes(blob)
+        arc = read_archive(f)
+        assert not arc.complete and why in arc.problem and str(f) in arc.problem
+        assert arc.events() == events  # the records before the damage are whole
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    arc = read_archive(tmp_path / "empty.mcap")
+    assert not arc.complete and arc.n_events == 0 and "incomplete" in arc.problem
+
+
+def test_appended_archive_is_not_blamed_on_the_mcap_library(world, tmp_path):
+    cfg = RunConfig(algorithm="random", movements=100)
+    d = run_to_dir(cfg, 0, tmp_path, world=world).path
+    with open(d / "events.mcap", "ab") as f:
+        f.write(b"\0" * 64)
+    res = verify(d)
+    assert not res.identical
+    assert any("64 unexpected byte(s)" in c for c in res.causes)
+    assert not any("MCAP library" in c for c in res.causes)
+
+
+def test_a_run_interrupted_midway_is_finalised_as_an_incomplete_prefix(world, tmp_path):
+    import signal
+
+    from sgim_repro.runner import RunInterrupted
+
+    cfg = RunConfig(algorithm="sagg-riac", movements=3000)
+
+    def ctrl_c(done, total):
+        if done >= 1234:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted) as info:
+        run_to_dir(cfg, 2, tmp_path, world=world, progress=ctrl_c)
+    exc = info.value
+    assert exc.signum == signal.SIGINT and exc.exit_code == 130 and exc.movements >= 1234
+    assert f"interrupted by SIGINT at movement {exc.movements} of 3000" in exc.message()
+    d = tmp_path / "sagg-riac-s2"
+    arc = read_archive(d / "events.mcap")
+    assert not arc.complete and f"interrupted by SIGINT at movement {exc.movements}" in arc.problem
+    assert len(arc.raw["movement"]) == exc.movements  # nothing lost, although flush_every is 1000
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["complete"] is False and m["interrupted"] == {"signal": "SIGINT", "movements": str(exc.movements)}
+    mem = MemorySink()
+    run(cfg, 2, mem, world=world)
+    assert arc.events() == mem.events[: arc.n_events]  # the run's own prefix
+
+
+def test_the_movement_budget_has_a_documented_maximum():
+    from sgim_repro.config import MAX_MOVEMENTS, ConfigError
+
+    assert RunConfig(movements=MAX_MOVEMENTS).movements == MAX_MOVEMENTS
+    with pytest.raises(ConfigError, match="between 1 and 1_000_000"):
+        RunConfig(movements=10**23)

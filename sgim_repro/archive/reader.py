@@ -1,31 +1,50 @@
 """Reading an archive back: typed events, metadata, and whether the run is complete.
 
-CRCs are always validated. A truncated archive (a run killed midway) reads back up to its last
-complete chunk and is flagged incomplete; a corrupted one raises :class:`ArchiveError` naming the file.
-The reader walks the records once (mcap's stream reader): it never seeks into a damaged summary and
-cannot hang on one.
+CRCs are always validated. The reader walks the records once (mcap's stream reader): it never seeks into
+a damaged summary and cannot hang on one. What it makes of a file (docs/reliability.md, "Archives"):
+
+* **Whole**: the magic, the records, a data-end record, the summary, a footer whose offsets and summary
+  CRC check out, and the closing magic as the file's last 8 bytes. ``complete`` when the run also
+  logged its end.
+* **Cut** anywhere (a run killed midway, a partial copy; also 1 to 8 bytes short, inside the closing
+  magic): the prefix of whole chunks (every one CRC-checked), flagged incomplete.
+* **Bytes after the closing magic** (appended to, or damaged at the end): the records before them read
+  back, flagged incomplete, and the problem says how many bytes follow the footer.
+* **Corrupt** (a CRC or decompression failure, records ending early in a file that ends with the magic,
+  a footer that points at the wrong place): :class:`ArchiveError` naming the file.
+* **Not our record**: a valid MCAP from another tool (another profile, message or schema encoding, a
+  topic or schema that is not one of ours) raises :class:`ArchiveError` naming the file when read; a
+  message that does not match its topic's JSON Schema (missing or extra fields, wrong types or shapes)
+  raises it where the message is decoded (:meth:`Archive.events`, :meth:`Archive.check`, the tables).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
+import math
 import struct
+import types
+import typing
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from mcap.exceptions import EndOfFile
-from mcap.records import Channel, Footer, Message, Metadata
+from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from ..events import Event, RunFinished, RunStarted, from_dict
+from ..events import TOPICS, Event, RunFinished, RunStarted, json_schema
 
 MAGIC = b"\x89MCAP0\r\n"
+PROFILE = "sgim-repro"
 
 
 class ArchiveError(ValueError):
-    """An archive that cannot be read: missing, not MCAP, or corrupt."""
+    """An archive that cannot be read: missing, not MCAP, corrupt, or not an sgim-repro record."""
 
 
 @dataclass
@@ -36,7 +55,7 @@ class Archive:
         path: the file.
         raw: per topic, the messages' JSON bytes in event order.
         metadata: MCAP metadata records by name.
-        complete: the writer finished (footer present) and the run logged its end.
+        complete: the writer finished (footer present, nothing after it) and the run logged its end.
         problem: why it is incomplete, in words (None when complete).
         n_events: number of events.
     """
@@ -50,92 +69,316 @@ class Archive:
     _order: list[tuple[int, str, int]] = field(default_factory=list, repr=False)
 
     def events(self) -> list[Event]:
-        """All events, typed, in the order they were emitted."""
-        return [from_dict(topic, json.loads(self.raw[topic][i])) for _, topic, i in self._order]
+        """All events, typed, in the order they were emitted.
+
+        Raises:
+            ArchiveError: a message that does not match its topic's schema (named with the file).
+        """
+        return [self.decode(topic, i) for _, topic, i in self._order]
+
+    def check(self) -> None:
+        """Decode every message against its schema (what :meth:`events` does, without keeping them).
+
+        Raises:
+            ArchiveError: the first message that does not match, or a run with several start or end events.
+        """
+        for topic in (RunStarted.TOPIC, RunFinished.TOPIC):
+            if len(self.raw.get(topic, [])) > 1:
+                raise ArchiveError(f"{self.path}: {len(self.raw[topic])} {topic} events (a run has one)")
+        for topic, msgs in self.raw.items():
+            for i in range(len(msgs)):
+                self.message(topic, i)
 
     def started(self) -> RunStarted | None:
         """The run's start event (config, seed, hashes), if present."""
-        msgs = self.raw.get(RunStarted.TOPIC)
-        return from_dict(RunStarted.TOPIC, json.loads(msgs[0])) if msgs else None  # type: ignore[return-value]
+        return self.decode(RunStarted.TOPIC, 0) if self.raw.get(RunStarted.TOPIC) else None  # type: ignore[return-value]
 
     def counts(self) -> dict[str, int]:
         """Number of events per topic."""
         return {t: len(v) for t, v in sorted(self.raw.items())}
 
+    def message(self, topic: str, i: int) -> dict[str, Any]:
+        """Message ``i`` of ``topic`` as a dict, checked against the topic's schema.
 
+        Raises:
+            ArchiveError: not JSON, not an object, missing or extra fields, or a value of the wrong type.
+        """
+        raw = self.raw[topic][i]
+        try:
+            obj = json.loads(raw)
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            raise ArchiveError(f"{self.path}: {topic} message {i} is not JSON ({exc})") from None
+        why = _mismatch(topic, obj)
+        if why:
+            raise ArchiveError(f"{self.path}: {topic} message {i} does not match the {topic} schema: {why}")
+        return obj
+
+    def messages(self, topic: str) -> list[dict[str, Any]]:
+        """Every message of ``topic`` as a checked dict (see :meth:`message`)."""
+        return [self.message(topic, i) for i in range(len(self.raw.get(topic, [])))]
+
+    def decode(self, topic: str, i: int) -> Event:
+        """Message ``i`` of ``topic`` as a typed event (checked, see :meth:`message`)."""
+        cls, fields = _spec(topic)
+        obj = self.message(topic, i)
+        return cls(**{name: tuple(obj[name]) if tup else obj[name] for name, _, _, tup in fields})
+
+
+# ----- message schemas: one checker per field, from the event dataclasses' type hints -------------------------
+def _number(v: Any) -> bool:
+    return type(v) is int or (type(v) is float and math.isfinite(v))
+
+
+def _checker(tp: Any) -> tuple[Callable[[Any], bool], str, str]:
+    """A predicate for decoded JSON values of type ``tp``, and its name in words (singular, plural)."""
+    origin = typing.get_origin(tp)
+    if tp is int:
+        return (lambda v: type(v) is int), "an integer", "integers"
+    if tp is float:
+        return _number, "a finite number", "finite numbers"
+    if tp is str:
+        return (lambda v: type(v) is str), "a string", "strings"
+    if tp is bool:
+        return (lambda v: type(v) is bool), "a boolean", "booleans"
+    if tp is dict:
+        return (lambda v: type(v) is dict), "an object", "objects"
+    if origin is dict:
+        inner, _, what = _checker(typing.get_args(tp)[1])
+        return (lambda v: type(v) is dict and all(inner(x) for x in v.values())), f"an object of {what}", "objects"
+    if origin is tuple:
+        inner, _, what = _checker(typing.get_args(tp)[0])
+        return (lambda v: type(v) is list and all(inner(x) for x in v)), f"an array of {what}", "arrays"
+    if origin in (typing.Union, types.UnionType):
+        arg = next(a for a in typing.get_args(tp) if a is not type(None))
+        inner, one, many = _checker(arg)
+        return (lambda v: v is None or inner(v)), f"{one} or null", many
+    raise TypeError(f"no JSON check for {tp!r}")  # pragma: no cover - every event field type is above
+
+
+_SPECS: dict[str, tuple[type[Event], tuple[tuple[str, Callable[[Any], bool], str, bool], ...], frozenset[str]]] = {}
+
+
+def _spec(topic: str):
+    """The event class of a topic and, per field: name, check, expected type in words, list -> tuple."""
+    if topic not in _SPECS:
+        cls = TOPICS[topic]
+        hints = typing.get_type_hints(cls)
+        fields = tuple(
+            (f.name, *_checker(hints[f.name])[:2], typing.get_origin(hints[f.name]) is tuple)
+            for f in dataclasses.fields(cls)
+        )
+        _SPECS[topic] = (cls, fields, frozenset(f[0] for f in fields))  # type: ignore[assignment]
+    cls, fields, _ = _SPECS[topic]
+    return cls, fields
+
+
+def _mismatch(topic: str, obj: Any) -> str | None:
+    """Why a decoded message does not match its topic's schema, or None."""
+    if type(obj) is not dict:
+        return f"expected a JSON object, got {type(obj).__name__}"
+    _, fields = _spec(topic)
+    names = _SPECS[topic][2]
+    if obj.keys() != names:
+        missing, extra = sorted(names - obj.keys()), sorted(obj.keys() - names)
+        return "; ".join(
+            [f"missing field(s) {', '.join(missing)}"] * bool(missing)
+            + [f"unexpected field(s) {', '.join(map(str, extra))}"] * bool(extra)
+        )
+    for name, ok, what, _ in fields:
+        if not ok(obj[name]):
+            return f"{name} = {_short(obj[name])} is not {what}"
+    return None
+
+
+def _short(v: Any, n: int = 60) -> str:
+    text = repr(v)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+_SCHEMA_FIELDS: dict[str, tuple[dict, list]] = {}
+
+
+def _foreign_channel(ch: Channel, sch: Schema | None) -> str | None:
+    """Why a channel is not one of an sgim-repro archive's, or None."""
+    cls = TOPICS.get(ch.topic)
+    if cls is None:
+        return f"its channel {ch.topic!r} is not an sgim-repro event topic (expected {', '.join(TOPICS)})"
+    if ch.message_encoding != "json":
+        return f"its channel {ch.topic!r} has message encoding {ch.message_encoding!r} (expected 'json')"
+    if sch is None:
+        return f"its channel {ch.topic!r} has no schema (schema id {ch.schema_id})"
+    if sch.encoding != "jsonschema":
+        return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')"
+    if ch.topic not in _SCHEMA_FIELDS:
+        ours = json_schema(cls)
+        _SCHEMA_FIELDS[ch.topic] = (ours["properties"], ours["required"])
+    try:
+        theirs = json.loads(sch.data)
+        same = (theirs["properties"], theirs["required"]) == _SCHEMA_FIELDS[ch.topic]
+    except (ValueError, TypeError, KeyError, RecursionError):
+        same = False
+    if sch.name != f"sgim_repro.{cls.__name__}" or not same:
+        return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema"
+    return None
+
+
+# ----- the walk --------------------------------------------------------------------------------------------------
 def read_archive(path: str | Path) -> Archive:
     """Read an MCAP archive written by :class:`~sgim_repro.archive.writer.McapSink`.
 
     Raises:
-        ArchiveError: the file is missing, is not MCAP, or is corrupt (a CRC or decompression failure,
-            or damage before its end).
+        ArchiveError: the file is missing or unreadable, is not MCAP, is corrupt (a CRC or decompression
+            failure, or damage before its end), or is an MCAP file that is not an sgim-repro archive.
     """
     p = Path(path)
     if not p.is_file():
-        raise ArchiveError(f"{p}: no such archive")
-    return read_archive_bytes(p.read_bytes(), p)
+        raise ArchiveError(f"{p}: no such archive" + (" (it is a folder)" if p.is_dir() else ""))
+    try:
+        blob = p.read_bytes()
+    except OSError as exc:
+        raise ArchiveError(f"{p}: cannot read the archive: {exc.strerror or exc}") from None
+    return read_archive_bytes(blob, p)
+
+
+def _corrupt(p: Path, why: str) -> ArchiveError:
+    return ArchiveError(f"{p} is corrupt: {why}")
 
 
 def read_archive_bytes(blob: bytes, p: Path) -> Archive:
     """:func:`read_archive` of bytes in memory (``p`` names them in messages), e.g. a run sent by a worker."""
     p = Path(p)
+    arc = Archive(p)
     if blob[: len(MAGIC)] != MAGIC:
+        if MAGIC.startswith(blob):  # empty, or cut inside the opening magic: an empty prefix
+            arc.problem = f"{p} is incomplete: the file was cut after {len(blob)} bytes, before any record; no events"
+            return arc
         raise ArchiveError(f"{p} is not an MCAP archive (it does not start with the MCAP magic bytes)")
-    ends_with_magic = len(blob) > 2 * len(MAGIC) and blob[-len(MAGIC) :] == MAGIC
+    w = _Walk(p, arc)
     with io.BytesIO(blob) as f:
-        arc = Archive(p)
-        channels: dict[int, str] = {}
-        entries: list[tuple[int, str, bytes]] = []
-        footer = False
-        truncated = False
         try:
             for rec in StreamReader(f, validate_crcs=True).records:
-                if isinstance(rec, Channel):
-                    channels[rec.id] = rec.topic
-                elif isinstance(rec, Message):
-                    entries.append((rec.sequence, channels[rec.channel_id], rec.data))
-                elif isinstance(rec, Metadata):
-                    arc.metadata[rec.name] = dict(rec.metadata)
-                elif isinstance(rec, Footer):
-                    footer = True
+                w.take(rec, f.tell())
         except (EndOfFile, struct.error):
-            if ends_with_magic:
-                raise ArchiveError(
-                    f"{p} is corrupt: its records end early although the file ends with the MCAP magic"
-                ) from None
-            truncated = True
+            if w.footer is None:
+                if len(blob) > 2 * len(MAGIC) and blob[-len(MAGIC) :] == MAGIC:
+                    raise _corrupt(p, "its records end early although the file ends with the MCAP magic") from None
+                w.truncated = True
+            # after the footer only the closing magic is read: the tail check below decides
         except Exception as exc:  # noqa: BLE001 - CRC, zstd, record errors: a damaged record may fail anywhere
-            raise ArchiveError(f"{p} is corrupt: {type(exc).__name__}: {exc}") from None
-    if footer:
-        _check_section_crcs(p, blob)
-    entries.sort(key=lambda e: e[0])
-    for seq, topic, data in entries:
+            if w.footer is None:
+                raise _corrupt(p, f"{type(exc).__name__}: {exc}") from None
+    tail = b""
+    if w.footer is not None:
+        _check_footer(p, blob, w.footer, w.footer_end, w.data_end)
+        tail = blob[w.footer_end :]
+        if tail[: len(MAGIC)] != MAGIC and not MAGIC.startswith(tail):
+            raise _corrupt(p, "the closing MCAP magic after its footer is damaged")
+    if not w.header and (w.entries or w.channels or w.footer is not None):
+        w.not_ours("it has no header record")
+    if w.foreign:  # only now: a damaged file is corrupt (above), an intact one is not ours
+        raise ArchiveError(w.foreign)
+    w.entries.sort(key=lambda e: e[0])
+    for seq, topic, data in w.entries:
         lst = arc.raw.setdefault(topic, [])
         arc._order.append((seq, topic, len(lst)))
         lst.append(data)
-    arc.n_events = len(entries)
+    arc.n_events = len(w.entries)
     finished = bool(arc.raw.get(RunFinished.TOPIC))
-    arc.complete = footer and finished
+    arc.complete = w.footer is not None and tail == MAGIC and finished
     if not arc.complete:
-        last = max((json.loads(d).get("index", -1) for d in arc.raw.get("movement", [])[-1:]), default=-1)
-        why = (
-            "the file was cut (the run was killed or is still running)" if truncated else "the run did not log its end"
-        )
-        arc.problem = f"{p} is incomplete: {why}; it reads back up to movement {last + 1} ({arc.n_events} events)"
+        arc.problem = f"{p} is incomplete: {_why(arc, w.footer is not None, w.truncated, tail)}; {_extent(arc)}"
     return arc
 
 
+class _Walk:
+    """What the record walk has seen: messages by channel, metadata, where the data end and footer are,
+    and the first sign that the file is not an sgim-repro archive (reported only if the file is intact)."""
+
+    def __init__(self, p: Path, arc: Archive) -> None:
+        self.p, self.arc = p, arc
+        self.channels: dict[int, str] = {}
+        self.schemas: dict[int, Schema] = {}
+        self.foreign_ids: set[int] = set()
+        self.entries: list[tuple[int, str, bytes]] = []
+        self.footer: Footer | None = None
+        self.footer_end = self.data_end = 0
+        self.header = self.truncated = False
+        self.foreign: str | None = None
+
+    def take(self, rec: Any, pos: int) -> None:
+        """One record; ``pos`` is the offset just after it (after its chunk, for a chunk's records)."""
+        if isinstance(rec, Message):
+            topic = self.channels.get(rec.channel_id)
+            if topic is not None:
+                self.entries.append((rec.sequence, topic, rec.data))
+            elif rec.channel_id not in self.foreign_ids:
+                self.not_ours(f"a message on channel {rec.channel_id}, which has no channel record", corrupt=True)
+        elif isinstance(rec, Channel):
+            why = _foreign_channel(rec, self.schemas.get(rec.schema_id))
+            if why:
+                self.not_ours(why)
+                self.foreign_ids.add(rec.id)
+            elif rec.id not in self.foreign_ids:
+                self.channels[rec.id] = rec.topic
+        elif isinstance(rec, Schema):
+            self.schemas[rec.id] = rec
+        elif isinstance(rec, Metadata):
+            self.arc.metadata[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Header):
+            self.header = True
+            if rec.profile != PROFILE:
+                self.not_ours(f"its profile is {rec.profile!r} (expected {PROFILE!r}; written by {rec.library!r})")
+        elif isinstance(rec, DataEnd):
+            self.data_end = pos
+        elif isinstance(rec, Footer):
+            self.footer, self.footer_end = rec, pos
+
+    def not_ours(self, why: str, corrupt: bool = False) -> None:
+        """Keep the first reason the file is not an sgim-repro archive (or, ``corrupt``, not valid MCAP)."""
+        if self.foreign is None:
+            self.foreign = (
+                str(_corrupt(self.p, why))
+                if corrupt
+                else f"{self.p} is an MCAP file but not an sgim-repro archive: {why}"
+            )
+
+
+def _why(arc: Archive, footer: bool, truncated: bool, tail: bytes) -> str:
+    if truncated:
+        return "the file was cut (the run was killed or is still running)"
+    if footer and len(tail) < len(MAGIC):
+        return f"the file was cut {len(MAGIC) - len(tail)} byte(s) short, inside its closing MCAP magic"
+    if footer and len(tail) > len(MAGIC):
+        n = len(tail) - len(MAGIC)
+        return f"{n} unexpected byte(s) follow its MCAP footer and closing magic (appended to, or damaged)"
+    stop = arc.metadata.get("interrupted")
+    if stop and stop.get("signal"):
+        return f"the run was interrupted by {stop['signal']} at movement {stop.get('movements', '?')}"
+    if stop and stop.get("error"):
+        return f"the run stopped on an error ({stop['error']})"
+    return "the run did not log its end"
+
+
+def _extent(arc: Archive) -> str:
+    moves = arc.raw.get("movement", [])
+    last = arc.message("movement", len(moves) - 1)["index"] if moves else -1
+    return f"it reads back up to movement {last + 1} ({arc.n_events} events)"
+
+
 _FOOTER = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
-_DATA_END = 1 + 8 + 4  # opcode, length, data_section_crc
 
 
-def _check_section_crcs(p: Path, blob: bytes) -> None:
-    """Validate the data-section and summary CRCs (the stream reader checks only chunks)."""
-    foot = blob[-len(MAGIC) - _FOOTER : -len(MAGIC)]
-    _, _, summary_start, _, summary_crc = struct.unpack("<BQQQI", foot)
-    if summary_crc and zlib.crc32(blob[summary_start : len(blob) - len(MAGIC) - 4]) != summary_crc:
-        raise ArchiveError(f"{p} is corrupt: the summary section fails its CRC")
-    if summary_start >= _DATA_END:
-        _, _, data_crc = struct.unpack("<BQI", blob[summary_start - _DATA_END : summary_start])
-        if data_crc and zlib.crc32(blob[: summary_start - _DATA_END]) != data_crc:
-            raise ArchiveError(f"{p} is corrupt: the data section fails its CRC")
+def _check_footer(p: Path, blob: bytes, footer: Footer, end: int, data_end: int) -> None:
+    """The footer is a whole 20-byte record right after the data section's end and its summary, which pass
+    their CRC (the stream reader checks the chunks and the data section)."""
+    start = end - _FOOTER
+    if start < 0 or blob[start] != 0x02 or struct.unpack_from("<Q", blob, start + 1)[0] != _FOOTER - 9:
+        raise _corrupt(p, "its footer record is damaged")
+    if not data_end:
+        raise _corrupt(p, "it has a footer but no data-end record")
+    if footer.summary_start not in (0, data_end) or not (
+        footer.summary_offset_start == 0 or data_end <= footer.summary_offset_start <= start
+    ):
+        raise _corrupt(p, "its footer does not point at its summary section")
+    if footer.summary_crc and zlib.crc32(blob[data_end : end - 4]) != footer.summary_crc:
+        raise _corrupt(p, "the summary section fails its CRC")

@@ -3,13 +3,14 @@
 Every table has a ``run`` column (``<algorithm>-s<seed>``). Vector fields (policies, goals, outcome
 values) are ``List(Float64)``; ``teacher`` is null for non-social strategies. The ``evaluations`` table
 is long: one row per (evaluation, outcome type), plus the type ``"mean"`` for the mean over types.
-Decoding goes through ``polars.read_ndjson`` with an explicit schema (never inferred).
+Decoding goes through ``polars.read_ndjson`` with an explicit schema (never inferred), and is checked: a
+message that does not decode to its schema (a foreign or damaged record: missing fields, wrong types or
+shapes) raises :class:`~sgim_repro.archive.reader.ArchiveError` naming the archive, never a wrong table.
 """
 
 from __future__ import annotations
 
 import io
-import json
 import types
 import typing
 from collections.abc import Iterable
@@ -25,7 +26,7 @@ from ..events import (
     Movement,
     RegionSplit,
 )
-from .reader import Archive
+from .reader import Archive, ArchiveError
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
@@ -96,6 +97,36 @@ def schemas() -> dict[str, dict[str, pl.DataType]]:
     return out
 
 
+def _event_frame(arc: Archive, cls: type[Event]) -> pl.DataFrame:
+    """The messages of one event type as a DataFrame, checked: one row per message, no null where the
+    schema has none (a missing field), strings where it has strings (polars would cast a number)."""
+    schema = event_schema(cls)
+    msgs = arc.raw.get(cls.TOPIC, [])
+    if not msgs:
+        return pl.DataFrame(schema=schema)
+    blob = b"\n".join(msgs)
+    try:
+        df = pl.read_ndjson(io.BytesIO(blob), schema=schema)
+    except pl.exceptions.PolarsError as exc:
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {why}") from None
+    nullable = {
+        n for n, tp in typing.get_type_hints(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
+    }
+    bad = [] if df.height == len(msgs) else [f"{len(msgs)} messages but {df.height} rows"]
+    for name, dtype in schema.items():
+        col = df[name]
+        if name not in nullable and col.null_count():
+            bad.append(f"{name} missing or null in {col.null_count()} message(s)")
+        elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
+            bad.append(f"{name} holds a non-number")
+        elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
+            bad.append(f"{name} is not a string in every message")
+    if bad:
+        raise ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {'; '.join(bad)}")
+    return df
+
+
 def run_id(arc: Archive) -> str:
     """``<algorithm>-s<seed>`` from the archive's start event."""
     st = arc.started()
@@ -134,21 +165,16 @@ def tables(archives: Iterable[Archive], only: Iterable[str] | None = None) -> di
         for name, cls in EVENT_TABLES.items():
             if name not in want:
                 continue
-            msgs = arc.raw.get(cls.TOPIC, [])
-            if msgs:
-                df = pl.read_ndjson(io.BytesIO(b"\n".join(msgs)), schema=event_schema(cls))
-            else:
-                df = pl.DataFrame(schema=event_schema(cls))
+            df = _event_frame(arc, cls)
             parts[name].append(df.select(pl.lit(rid, pl.String).alias("run"), pl.all()))
         rows = []
-        for raw in arc.raw.get("evaluation", []):
-            e = json.loads(raw)
+        for e in arc.messages("evaluation"):
             for kind, err in sorted(e["errors"].items()):
                 rows.append((rid, e["movement"], e["episode"], kind, err))
             rows.append((rid, e["movement"], e["episode"], "mean", e["mean_error"]))
         parts["evaluations"].append(pl.DataFrame(rows, schema=sch["evaluations"], orient="row"))
         st = arc.started()
-        fin = json.loads(arc.raw["run_finished"][0]) if arc.raw.get("run_finished") else None
+        fin = arc.message("run_finished", 0) if arc.raw.get("run_finished") else None
         parts["runs"].append(
             pl.DataFrame(
                 [

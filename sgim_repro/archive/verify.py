@@ -1,16 +1,24 @@
-"""Re-run an archived run from its own config and seed, and compare: event by event and by sha256."""
+"""Re-run an archived run from its own config and seed, and compare: event by event and by sha256.
+
+Everything that can fail on a damaged input is checked before the re-run starts (the archive, its start
+event and config, the manifest beside it); the re-run is bounded by the config's budget (at most
+:data:`~sgim_repro.config.MAX_MOVEMENTS`), compares as it goes (memory for the archived events only),
+reports its progress, and for an incomplete archive stops once it is past the archived events.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import from_nested
+from ..config import ConfigError, from_nested
+from ..events import Event
 from ..fingerprint import platform_fingerprint
-from ..sinks import MemorySink, Tee
+from ..sinks import Tee
 from .reader import Archive, ArchiveError, read_archive
 from .writer import McapSink
 
@@ -47,11 +55,88 @@ def config_of(arc: Archive):
     st = arc.started()
     if st is None:
         raise ArchiveError(f"{arc.path} has no run_started event: nothing to re-run")
-    return from_nested(RunConfig, st.config, str(arc.path)), st.seed
+    try:
+        return from_nested(RunConfig, st.config, str(arc.path)), st.seed
+    except (ConfigError, TypeError) as exc:
+        raise ArchiveError(
+            f"{arc.path}: the config of its run_started event is not a valid run config: {exc}"
+        ) from None
 
 
-def verify(run: str | Path) -> VerifyResult:
-    """Re-run ``run`` (a run directory or archive) and compare with its archive."""
+def read_manifest(path: Path) -> dict | None:
+    """The ``manifest.json`` beside an archive (None if there is none).
+
+    Raises:
+        ArchiveError: it is unreadable, not JSON, or not shaped like a manifest (naming the file).
+    """
+    manifest = path.parent / "manifest.json"
+    if not manifest.exists():
+        return None
+    try:
+        m = json.loads(manifest.read_bytes().decode("utf-8"))
+    except IsADirectoryError:
+        raise ArchiveError(f"{manifest} is a folder, not a run manifest") from None
+    except OSError as exc:
+        raise ArchiveError(f"{manifest}: cannot read the run manifest ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise ArchiveError(f"{manifest} is damaged: not UTF-8 text (byte {exc.start})") from None
+    except (ValueError, RecursionError) as exc:
+        raise ArchiveError(f"{manifest} is damaged: not valid JSON ({exc})") from None
+    if not isinstance(m, dict):
+        raise ArchiveError(f"{manifest} is damaged: expected a JSON object, got {type(m).__name__}")
+    for key in ("platform", "git"):
+        if m.get(key) is not None and not isinstance(m[key], dict):
+            raise ArchiveError(f"{manifest} is damaged: {key!r} is not an object")
+    return m
+
+
+class _PrefixDone(Exception):
+    """The re-run of an incomplete archive went past the archived events, all equal."""
+
+
+class _Compare:
+    """A sink comparing the re-run's events with the archived ones as they come (keeps none of them).
+
+    ``prefix``: the archive is incomplete; stop the re-run (:class:`_PrefixDone`) once it is past its end.
+    """
+
+    def __init__(self, old: list[Event], prefix: bool) -> None:
+        self.old, self.n, self.first, self.prefix = old, 0, None, prefix
+
+    def emit(self, event: Event) -> None:
+        i, self.n = self.n, self.n + 1
+        if self.first is None:
+            if i >= len(self.old) and self.prefix:
+                raise _PrefixDone
+            if i >= len(self.old):
+                self.first = {"index": i, "topic": "(end)", "archived": f"{len(self.old)} events", "rerun": "more"}
+            elif self.old[i] != event:
+                a = self.old[i]
+                self.first = {"index": i, "topic": a.TOPIC, "archived": a.to_dict(), "rerun": event.to_dict()}
+
+    def close(self) -> None:
+        if self.first is not None and self.first["rerun"] == "more":
+            self.first["rerun"] = f"{self.n} events"
+        elif self.first is None and self.n != len(self.old):
+            self.first = {
+                "index": self.n,
+                "topic": "(end)",
+                "archived": f"{len(self.old)} events",
+                "rerun": f"{self.n} events",
+            }
+
+
+def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) -> VerifyResult:
+    """Re-run ``run`` (a run directory or archive) and compare with its archive.
+
+    Args:
+        run: a run directory or an archive.
+        progress: called after each episode of the re-run with (movements done, budget).
+
+    Raises:
+        ArchiveError: the archive or its manifest is missing, damaged or not an sgim-repro record (before
+            any re-run).
+    """
     from .. import __version__
     from ..experiment import load_world
     from ..experiment import run as run_experiment
@@ -60,42 +145,40 @@ def verify(run: str | Path) -> VerifyResult:
     arc = read_archive(path)
     cfg, seed = config_of(arc)
     old = arc.events()
+    m = read_manifest(path)
     world = load_world(cfg)
-    mem = MemorySink()
+    cmp = _Compare(old, prefix=not arc.complete)
     with tempfile.TemporaryDirectory() as tmp:
         new_path = Path(tmp) / "events.mcap"
         sink = McapSink(new_path)
-        run_experiment(cfg, seed, Tee(sink, mem), world=world)
-        sink.close()
-        new_sha = hashlib.sha256(new_path.read_bytes()).hexdigest()
+        try:
+            run_experiment(cfg, seed, Tee(sink, cmp), world=world, progress=progress)
+        except _PrefixDone:
+            sink.abandon()
+            n = len(old)
+            cmp.first = {"index": n, "topic": "(end)", "archived": f"{n} events", "rerun": f"the same {n}, then more"}
+            new_sha = f"not computed (the re-run stopped after the archive's {n} events)"
+        else:
+            sink.close()
+            cmp.close()
+            new_sha = hashlib.sha256(new_path.read_bytes()).hexdigest()
     old_sha = hashlib.sha256(path.read_bytes()).hexdigest()
-    first = None
-    for i, (a, b) in enumerate(zip(old, mem.events, strict=False)):
-        if a != b:
-            first = {"index": i, "topic": a.TOPIC, "archived": a.to_dict(), "rerun": b.to_dict()}
-            break
-    if first is None and len(old) != len(mem.events):
-        i = min(len(old), len(mem.events))
-        first = {"index": i, "topic": "(end)", "archived": f"{len(old)} events", "rerun": f"{len(mem.events)} events"}
+    first = cmp.first
     causes = []
     st = arc.started()
     if st.package_version != __version__:
         causes.append(f"code version: archived with sgim-repro {st.package_version}, re-run with {__version__}")
     if st.world_data_hash != world.data_hash:
         causes.append(f"world data (teachers, benchmark): archived {st.world_data_hash}, now {world.data_hash}")
-    manifest = path.parent / "manifest.json"
-    if manifest.is_file():
-        m = json.loads(manifest.read_text())
-        here = platform_fingerprint()
-        diff = [
-            k for k in sorted(set(m.get("platform", {})) | set(here)) if m.get("platform", {}).get(k) != here.get(k)
-        ]
+    if m is not None:
+        here, there = platform_fingerprint(), m.get("platform") or {}
+        diff = [k for k in sorted(set(there) | set(here)) if there.get(k) != here.get(k)]
         if diff:
-            causes.append("platform: " + ", ".join(f"{k} {m['platform'].get(k)!r} -> {here.get(k)!r}" for k in diff))
+            causes.append("platform: " + ", ".join(f"{k} {there.get(k)!r} -> {here.get(k)!r}" for k in diff))
         git = m.get("git")
         if git and git.get("dirty"):
             causes.append(
-                f"the archived run came from a modified checkout (commit {git.get('commit', '?')[:12]}, dirty)"
+                f"the archived run came from a modified checkout (commit {str(git.get('commit', '?'))[:12]}, dirty)"
             )
     if not arc.complete:
         causes.append(arc.problem or "the archive is incomplete")

@@ -7,7 +7,9 @@ movements executed before it; a movement's own index for a movement event), and 
 event's position in the run. The resolved config, seed and package versions are MCAP metadata. The
 writer flushes (closes the chunk in progress and flushes the file) every ``flush_every`` movements,
 never by time, so a killed run loses at most that many movements. Same config and seed: the same
-bytes.
+bytes. A run stopped by a signal or an error is closed with :meth:`McapSink.close_incomplete`: an
+``interrupted`` metadata record says why, then the summary and footer as usual, so every event emitted
+so far reads back (flagged incomplete: the run logged no end).
 """
 
 from __future__ import annotations
@@ -61,9 +63,11 @@ class McapSink:
         self._seq = 0
         self._since_flush = 0
         self._closed = False
+        self._busy = False  # inside emit: if an exception stops it there, the chunk in progress is not trusted
 
     def emit(self, event: Event) -> None:
         """Append one event."""
+        self._busy = True
         if isinstance(event, RunStarted):
             self._w.add_metadata(
                 "run", {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
@@ -82,6 +86,7 @@ class McapSink:
             if self._since_flush >= self.flush_every:
                 self._w.flush()
                 self._since_flush = 0
+        self._busy = False
 
     def close(self) -> None:
         """Write the summary and footer, fsync, close."""
@@ -93,10 +98,31 @@ class McapSink:
         os.fsync(self._f.fileno())
         self._f.close()
 
+    def close_incomplete(self, why: dict[str, str]) -> None:
+        """Close a run that did not finish: record ``why`` (MCAP metadata ``interrupted``, e.g. ``signal``
+        and ``movements``, or ``error``), then write the summary and footer like :meth:`close`.
+
+        If an exception stopped :meth:`emit` half-way, the chunk in progress is dropped instead
+        (:meth:`abandon`): the archive then reads back up to its last flush.
+        """
+        if self._closed:
+            return
+        if self._busy:
+            self.abandon()
+            return
+        self._w.add_metadata("interrupted", why)
+        self.close()
+
     def abandon(self) -> None:
-        """Flush what was written and close without a summary (the archive reads back as incomplete)."""
+        """Flush what was written and close without a summary (the archive reads back as incomplete).
+
+        The chunk in progress is flushed only if no exception stopped :meth:`emit` half-way.
+        """
         if self._closed:
             return
         self._closed = True
-        self._w.flush()
-        self._f.close()
+        try:
+            if not self._busy:
+                self._w.flush()
+        finally:
+            self._f.close()
