@@ -119,6 +119,7 @@ def _records(
         RunRecord,
         RunSelectionError,
         check_selection,
+        fresh_jobs,
         fresh_runs,
         protocol_config,
         seed_text,
@@ -147,7 +148,7 @@ def _records(
                 fail(
                     f"{total - done} of the {total} runs of {runs} are missing: run `sgim-repro sweep run {runs}` first"
                 )
-            recs = fresh_runs(sweep.configs, sweep.seeds, cache_dir=cache)
+            recs = fresh_jobs(list(dict.fromkeys((c, s) for c, s, _ in sweep.jobs)), cache_dir=cache)
             algorithms = tuple(a for a in algorithms if a in sweep.algorithms)  # a sweep draws its own algorithms
             source = f"{len(recs)} runs of sweep {sweep.name}"
         elif runs is not None:

@@ -48,13 +48,13 @@ def run(
       sgim-repro sweep run window.toml --jobs 2
       sgim-repro sweep run window.toml --executor dask --scheduler tcp://10.0.0.5:8786
     """
-    from sgim_repro.analysis.runs import RunSelectionError, fresh_runs
+    from sgim_repro.analysis.runs import RunSelectionError, fresh_jobs
     from sgim_repro.analysis.sweep import status
 
     sweep = _load(sweep_file)
     done, total, _ = status(sweep, cache)
     typer.echo(
-        f"{sweep.name}: {len(sweep.points)} grid points x {len(sweep.algorithms)} algorithms x {len(sweep.seeds)} seeds = {total} runs, {done} already done"
+        f"{sweep.name}: {len(sweep.points)} points, {len(sweep.algorithms)} algorithms, {len(sweep.seeds)} seeds: {total} runs, {done} already done"
     )
     t0 = time.perf_counter()
     recs = []
@@ -63,9 +63,8 @@ def run(
         try:
             with _progress(quiet) as bar:
                 task = bar.add_task("runs", total=total)
-                recs = fresh_runs(
-                    sweep.configs,
-                    sweep.seeds,
+                recs = fresh_jobs(
+                    [(c, s) for c, s, _ in sweep.jobs],
                     executor=ex,
                     cache_dir=cache,
                     progress=lambda d, n: bar.update(task, completed=d, total=n),
@@ -77,7 +76,7 @@ def run(
     typer.echo(f"{total - done} runs made in {time.perf_counter() - t0:.0f} s; {total} of {total} done")
     if out is not None:
         if not recs:
-            recs = fresh_runs(sweep.configs, sweep.seeds, cache_dir=cache)
+            recs = fresh_jobs([(c, s) for c, s, _ in sweep.jobs], cache_dir=cache)
         for r, label in zip(recs, sweep.labels, strict=True):
             dest = out / label / f"{r.algorithm}-s{r.seed}"
             if not dest.exists():

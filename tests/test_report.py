@@ -9,6 +9,17 @@ from typer.testing import CliRunner
 from sgim_repro.cli.app import app
 
 runner = CliRunner()
+ALGS = (
+    "random",
+    "sagg-riac",
+    "mimicry-1",
+    "mimicry-2",
+    "mimicry-3",
+    "emulation-1",
+    "emulation-2",
+    "emulation-3",
+    "sgim-acts",
+)
 
 STUDY = """
 name = "tiny-study"
@@ -20,6 +31,7 @@ name = "base"
 [[variant]]
 name = "signed"
 algorithms = ["sgim-acts"]
+seeds = [1]
 set = { "learner.progress" = "signed" }
 """
 
@@ -30,8 +42,12 @@ def study(tmp_path_factory):
     f = d / "study.toml"
     f.write_text(STUDY)
     cache = d / "cache"
-    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--jobs", "2"])
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--jobs", "2", "--out", str(d / "out")])
     assert res.exit_code == 0, res.output
+    # a variant's own seeds only: 9 x 2 base runs and 1 signed run, never the product of all configs and seeds
+    assert "19 runs" in res.output, res.output
+    got = sorted(p.relative_to(d / "out").as_posix() for p in (d / "out").glob("*/*"))
+    assert got == sorted([f"base/{a}-s{s}" for a in ALGS for s in (0, 1)] + ["signed/sgim-acts-s1"])
     return f, cache
 
 

@@ -300,6 +300,31 @@ def fresh_runs(
 ) -> list[RunRecord]:
     """Every (config, seed) run, from the cache or made by ``executor`` (default: ``jobs`` local processes).
 
+    The runs of every config with every seed: :func:`fresh_jobs` of their product.
+    """
+    configs, seeds = list(configs), list(seeds)
+    return fresh_jobs(
+        [(c, s) for c in configs for s in seeds],
+        jobs=jobs,
+        executor=executor,
+        cache_dir=cache_dir,
+        progress=progress,
+        warn=warn,
+    )
+
+
+def fresh_jobs(
+    pairs: Iterable[tuple[RunConfig, int]],
+    *,
+    jobs: int = 1,
+    executor=None,
+    cache_dir: Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> list[RunRecord]:
+    """The run of each (config, seed) pair, in order: from the cache, or made by ``executor`` (default:
+    ``jobs`` local processes).
+
     Every cache hit is checked (:func:`check_entry`); a bad entry is reported to ``warn`` (default: one
     line on stderr), moved aside to ``.damaged/`` and recomputed with the missing runs.
 
@@ -314,9 +339,8 @@ def fresh_runs(
             print(message, file=sys.stderr, flush=True)
 
     root = cache_root(cache_dir)
-    configs, seeds = list(configs), list(seeds)
-    todo = [(c, s) for c in configs for s in seeds]
-    wh = world_hashes(configs)
+    todo = list(pairs)
+    wh = world_hashes(dict.fromkeys(c for c, _ in todo))
     whs = [wh[world_id(c)] for c, _ in todo]
     keys = [cache_key(c, s, w) for (c, s), w in zip(todo, whs, strict=True)]
     archives: dict[int, Archive] = {}

@@ -16,7 +16,7 @@ from scipy import stats as sps
 
 from ..experiment import ALGORITHMS
 from .claims import ClaimResult, ClaimsConfig, check_claims
-from .runs import RunRecord, RunSelectionError, fresh_runs, stored_runs
+from .runs import RunRecord, RunSelectionError, fresh_jobs, stored_runs
 from .stats import welch_interval
 
 #: Tables the claims and the atlas read (the movement table is not needed: stored counts come from the
@@ -49,13 +49,11 @@ def points_of_sweep(path: Path, cache_dir: Path | None = None) -> list[tuple[str
         raise RunSelectionError(
             f"{total - done} of the {total} runs of {path} are missing: run `sgim-repro sweep run {path}` first"
         )
-    out: list[tuple[str, list[RunRecord]]] = []
-    for pt in sweep.points:
-        jobs = [(c, s) for c, s, label in sweep.jobs if label == pt.label]
-        recs = []
-        for c in dict.fromkeys(c for c, _ in jobs):
-            recs += fresh_runs([c], [s for cc, s in jobs if cc == c], cache_dir=cache_dir)
-        out.append((pt.label, recs))
+    recs = fresh_jobs([(c, s) for c, s, _ in sweep.jobs], cache_dir=cache_dir)
+    out: list[tuple[str, list[RunRecord]]] = [(pt.label, []) for pt in sweep.points]
+    where = {pt.label: i for i, pt in enumerate(sweep.points)}
+    for r, label in zip(recs, sweep.labels, strict=True):
+        out[where[label]][1].append(r)
     return out
 
 
