@@ -125,6 +125,7 @@ def archive_missing(cache):
     "damage",
     [truncated, swapped_archive, swapped_entry, other_algorithm, flipped_byte, manifest_not_json, archive_missing],
 )
+@pytest.mark.fault("run cache: damaged or swapped entry")
 def test_a_bad_entry_is_reported_moved_aside_and_recomputed_giving_the_clean_figure(clean, tmp_path, damage):
     cache = copy_of(clean, tmp_path)
     spoiled = damage(cache)
@@ -175,6 +176,7 @@ def _sgim(cache, seen):
         pytest.param(lambda d: (shutil.rmtree(d), d.write_text("x")), "it is not a folder", id="a-file"),
     ],
 )
+@pytest.mark.fault("run cache: entry of another key")
 def test_every_part_of_the_key_is_checked(clean, tmp_path, change, why):
     cache = copy_of(clean, tmp_path)
     d = entry(cache, "sgim-acts", 1)
@@ -187,6 +189,7 @@ def test_every_part_of_the_key_is_checked(clean, tmp_path, change, why):
     assert recs[1].archive.path == d / "events.mcap" and (d / "events.mcap").read_bytes() == good
 
 
+@pytest.mark.fault("run cache: flipped bytes (80, one case)")
 def test_a_flipped_byte_anywhere_is_caught(clean, tmp_path):
     cfg = protocol_config("tiny", "sgim-acts")
     wh = world_hashes([cfg])[world_id(cfg)]
@@ -218,6 +221,7 @@ def tree(root: Path) -> dict:
     return {p.relative_to(root).as_posix(): p.read_bytes() if p.is_file() else None for p in sorted(root.rglob("*"))}
 
 
+@pytest.mark.fault("run cache: clear on a user folder")
 def test_cache_clear_refuses_a_folder_that_is_not_a_run_cache_and_deletes_nothing(tmp_path):
     home = tmp_path / "home"
     (home / "notes").mkdir(parents=True)
@@ -269,6 +273,7 @@ def test_cache_clear_deletes_the_cache_entries_only(clean, tmp_path):
     assert clear_cache(legacy).entries == 18 and list(legacy.iterdir()) == []
 
 
+@pytest.mark.fault("run cache: broken manifest in list")
 def test_cache_list_names_a_broken_entry_in_one_line(clean, tmp_path):
     cache = copy_of(clean, tmp_path)
     bad = {
@@ -290,6 +295,7 @@ def test_cache_list_names_a_broken_entry_in_one_line(clean, tmp_path):
     assert lines[-1] == f"17 cached runs in {cache}; 1 bad entry set aside in {DAMAGED}/ (cache clear deletes them)"
 
 
+@pytest.mark.fault("overwrite: figure --out")
 def test_figure_never_overwrites_without_force_and_checks_before_any_run(clean, tmp_path):
     cache, _ = clean
     out = tmp_path / "fig"
@@ -311,6 +317,7 @@ def test_figure_never_overwrites_without_force_and_checks_before_any_run(clean, 
     assert {p.name: p.read_bytes() for p in out.glob("fig4*")} == first
 
 
+@pytest.mark.fault("overwrite: every writing command")
 def test_one_overwrite_rule_for_every_command_that_writes(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
     refuse_overwrite([a, b], force=False)  # nothing there: fine

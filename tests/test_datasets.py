@@ -58,6 +58,7 @@ def test_build_is_deterministic_and_loads_back_what_the_runs_logged(run_folder, 
     assert load(tar).table("movements").height == mine["movements"].height == 4 * 300
 
 
+@pytest.mark.fault("dataset: missing run or altered file")
 def test_missing_run_and_altered_file_are_named(run_folder, tmp_path):
     folder = build([run_folder], name="mine", version="1", out=tmp_path / "m")
     shutil.rmtree(folder / "sgim-acts-s1")
@@ -324,6 +325,7 @@ def _write_registry(path: Path, content) -> Path:
 
 
 @pytest.mark.parametrize("fault", sorted(REGISTRY_FAULTS))
+@pytest.mark.fault("registry: wrong shape")
 def test_a_registry_of_the_wrong_shape_is_one_line_naming_the_file(sandbox, monkeypatch, fault):
     reg = _write_registry(sandbox / "registry.json", REGISTRY_FAULTS[fault])
     monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(reg))
@@ -341,6 +343,7 @@ def test_a_registry_of_the_wrong_shape_is_one_line_naming_the_file(sandbox, monk
     "path",
     ["missing.json", "a-folder"],
 )
+@pytest.mark.fault("registry: unreadable file")
 def test_a_registry_file_that_cannot_be_read_is_named(sandbox, monkeypatch, path):
     (sandbox / "a-folder").mkdir()
     monkeypatch.setenv("SGIM_REPRO_REGISTRY", os.pathsep.join(["", str(sandbox / path)]))
@@ -391,6 +394,7 @@ def test_registry_entries_are_normalised_duplicates_listed_once_and_unknown_keys
         "qu ick",
     ],
 )
+@pytest.mark.fault("dataset: bad name or spec")
 def test_a_spec_that_is_no_name_is_refused_before_any_path_is_built(sandbox, spec):
     before = _tree(sandbox)
     msg = _raises(lambda: fetch(spec))
@@ -420,6 +424,7 @@ def _good_members(index: dict | None = None, files: dict[str, bytes] = RUN_FILES
     return [(INDEX, json.dumps(index or _index(files)).encode()), *sorted(files.items())]
 
 
+@pytest.mark.fault("registry: path traversal")
 def test_a_registry_entry_named_to_climb_out_of_the_cache_deletes_nothing(sandbox, monkeypatch):
     good = _synthetic_tar(sandbox / "t-1.tar", _good_members())
     victim = sandbox / "victim-1"  # where cache/sgim-repro/datasets/../../../victim-1 lands
@@ -555,6 +560,7 @@ def _synthetic_folder(folder: Path, index: dict | None = None, files: dict[str, 
 
 
 @pytest.mark.parametrize("fault", sorted(FOLDER_FAULTS))
+@pytest.mark.fault("dataset: damaged or hostile folder")
 def test_a_damaged_or_hostile_dataset_folder_is_refused_in_one_line(sandbox, fault):
     folder = _synthetic_folder(sandbox / "ds")
     assert load(folder).name == "t@1"  # the undamaged synthetic dataset opens
@@ -642,6 +648,7 @@ def _tar_case(sandbox: Path, kind: str) -> Path:
 
 
 @pytest.mark.parametrize("kind", sorted(TAR_FAULTS) + sorted(BYTE_FAULTS))
+@pytest.mark.fault("dataset: damaged or hostile tar")
 def test_a_hostile_or_damaged_dataset_tar_is_refused_and_leaves_nothing(sandbox, monkeypatch, kind):
     tar_path = _tar_case(sandbox, kind)
     entry = _entry(sha256=_sha(tar_path.read_bytes()), bytes=max(1, tar_path.stat().st_size), urls=[str(tar_path)])
@@ -663,6 +670,7 @@ def test_a_tar_repacked_with_dot_slash_names_and_folders_opens(sandbox):
     assert load(_synthetic_tar(sandbox / "t.tar", members, fmt=tarfile.PAX_FORMAT)).name == "t@1"
 
 
+@pytest.mark.fault("dataset: damaged cached copy")
 def test_a_damaged_copy_in_the_cache_is_unpacked_again(sandbox):
     tar_path = _synthetic_tar(sandbox / "t-1.tar", _good_members())
     ds = load(tar_path)
@@ -676,6 +684,7 @@ def test_a_damaged_copy_in_the_cache_is_unpacked_again(sandbox):
 
 
 @pytest.mark.parametrize("fault", ["wrong-size", "missing-file", "missing-package-file", "wrong-sha256"])
+@pytest.mark.fault("dataset: bad download")
 def test_fetch_checks_size_and_hash_of_every_source_and_leaves_nothing(sandbox, monkeypatch, fault):
     good = _synthetic_tar(sandbox / "t-1.tar", _good_members())
     entry = _entry(sha256=_sha(good.read_bytes()), bytes=good.stat().st_size, urls=[str(good)])
@@ -708,6 +717,7 @@ def _failing_replace(fail_on: int):
 
 
 @pytest.mark.parametrize("fail_on", [1, 2])
+@pytest.mark.fault("dataset: unpack fails half-way")
 def test_unpack_that_fails_half_way_keeps_the_old_copy_and_no_temporary(sandbox, monkeypatch, fail_on):
     tar_path = _synthetic_tar(sandbox / "t-1.tar", _good_members())
     ds = load(tar_path)
@@ -719,6 +729,7 @@ def test_unpack_that_fails_half_way_keeps_the_old_copy_and_no_temporary(sandbox,
 
 
 @pytest.mark.parametrize("error", [OSError(28, "No space left on device"), RuntimeError("a bug"), KeyboardInterrupt()])
+@pytest.mark.fault("dataset: unpack fails half-way")
 def test_unpack_removes_its_temporary_on_any_exception(sandbox, monkeypatch, error):
     tar_path = _synthetic_tar(sandbox / "t-1.tar", _good_members())
 
@@ -737,6 +748,7 @@ def test_unpack_removes_its_temporary_on_any_exception(sandbox, monkeypatch, err
 
 @pytest.mark.parametrize("out", ["mine-1.tar", "mine"])
 @pytest.mark.parametrize("error", [OSError(28, "No space left on device"), KeyboardInterrupt()])
+@pytest.mark.fault("dataset: build fails half-way")
 def test_build_that_fails_half_way_leaves_no_temporary(run_folder, sandbox, monkeypatch, out, error):
     def boom(*args, **kwargs):
         raise error
@@ -753,6 +765,7 @@ def test_build_that_fails_half_way_leaves_no_temporary(run_folder, sandbox, monk
     assert _tree(sandbox) == before
 
 
+@pytest.mark.fault("dataset: build fails half-way")
 def test_build_force_that_fails_half_way_keeps_the_old_dataset(run_folder, sandbox, monkeypatch):
     old = build([run_folder], name="mine", version="1", out=sandbox / "mine")
     before = _tree(sandbox)
@@ -778,6 +791,7 @@ def test_build_force_that_fails_half_way_keeps_the_old_dataset(run_folder, sandb
         ("--version", "../1"),
     ],
 )
+@pytest.mark.fault("dataset: bad name or spec")
 def test_build_refuses_a_name_or_version_that_no_registry_would_take(run_folder, sandbox, option, value):
     args = {"--name": "mine", "--version": "1"} | {option: value}
     before = _tree(sandbox)
@@ -787,6 +801,7 @@ def test_build_refuses_a_name_or_version_that_no_registry_would_take(run_folder,
 
 
 @pytest.mark.parametrize("target", ["a-user-folder", "a-folder.tar", "a-file"])
+@pytest.mark.fault("dataset: --force onto a user file")
 def test_build_force_replaces_only_a_dataset_never_another_folder_or_file(run_folder, sandbox, target):
     out = sandbox / target
     if target == "a-file":

@@ -7,8 +7,9 @@ commands given bad paths. The contract, checked for every fault: a clear error n
 prefix of the run flagged incomplete; never a traceback, never a hang (every wait is bounded), never a
 silently wrong table, never a deleted or overwritten user file.
 
-``python tests/test_faults.py`` runs this file and prints how many faults were injected and how many met
-the contract (``--slow`` adds the slow part).
+``python tests/test_faults.py`` runs this file and the ``fault``-marked tests of test_cache.py and
+test_datasets.py (one fault per case), and prints how many faults were injected and how many met the
+contract (``--slow`` adds the slow part).
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ runner = CliRunner()
 FLUSH = 50  # movements per flushed chunk of the recorded archive
 CFG = RunConfig(algorithm="sgim-acts", movements=300, eval_every=100)
 FAST = settings(deadline=None, database=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
-CLI = [sys.executable, "-c", "from sgim_repro.cli.app import main; main()"]
+# -P: never put the working folder first on sys.path (from a checkout it would shadow the installed package,
+# whose cli/, viewers/... are mapped under sgim_repro.)
+CLI = [sys.executable, "-P", "-c", "from sgim_repro.cli.app import main; main()"]
 
 
 # ----- the tally printed by `python tests/test_faults.py` -----------------------------------------------------
@@ -606,6 +609,9 @@ def test_many_cuts_and_appends(recorded, data):
     cut_and_append(recorded, data)
 
 
+#: The other suites whose ``fault``-marked tests inject faults (one per case): the run cache, the datasets.
+ALSO = ("test_cache.py", "test_datasets.py")
+
 if __name__ == "__main__":  # the tally: python tests/test_faults.py [--slow]
     from collections import Counter
 
@@ -614,7 +620,18 @@ if __name__ == "__main__":  # the tally: python tests/test_faults.py [--slow]
     t0 = time.perf_counter()
     select = [] if "--slow" in sys.argv else ["-m", "not slow"]
     code = subprocess.run(
-        [sys.executable, "-m", "pytest", __file__, "-q", "-p", "no:cacheprovider", *select],
+        [
+            sys.executable,
+            "-P",
+            "-m",
+            "pytest",
+            __file__,
+            *(str(Path(__file__).with_name(f)) for f in ALSO),
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            *select,
+        ],
         env={**os.environ, "SGIM_FAULTS_LOG": log},
     ).returncode
     counts: Counter[tuple[str, str]] = Counter()
