@@ -66,39 +66,6 @@ def executor_from(kind: str, jobs: int | None, scheduler: str | None):
         fail(str(exc))
 
 
-def _select(
-    dataset: str | None,
-    runs: Path | None,
-    seeds: str | None,
-    protocol: str,
-    jobs: int | None,
-    cache: Path | None,
-    algorithms: tuple[str, ...],
-    quiet: bool,
-    *,
-    executor: str = "local",
-    scheduler: str | None = None,
-    group_by: str | None = None,
-):
-    """The runs to use (as tables), where they came from, and each run's group label (with --group-by)."""
-    recs, source, groups = _records(
-        dataset,
-        runs,
-        seeds,
-        protocol,
-        jobs,
-        cache,
-        algorithms,
-        quiet,
-        executor=executor,
-        scheduler=scheduler,
-        group_by=group_by,
-    )
-    from sgim_repro.archive.tables import tables
-
-    return tables([r.archive for r in recs]), source, groups
-
-
 def _records(
     dataset: str | None,
     runs: Path | None,
@@ -229,7 +196,7 @@ def figure_command(
     if group_by is not None and numbers != ["3"]:
         fail("--group-by is for figure 3")
     refuse_overwrite(_figure_files(out, numbers), force)
-    tabs, source, groups = _select(
+    recs, source, groups = _records(
         dataset,
         runs,
         seeds,
@@ -242,6 +209,9 @@ def figure_command(
         scheduler=scheduler,
         group_by=group_by,
     )
+    from sgim_repro.archive.tables import tables
+
+    tabs = tables([r.archive for r in recs])
     for n in numbers:
         for p in make(n, tabs, out, groups):
             typer.echo(f"wrote {p}")
