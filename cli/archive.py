@@ -134,6 +134,8 @@ def verify_command(
         typer.echo(f"first differing event: #{d['index']} ({d['topic']})")
         typer.echo(f"  archived: {json.dumps(d['archived'], sort_keys=True)[:600]}")
         typer.echo(f"  re-run:   {json.dumps(d['rerun'], sort_keys=True)[:600]}")
+    else:
+        typer.echo(f"no event differs beyond what the causes below name ({res.n_events} events compared)")
     for c in res.causes or ["no difference in code version, world data or platform was found"]:
         typer.echo(f"likely cause: {c}")
     raise typer.Exit(1)

@@ -259,3 +259,16 @@ def test_the_movement_budget_has_a_documented_maximum():
     assert RunConfig(movements=MAX_MOVEMENTS).movements == MAX_MOVEMENTS
     with pytest.raises(ConfigError, match="between 1 and 1_000_000"):
         RunConfig(movements=10**23)
+
+
+def test_verify_names_config_fields_an_older_archive_predates():
+    """An archive made before config fields were added (the shipped quick@1 dataset) re-runs at their
+    defaults: verify says so, and finds no other difference."""
+    from sgim_repro.archive.verify import added_fields, verify
+    from sgim_repro.datasets import load
+
+    arc = next(a for a in load("quick").archives() if a.path.parent.name == "sgim-acts-s0")
+    res = verify(arc.path.parent)
+    assert not res.identical and res.first_difference is None
+    assert any("predates" in c and "learner.young_interest='zero'" in c and "alone" in c for c in res.causes)
+    assert added_fields({"a": 1, "b": {"c": 2}}, {"a": 1, "b": {"c": 2, "d": 3}, "e": 4}) == {"b.d": 3, "e": 4}

@@ -15,8 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, from_nested
-from ..events import Event
+from ..config import ConfigError, from_nested, to_dict
+from ..events import Event, RunStarted
 from ..fingerprint import platform_fingerprint
 from ..sinks import Tee
 from .reader import Archive, ArchiveError, read_archive
@@ -100,8 +100,10 @@ class _Compare:
     ``prefix``: the archive is incomplete; stop the re-run (:class:`_PrefixDone`) once it is past its end.
     """
 
-    def __init__(self, old: list[Event], prefix: bool) -> None:
+    def __init__(self, old: list[Event], prefix: bool, added: dict | None = None) -> None:
         self.old, self.n, self.first, self.prefix = old, 0, None, prefix
+        self.added = added or {}  # config fields the archive predates, at their defaults
+        self.start_config_only = False  # the start events differ in those fields (and the hash) alone
 
     def emit(self, event: Event) -> None:
         i, self.n = self.n, self.n + 1
@@ -112,6 +114,9 @@ class _Compare:
                 self.first = {"index": i, "topic": "(end)", "archived": f"{len(self.old)} events", "rerun": "more"}
             elif self.old[i] != event:
                 a = self.old[i]
+                if self.added and isinstance(a, RunStarted) and _same_but_added(a, event, self.added):
+                    self.start_config_only = True
+                    return
                 self.first = {"index": i, "topic": a.TOPIC, "archived": a.to_dict(), "rerun": event.to_dict()}
 
     def close(self) -> None:
@@ -124,6 +129,36 @@ class _Compare:
                 "archived": f"{len(self.old)} events",
                 "rerun": f"{self.n} events",
             }
+
+
+def added_fields(archived: dict, current: dict, prefix: str = "") -> dict:
+    """Fields of ``current`` (a config as a dict) that ``archived`` lacks, dotted, with their values: what a
+    newer sgim-repro added to the config since the archive was made."""
+    out = {}
+    for k, v in current.items():
+        if k not in archived:
+            out[prefix + k] = v
+        elif isinstance(v, dict) and isinstance(archived[k], dict):
+            out |= added_fields(archived[k], v, f"{prefix}{k}.")
+    return out
+
+
+def _drop(d: dict, dotted: str) -> None:
+    head, _, rest = dotted.partition(".")
+    if rest:
+        _drop(d.get(head, {}), rest)
+    else:
+        d.pop(head, None)
+
+
+def _same_but_added(archived: RunStarted, rerun: Event, added: dict) -> bool:
+    """The two start events differ only in the added config fields and so in the config hash."""
+    new = rerun.to_dict()
+    for name in added:
+        _drop(new["config"], name)
+    old = archived.to_dict()
+    old["config_hash"] = new["config_hash"]
+    return old == new
 
 
 def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) -> VerifyResult:
@@ -147,7 +182,8 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
     old = arc.events()
     m = read_manifest(path)
     world = load_world(cfg)
-    cmp = _Compare(old, prefix=not arc.complete)
+    added = added_fields(arc.started().config, to_dict(cfg))
+    cmp = _Compare(old, prefix=not arc.complete, added=added)
     with tempfile.TemporaryDirectory() as tmp:
         new_path = Path(tmp) / "events.mcap"
         sink = McapSink(new_path)
@@ -180,9 +216,19 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
             causes.append(
                 f"the archived run came from a modified checkout (commit {str(git.get('commit', '?'))[:12]}, dirty)"
             )
+    if added:
+        shown = ", ".join(f"{k}={v!r}" for k, v in sorted(added.items()))
+        causes.append(
+            f"the archive predates {len(added)} config field(s), re-run at their defaults ({shown}); "
+            + (
+                "its start event differs in them (and the config hash) alone"
+                if cmp.start_config_only
+                else "the start event differs beyond them"
+            )
+        )
     if not arc.complete:
         causes.append(arc.problem or "the archive is incomplete")
-    identical = first is None and old_sha == new_sha
+    identical = first is None and old_sha == new_sha and not cmp.start_config_only
     if first is None and old_sha != new_sha and not causes:
         causes.append("same events but different bytes: the MCAP library or its settings changed")
     return VerifyResult(identical, old_sha, new_sha, len(old), first, causes)
