@@ -431,11 +431,7 @@ def report_command(
     """
     from sgim_repro.paper_figures.report import write_report
 
-    targets = [out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"]
-    if not force and any(t.exists() for t in targets):
-        fail(
-            f"{out} already holds a report ({', '.join(t.name for t in targets if t.exists())}); pass --force to overwrite it"
-        )
+    refuse_overwrite([out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"], force)
     t0 = time.perf_counter()
     points, source, protocol = _points(
         dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by
