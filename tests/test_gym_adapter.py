@@ -72,6 +72,7 @@ def test_mountain_car_implements_the_protocol():
     assert o.info["steps"] == 200 and isinstance(o.info["reset_seed"], int)
     json.dumps(env.config)  # JSON-able
     assert env.config["id"] == "MountainCarContinuous-v0" and env.config["outcome"] == [0, 1]
+    assert env.config["gymnasium"] == gym.__version__
 
 
 def test_knots_map_to_the_action_bounds_and_interpolate_linearly():

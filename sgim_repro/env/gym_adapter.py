@@ -169,6 +169,7 @@ class GymEnvironment:
             "high": list(self.space.high),
             "deterministic": deterministic,
             "seed": seed,
+            "gymnasium": str(gym.__version__),  # a release may change an env's dynamics
         }
 
     def _setup(self, gym, id, knots, horizon, outcome, low, high, labels, outcome_name, deterministic, seed) -> None:
@@ -323,6 +324,7 @@ class GymEnvironment:
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         cfg = dict(state["config"])
+        cfg.pop("gymnasium")
         self.__init__(cfg.pop("id"), name=state["name"], **cfg)
 
     def __repr__(self) -> str:
