@@ -16,8 +16,10 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
-from .format import INDEX, DatasetError, _read_index, sha256_file, unpack, verify_folder
-from .schema import check_name, check_registry, check_version, confined, parse_json, show
+from sgim_repro.storage import user_cache_dir
+
+from .folder import read_index, sha256_file, unpack, verify_folder
+from .schema import INDEX, DatasetError, check_name, check_registry, check_version, confined, parse_json, show
 
 
 def _package_file(name: str) -> Path:
@@ -81,8 +83,6 @@ def resolve(spec: str) -> dict:
 
 def datasets_dir() -> Path:
     """Where fetched datasets live (``$XDG_CACHE_HOME/sgim-repro/datasets``)."""
-    from sgim_repro.env.world import user_cache_dir
-
     return user_cache_dir() / "datasets"
 
 
@@ -165,7 +165,7 @@ def entry_for_tar(tar: Path, *, name: str, version: str, urls: list[str], descri
     """
     tar = Path(tar)
     with tempfile.TemporaryDirectory() as tmp:
-        index = _read_index(unpack(tar, Path(tmp) / "x"))
+        index = read_index(unpack(tar, Path(tmp) / "x"))
     try:
         sha, size = sha256_file(tar), tar.stat().st_size
     except OSError as exc:

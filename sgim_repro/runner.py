@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import platform
 import shutil
 import signal
@@ -33,6 +32,7 @@ from .events import Decision, Movement, RunFinished
 from .experiment import RunConfig, run
 from .fingerprint import platform_fingerprint
 from .sinks import Sink, Tee
+from .storage import write_bytes_atomic
 
 
 class RunExistsError(FileExistsError):
@@ -235,6 +235,6 @@ def _stop(archive: McapSink, others: list, why: dict[str, str]) -> None:
 
 
 def _write_manifest(d: Path, manifest: dict) -> None:
-    tmp = d / f".{MANIFEST}.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, d / MANIFEST)
+    # A fixed temporary name: one process writes a run directory, and the run cache knows a leftover one.
+    text = json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    write_bytes_atomic(d / MANIFEST, text.encode(), temp=f".{MANIFEST}.tmp")
