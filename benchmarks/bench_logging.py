@@ -91,10 +91,25 @@ def main() -> None:
         big = d / "big.mcap"
         t0 = time.perf_counter()
         sink = McapSink(big, flush_every=10_000)
-        sink.emit(RunStarted("sgim-acts", 0, ("autonomous",), {}, "synthetic", "-", "-", "0"))
+        sink.emit(
+            RunStarted(
+                algorithm="sgim-acts",
+                seed=0,
+                strategies=("autonomous",),
+                config={},
+                config_hash="synthetic",
+                world_key="-",
+                world_data_hash="-",
+                package_version="0",
+            )
+        )
         for i in range(n):
-            sink.emit(Movement(i, i // 10, tuple(pol[i].tolist()), "throw", tuple(val[i].tolist())))
-        sink.emit(RunFinished(n, n // 10, {"throw": 0.0}, 0.0))
+            sink.emit(
+                Movement(
+                    index=i, episode=i // 10, policy=tuple(pol[i].tolist()), kind="throw", value=tuple(val[i].tolist())
+                )
+            )
+        sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
         sink.close()
         write = time.perf_counter() - t0
         rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

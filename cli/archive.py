@@ -48,6 +48,7 @@ def inspect_command(
         "complete": arc.complete,
         "problem": arc.problem,
         **{k: getattr(st, k) if st else None for k in (*RUN_FIELDS, "schema_version", "config")},
+        "environment": arc.metadata.get("environment") or ({"factory": cfg.env} if cfg is not None else None),
         "events": arc.counts(),
         "manifest": None if m is None else {k: m.get(k) for k in ("complete", "interrupted")},
         "manifest_problem": m_problem,
@@ -57,6 +58,14 @@ def inspect_command(
         return
     for k in ("archive", "sha256", "bytes", "complete", *RUN_FIELDS):
         typer.echo(f"{k:16s} {info[k]}")
+    env = info["environment"]
+    if env is not None:
+        extra = (
+            ""
+            if len(env) == 1
+            else f" (version {env.get('version')}, module sha256 {env.get('module_sha256', '')[:12]})"
+        )
+        typer.echo(f"{'environment':16s} {env['factory']}{extra}")
     if arc.problem:
         typer.echo(f"{'problem':16s} {arc.problem}")
     typer.echo("events          " + ", ".join(f"{k} {v}" for k, v in info["events"].items()))

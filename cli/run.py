@@ -11,7 +11,7 @@ from sgim_repro.config import MAX_MOVEMENTS
 
 from .common import Interrupted, build_config, check_signals, deferred_signals, fail, refuse_overwrite, writable_folder
 
-ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts"
+ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d"
 
 
 def run_command(
@@ -26,7 +26,13 @@ def run_command(
         int | None,
         typer.Option(min=1, help=f"Movement budget per run (default: the config's, 10000; at most {MAX_MOVEMENTS:_})."),
     ] = None,
-    env: Annotated[str | None, typer.Option(help="Environment: tabletop or reach.")] = None,
+    env: Annotated[
+        str | None,
+        typer.Option(
+            help="Environment: tabletop, reach, or an import path MODULE:FACTORY (e.g. toy_env:make; "
+            "docs/extending.md). Default: the config's (tabletop)."
+        ),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")
     ] = None,
@@ -52,6 +58,7 @@ def run_command(
     Examples:
       sgim-repro run --algorithm sgim-acts --seeds 0-9
       sgim-repro run -a sagg-riac --env reach --movements 5000 --set learner.window=10
+      sgim-repro run -a sagg-riac --env toy_env:make --movements 300
     """
     from sgim_repro.runner import RunInterrupted, parse_seeds
 
@@ -86,7 +93,8 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
 
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
     """
-    from sgim_repro.experiment import load_world, world_id
+    from sgim_repro.config import ConfigError
+    from sgim_repro.experiment import check_runnable, load_world, world_id
     from sgim_repro.runner import RunExistsError, run_to_dir
 
     worlds: dict = {}
@@ -112,6 +120,10 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
             key = world_id(cfg)
             if key not in worlds:
                 worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
+            try:
+                check_runnable(cfg, worlds[key])  # before any run directory exists
+            except ConfigError as exc:
+                fail(f"{cfg.algorithm} on {cfg.env}: {exc}")
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
                 extra = _viewer_sink(viewer, cfg, s, out, worlds[key])

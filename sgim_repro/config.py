@@ -41,6 +41,7 @@ def option(
     *,
     check: Callable[[Any], bool] | None = None,
     expect: str = "",
+    sparse: bool = False,
 ) -> Any:
     """Declare a config field.
 
@@ -50,10 +51,15 @@ def option(
         tag: provenance, one of ``paper``, ``lineage``, ``ours``.
         check: optional predicate on the (type-checked) value.
         expect: what ``check`` requires, in words, for the error message.
+        sparse: the field is left out of :func:`to_dict` (so of the config's hash and of the record) while
+            it holds its default. A field added after runs were archived is declared sparse so that adding
+            it changes no existing run's config hash or bytes; reading a dict without it gives the default.
     """
     if tag not in TAGS:
         raise ValueError(f"tag must be one of {TAGS}, got {tag!r}")
-    return dataclasses.field(default=default, metadata={"doc": doc, "tag": tag, "check": check, "expect": expect})
+    return dataclasses.field(
+        default=default, metadata={"doc": doc, "tag": tag, "check": check, "expect": expect, "sparse": sparse}
+    )
 
 
 def _type_ok(value: Any, tp: Any) -> bool:
@@ -88,6 +94,8 @@ def _type_ok(value: Any, tp: Any) -> bool:
 
 def _coerce(value: Any, tp: Any) -> Any:
     """Lists from JSON/TOML become tuples; ints become floats where a float is expected."""
+    if tp is Any:
+        return _freeze(value)
     origin = get_origin(tp)
     if origin is tuple and isinstance(value, Mapping):
         value = tuple(sorted(value.items()))  # a TOML table for a tuple of (key, value) pairs
@@ -103,6 +111,13 @@ def _coerce(value: Any, tp: Any) -> Any:
         return float(value)
     if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
         return from_dict(tp, value)
+    return value
+
+
+def _freeze(value: Any) -> Any:
+    """Lists (at any depth) as tuples, so a free-form value stays hashable."""
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
     return value
 
 
@@ -137,11 +152,18 @@ class Config:
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
-    """A config as a plain dict of JSON-able values (tuples become lists, nested configs dicts)."""
+    """A config as a plain dict of JSON-able values (tuples become lists, nested configs dicts).
+
+    A ``sparse`` field (see :func:`option`) at its default is left out.
+    """
 
     def conv(v: Any) -> Any:
         if dataclasses.is_dataclass(v):
-            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v)}
+            return {
+                f.name: conv(getattr(v, f.name))
+                for f in dataclasses.fields(v)
+                if not (f.metadata.get("sparse") and getattr(v, f.name) == f.default)
+            }
         if isinstance(v, tuple):
             return [conv(x) for x in v]
         return v

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 SCHEMA_VERSION = 1
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Event:
     """Base of all events; ``TOPIC`` names the stream."""
 
@@ -43,7 +43,7 @@ def _plain(v: Any) -> Any:
     return v
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunStarted(Event):
     """A run begins: its full resolved config and the hashes of the shared data it uses."""
 
@@ -59,7 +59,7 @@ class RunStarted(Event):
     schema_version: int = SCHEMA_VERSION
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Decision(Event):
     """The meta level's choice for an episode: mode, region, strategy (and teacher), goal."""
 
@@ -75,7 +75,7 @@ class Decision(Event):
     goal: tuple[float, ...]  # in the subspace's units
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Demonstration(Event):
     """A teacher's answer to a request."""
 
@@ -90,7 +90,7 @@ class Demonstration(Event):
     policy: tuple[float, ...]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Movement(Event):
     """One executed (and stored) movement of the learner."""
 
@@ -102,7 +102,7 @@ class Movement(Event):
     value: tuple[float, ...]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EpisodeCompetence(Event):
     """An episode's competence and where it was credited."""
 
@@ -118,7 +118,7 @@ class EpisodeCompetence(Event):
     explored_randomly: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class InterestUpdate(Event):
     """The interest of a (region, strategy) pair after an episode or a split."""
 
@@ -130,7 +130,7 @@ class InterestUpdate(Event):
     n_episodes: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RegionSplit(Event):
     """A region cut in two."""
 
@@ -149,7 +149,7 @@ class RegionSplit(Event):
     score: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Evaluation(Event):
     """Benchmark error of the nearest-neighbour inverse model (fraction of the diagonal)."""
 
@@ -161,7 +161,7 @@ class Evaluation(Event):
     stored: dict[str, int]  # distinct stored outcomes per type
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunFinished(Event):
     """A run ends."""
 

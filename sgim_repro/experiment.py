@@ -8,14 +8,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
-from .env.base import Outcome, OutcomeSpace, normalised_distance
+from .env.base import Outcome, OutcomeSpace, Request, normalised_distance
 from .env.reach import ReachConfig
+from .env.registry import ENV_EXPECT, EnvError, factory_world, is_builtin, is_env_spec, provenance
 from .env.tabletop import TabletopConfig
 from .env.teachers import Demonstration as Demo
 from .env.world import World, WorldConfig, reach_world, tabletop_world
@@ -30,6 +31,7 @@ from .events import (
     RunFinished,
     RunStarted,
 )
+from .learner import sgim_d  # noqa: F401 - registers the sgim-d strategy
 from .learner.config import LearnerConfig
 from .learner.core import MetaLevel
 from .learner.memory import Memory
@@ -37,7 +39,7 @@ from .learner.strategies import competence, make_strategy
 from .seeding import generator
 from .sinks import Sink
 
-#: The nine algorithms of spec §5: one core, each a strategy set.
+#: The nine algorithms of spec §5 in the tabletop world (three teachers): one core, each a strategy set.
 ALGORITHMS: dict[str, tuple[str, ...]] = {
     "random": ("random",),
     "sagg-riac": ("autonomous",),
@@ -45,6 +47,60 @@ ALGORITHMS: dict[str, tuple[str, ...]] = {
     **{f"emulation-{n}": (f"emulation-{n}",) for n in (1, 2, 3)},
     "sgim-acts": ("autonomous", *(f"mimicry-{n}" for n in (1, 2, 3)), *(f"emulation-{n}" for n in (1, 2, 3))),
 }
+#: Algorithms beyond the paper's nine (not part of its claims; drawn only when asked for by name).
+EXTRA_ALGORITHMS: dict[str, str] = {
+    "sgim-d": "SGIM-D (Nguyen, Baranes & Oudeyer 2011): SAGG-RIAC with demonstrations scheduled by the teachers",
+}
+ALGORITHM_EXPECT = (
+    "one of random, sagg-riac, mimicry-<n>, emulation-<n>, sgim-acts, sgim-d (<n>: a teacher number; "
+    "the tabletop world has teachers 1..3)"
+)
+
+
+def _numbered(name: str, prefix: str) -> int | None:
+    rest = name[len(prefix) :] if name.startswith(prefix) else ""
+    return int(rest) if rest.isdigit() and int(rest) >= 1 else None
+
+
+def is_algorithm(name: Any) -> bool:
+    """Whether ``name`` is an algorithm in some world (``mimicry-7`` is one where there are 7 teachers)."""
+    if not isinstance(name, str):
+        return False
+    return (
+        name in ALGORITHMS
+        or name in EXTRA_ALGORITHMS
+        or any(_numbered(name, p) is not None for p in ("mimicry-", "emulation-"))
+    )
+
+
+def algorithm_strategies(name: str, n_teachers: int) -> tuple[str, ...]:
+    """The strategy set of algorithm ``name`` in a world with ``n_teachers`` teachers.
+
+    ``mimicry-N`` / ``emulation-N`` use teacher N; ``sgim-acts`` uses autonomous exploration and mimicry and
+    emulation of every teacher; ``sgim-d`` is its own strategy (see :mod:`sgim_repro.learner.sgim_d`).
+
+    Raises:
+        ConfigError: an unknown algorithm, or a social one this world's teachers cannot serve.
+    """
+    have = f"teachers 1..{n_teachers}" if n_teachers else "no teachers (only random and sagg-riac run on it)"
+    if name == "random":
+        return ("random",)
+    if name == "sagg-riac":
+        return ("autonomous",)
+    for prefix in ("mimicry-", "emulation-"):
+        t = _numbered(name, prefix)
+        if t is not None:
+            if t > n_teachers:
+                raise ConfigError(f"RunConfig.algorithm = {name!r}: this world has {have}")
+            return (name,)
+    if name in ("sgim-acts", "sgim-d"):
+        if n_teachers == 0:
+            raise ConfigError(f"RunConfig.algorithm = {name!r} needs teachers; this world has {have}")
+        if name == "sgim-d":
+            return ("sgim-d",)
+        ts = range(1, n_teachers + 1)
+        return ("autonomous", *(f"mimicry-{n}" for n in ts), *(f"emulation-{n}" for n in ts))
+    raise ConfigError(f"RunConfig.algorithm = {name!r}: expected {ALGORITHM_EXPECT}")
 
 
 @dataclass(frozen=True)
@@ -53,15 +109,30 @@ class RunConfig(Config):
 
     algorithm: str = option(
         "sgim-acts",
-        "Algorithm: " + ", ".join(ALGORITHMS) + ".",
+        "Algorithm: " + ", ".join(ALGORITHMS) + " (the paper's nine), or sgim-d; mimicry-<n> and emulation-<n> "
+        "for any teacher n of the world.",
         "paper",
-        check=lambda v: v in ALGORITHMS,
-        expect="one of " + ", ".join(ALGORITHMS),
+        check=is_algorithm,
+        expect=ALGORITHM_EXPECT,
     )
     strategies: tuple[str, ...] = option(
         (), "Strategy set overriding the algorithm's (e.g. a new strategy); empty: the algorithm's.", "ours"
     )
-    env: Literal["tabletop", "reach"] = option("tabletop", "Environment: the tabletop arm or the reaching arm.", "ours")
+    env: str = option(
+        "tabletop",
+        "Environment: tabletop (the paper's arm), reach (the reaching arm), or an import path MODULE:FACTORY "
+        "whose factory returns an Environment (docs/extending.md).",
+        "ours",
+        check=is_env_spec,
+        expect=ENV_EXPECT,
+    )
+    env_options: tuple[tuple[str, Any], ...] = option(
+        (),
+        "Keyword arguments for an import-path environment's factory (a TOML table, e.g. --set "
+        "'env_options={links=2}'); must be empty for the built-in ones.",
+        "ours",
+        sparse=True,
+    )
     movements: int = option(
         10_000,
         "Movement budget per run (the last episode is cut at the budget).",
@@ -83,22 +154,44 @@ class RunConfig(Config):
     reach: ReachConfig = field(default_factory=ReachConfig, metadata={"doc": "The reaching arm.", "tag": "lineage"})
     world: WorldConfig = field(default_factory=WorldConfig, metadata={"doc": "Teachers and benchmark.", "tag": "ours"})
 
-    @property
-    def strategy_names(self) -> tuple[str, ...]:
-        """The strategies this run uses."""
-        return self.strategies or ALGORITHMS[self.algorithm]
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.env_options and is_builtin(self.env):
+            raise ConfigError(
+                f"RunConfig.env_options = {dict(self.env_options)!r}: the built-in environment {self.env!r} takes "
+                "its settings from its own section ([tabletop] or [reach]); env_options is for import paths"
+            )
+        names = [k for k, _ in self.env_options]
+        if any(not isinstance(k, str) or not k.isidentifier() for k in names) or len(set(names)) != len(names):
+            raise ConfigError(f"RunConfig.env_options: keys must be distinct Python identifiers, got {names!r}")
+
+    def strategy_names(self, n_teachers: int = 3) -> tuple[str, ...]:
+        """The strategies this run uses in a world with ``n_teachers`` teachers."""
+        return self.strategies or algorithm_strategies(self.algorithm, n_teachers)
 
 
 def world_id(cfg: RunConfig) -> tuple:
     """What determines the world a config runs in (runs with equal ids share teachers and benchmark)."""
-    return (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
+    if is_builtin(cfg.env):
+        return (cfg.env, cfg.tabletop, cfg.reach, cfg.world)
+    return (cfg.env, cfg.env_options, cfg.world)
 
 
 def load_world(cfg: RunConfig, progress: Callable[[str], None] | None = None) -> World:
-    """The world a config runs in (tabletop: shipped or cached teacher data; reach: computed)."""
+    """The world a config runs in (tabletop: shipped or cached teacher data; reach: computed; an import
+    path: built by its factory, see :mod:`sgim_repro.env.registry`).
+
+    Raises:
+        ConfigError: an import-path environment that cannot be imported, built, or is not an Environment.
+    """
     if cfg.env == "tabletop":
         return tabletop_world(cfg.tabletop, cfg.world, progress=progress)
-    return reach_world(cfg.reach, cfg.world)
+    if cfg.env == "reach":
+        return reach_world(cfg.reach, cfg.world)
+    try:
+        return factory_world(cfg.env, dict(cfg.env_options), cfg.world)
+    except EnvError as exc:
+        raise ConfigError(f"RunConfig.env: {exc}") from None
 
 
 class _Episode:
@@ -110,12 +203,26 @@ class _Episode:
         self.rng = run.rng_learner
         self.config = run.cfg.learner
         self.policy_dim = run.env.policy_dim
+        self.n_teachers = len(run.world.teachers)
+
+    @property
+    def episode(self) -> int:
+        return self._run.episode
 
     def move(self, policy: np.ndarray) -> Outcome:
         return self._run.move(policy)
 
-    def ask(self, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo:
-        return self._run.ask(teacher, request, space, goal)
+    def ask(
+        self,
+        teacher: int,
+        request: str,
+        space: OutcomeSpace,
+        goal: tuple[float, ...],
+        *,
+        rule: str | None = None,
+        turn: int = 0,
+    ) -> Demo:
+        return self._run.ask(teacher, request, space, goal, rule=rule, turn=turn)
 
 
 class _Run:
@@ -137,22 +244,42 @@ class _Run:
         p = np.asarray(policy, dtype=np.float64)
         o = self.env.execute(p, self.rng_env)
         i = self.memory.add(p, o)
-        self.sink.emit(Movement(i, self.episode, tuple(p.tolist()), o.kind, o.value))
+        self.sink.emit(Movement(index=i, episode=self.episode, policy=tuple(p.tolist()), kind=o.kind, value=o.value))
         if (i + 1) % self.cfg.eval_every == 0:
             self.evaluate()
         return o
 
-    def ask(self, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo:
+    def ask(
+        self,
+        teacher: int,
+        request: str,
+        space: OutcomeSpace,
+        goal: tuple[float, ...],
+        *,
+        rule: str | None = None,
+        turn: int = 0,
+    ) -> Demo:
         t = self.world.teacher(teacher)
-        rule = self.cfg.learner.mimicry_request if request == "mimicry" else "random"
-        if rule == "nearest":
-            d = t.nearest_demo(space, goal)
-        elif rule == "near":
-            d = t.near_demo(space, goal, self.cfg.learner.mimicry_k, self.rng_teachers)
-        else:
-            d = t.random_demo(self.rng_teachers)
+        if rule is None:
+            rule = self.cfg.learner.mimicry_request if request == "mimicry" else "random"
+        d = t.answer(Request(request, space, goal, rule, self.cfg.learner.mimicry_k, turn), self.rng_teachers)
+        policy = tuple(float(x) for x in d.policy)
+        if len(policy) != self.env.policy_dim or d.kind not in self.spaces:
+            raise ValueError(
+                f"teacher {teacher} ({getattr(t, 'name', '?')}) answered a policy of {len(policy)} numbers of type "
+                f"{d.kind!r}; this environment takes {self.env.policy_dim} and has types {', '.join(self.spaces)}"
+            )
         self.sink.emit(
-            Demonstration(self.episode, len(self.memory), teacher, request, d.index, d.kind, d.outcome, d.policy)
+            Demonstration(
+                episode=self.episode,
+                movement=len(self.memory),
+                teacher=teacher,
+                request=request,
+                index=d.index,
+                kind=d.kind,
+                outcome=tuple(d.outcome),
+                policy=policy,
+            )
         )
         return d
 
@@ -175,8 +302,26 @@ class _Run:
             errors[kind] = float(np.mean(err))
         mean = sum(errors.values()) / len(errors)
         stored = {k: self.memory.count(k) for k in self.spaces}
-        self.last_eval = Evaluation(len(self.memory), self.episode, errors, mean, stored)
+        self.last_eval = Evaluation(
+            movement=len(self.memory), episode=self.episode, errors=errors, mean_error=mean, stored=stored
+        )
         self.sink.emit(self.last_eval)
+
+
+def check_runnable(cfg: RunConfig, world: World) -> list:
+    """The strategies ``cfg`` runs with in ``world``, built (so a run can be refused before it starts).
+
+    Raises:
+        ConfigError: an unknown strategy, a teacher this world does not have, or a social algorithm or
+            strategy in a world without teachers.
+    """
+    n_teachers = len(world.teachers)
+    try:
+        return [make_strategy(s, n_teachers) for s in cfg.strategy_names(n_teachers)]
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(f"RunConfig: {exc}") from None
 
 
 def run(
@@ -192,26 +337,32 @@ def run(
     Args:
         cfg: the run's configuration.
         seed: the run seed (a non-negative integer): learner, teachers' choices, noise, evaluation.
-        sink: receives the events in order.
+        sink: receives the events in order (and, for an import-path environment, its provenance through an
+            optional ``annotate(name, fields)`` method: the MCAP archive's ``environment`` metadata).
         world: the world (built from ``cfg`` if not given).
         progress: called after each episode with (movements done, budget).
 
     Raises:
-        ConfigError: a strategy that does not exist or a teacher this world does not have.
+        ConfigError: a strategy that does not exist, or a teacher this world does not have.
     """
     world = world or load_world(cfg)
-    n_teachers = len(world.teachers)
-    try:
-        strategies = [make_strategy(s, n_teachers) for s in cfg.strategy_names]
-    except ValueError as exc:
-        raise ConfigError(f"RunConfig: {exc}") from None
+    strategies = check_runnable(cfg, world)
     names = tuple(s.name for s in strategies)
     r = _Run(cfg, seed, world, sink)
     meta = MetaLevel(cfg.learner, r.env.spaces, names)
     ctx = _Episode(r)
+    if not is_builtin(cfg.env) and hasattr(sink, "annotate"):
+        sink.annotate("environment", provenance(cfg.env, dict(cfg.env_options), world.env))
     sink.emit(
         RunStarted(
-            cfg.algorithm, seed, names, to_dict(cfg), config_hash(cfg), world.config_hash, world.data_hash, __version__
+            algorithm=cfg.algorithm,
+            seed=seed,
+            strategies=names,
+            config=to_dict(cfg),
+            config_hash=config_hash(cfg),
+            world_key=world.config_hash,
+            world_data_hash=world.data_hash,
+            package_version=__version__,
         )
     )
     r.evaluate()  # at 0 movements
@@ -222,74 +373,92 @@ def run(
         strategy = strategies[choice.strategy]
         sink.emit(
             Decision(
-                r.episode,
-                len(r.memory),
-                choice.mode,
-                choice.region,
-                strategy.name,
-                strategy.method,
-                strategy.teacher,
-                choice.kind,
-                choice.goal,
+                episode=r.episode,
+                movement=len(r.memory),
+                mode=choice.mode,
+                region=choice.region,
+                strategy=strategy.name,
+                method=strategy.method,
+                teacher=strategy.teacher,
+                kind=choice.kind,
+                goal=choice.goal,
             )
         )
         # 2. the policy level executes the strategy, within the budget
         n = min(cfg.learner.episode_movements, cfg.movements - len(r.memory))
         result = strategy.run(ctx, r.spaces[choice.kind], choice.goal, n)
-        # 3. the outcome level measures competence and credits it; interest and regions follow
+        # 3. the outcome level measures competence and credits it to the region holding the credited goal
         comp = competence(r.spaces.__getitem__, result.credit_kind, result.credit_goal, result.outcomes)
-        region, split = meta.credit(
-            result.credit_kind,
-            result.credit_goal,
-            choice.strategy,
-            comp,
-            r.episode,
-            r.rng_learner,
-            random=result.explored_randomly,
+        region = meta.credit(
+            result.credit_kind, result.credit_goal, choice.strategy, comp, r.episode, random=result.explored_randomly
         )
         sink.emit(
             EpisodeCompetence(
-                r.episode,
-                len(r.memory),
-                strategy.name,
-                region.id,
-                result.credit_kind,
-                result.credit_goal,
-                comp,
-                len(result.outcomes),
-                result.explored_randomly,
+                episode=r.episode,
+                movement=len(r.memory),
+                strategy=strategy.name,
+                region=region.id,
+                kind=result.credit_kind,
+                goal=result.credit_goal,
+                competence=comp,
+                movements=len(result.outcomes),
+                explored_randomly=result.explored_randomly,
             )
         )
+        # 4. a region holding too many goals splits in two; interest follows
+        split = meta.split_if_full(region, r.rng_learner)
         if split is None:
-            h = region.history[strategy.name]
-            sink.emit(InterestUpdate(r.episode, region.id, strategy.name, meta.interest(region, strategy.name), len(h)))
+            emit_interest(sink, meta, r.episode, region, (strategy.name,))
         else:
-            left, right = meta.tree.by_id(split.left), meta.tree.by_id(split.right)
-            sink.emit(
-                RegionSplit(
-                    r.episode,
-                    split.parent,
-                    split.kind,
-                    split.dim,
-                    split.value,
-                    split.left,
-                    split.right,
-                    left.low,
-                    left.high,
-                    right.low,
-                    right.high,
-                    split.score,
-                )
-            )
-            for child in (left, right):
-                for s in names:
-                    sink.emit(InterestUpdate(r.episode, child.id, s, meta.interest(child, s), len(child.history[s])))
+            emit_split(sink, meta, r.episode, split, names)
         r.episode += 1
         if progress is not None:
             progress(len(r.memory), cfg.movements)
 
     if r.last_eval is None or r.last_eval.movement != len(r.memory):
         r.evaluate()
-    final = RunFinished(len(r.memory), r.episode, r.last_eval.errors, r.last_eval.mean_error)
+    final = RunFinished(
+        movements=len(r.memory),
+        episodes=r.episode,
+        final_errors=r.last_eval.errors,
+        final_mean_error=r.last_eval.mean_error,
+    )
     sink.emit(final)
     return final
+
+
+def emit_interest(sink: Sink, meta: MetaLevel, episode: int, region, strategies: tuple[str, ...]) -> None:
+    """The interest of ``region`` for each of ``strategies``, after an episode credited it."""
+    for s in strategies:
+        sink.emit(
+            InterestUpdate(
+                episode=episode,
+                region=region.id,
+                strategy=s,
+                interest=meta.interest(region, s),
+                n_episodes=len(region.history[s]),
+            )
+        )
+
+
+def emit_split(sink: Sink, meta: MetaLevel, episode: int, split, names: tuple[str, ...]) -> None:
+    """A region split: the cut, then the interest of both children for every strategy."""
+    left, right = meta.tree.by_id(split.left), meta.tree.by_id(split.right)
+    sink.emit(
+        RegionSplit(
+            episode=episode,
+            parent=split.parent,
+            kind=split.kind,
+            dim=split.dim,
+            value=split.value,
+            left=split.left,
+            right=split.right,
+            left_low=left.low,
+            left_high=left.high,
+            right_low=right.low,
+            right_high=right.high,
+            score=split.score,
+        )
+    )
+    for child in (left, right):
+        emit_interest(sink, meta, episode, child, names)

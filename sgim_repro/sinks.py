@@ -8,7 +8,12 @@ from .events import Event
 
 
 class Sink(Protocol):
-    """Receives events in order."""
+    """Receives events in order.
+
+    A sink may also have ``annotate(name, fields)`` (a dict of text values): provenance that is not an
+    event, e.g. an import-path environment's ``environment`` record, given before ``run_started``. The MCAP
+    archive writes it as a metadata record; the core calls it only when the sink has it.
+    """
 
     def emit(self, event: Event) -> None:
         """Take one event."""
@@ -24,10 +29,15 @@ class MemorySink:
 
     def __init__(self) -> None:
         self.events: list[Event] = []
+        self.annotations: dict[str, dict[str, str]] = {}
 
     def emit(self, event: Event) -> None:
         """Append."""
         self.events.append(event)
+
+    def annotate(self, name: str, fields: dict[str, str]) -> None:
+        """Keep provenance records in ``annotations``."""
+        self.annotations[name] = dict(fields)
 
     def close(self) -> None:
         """Nothing to release."""
@@ -47,6 +57,12 @@ class Tee:
         """Emit to every sink."""
         for s in self.sinks:
             s.emit(event)
+
+    def annotate(self, name: str, fields: dict[str, str]) -> None:
+        """Pass provenance on to every sink that takes it."""
+        for s in self.sinks:
+            if hasattr(s, "annotate"):
+                s.annotate(name, fields)
 
     def close(self) -> None:
         """Close every sink."""

@@ -179,7 +179,9 @@ def test_verify_identical_and_names_the_first_difference(world, tmp_path):
     evs = arc.events()
     i = next(k for k, e in enumerate(evs) if isinstance(e, Movement) and e.index == 42)
     e = evs[i]
-    evs[i] = Movement(e.index, e.episode, e.policy, e.kind, (e.value[0] + 1e-9, e.value[1]))
+    evs[i] = Movement(
+        index=e.index, episode=e.episode, policy=e.policy, kind=e.kind, value=(e.value[0] + 1e-9, e.value[1])
+    )
     (d / "events.mcap").unlink()
     sink = McapSink(d / "events.mcap")
     for ev in evs:

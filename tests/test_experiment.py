@@ -135,7 +135,7 @@ def test_mimicry_asks_the_demo_nearest_the_goal(world):
         ({"algorithm": "sgim"}, "one of random, sagg-riac"),
         ({"movements": 0}, "RunConfig.movements = 0"),
         ({"strategies": ("mimicry-5",)}, "teachers: 1..3"),
-        ({"env": "moon"}, "'tabletop', 'reach'"),
+        ({"env": "moon"}, "expected tabletop, reach, or an import path"),
     ],
 )
 def test_bad_run_configs_are_named(world, kwargs, needle):

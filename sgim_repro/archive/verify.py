@@ -161,6 +161,23 @@ def _same_but_added(archived: RunStarted, rerun: Event, added: dict) -> bool:
     return old == new
 
 
+def environment_changes(archived: dict | None, cfg, world) -> list[str]:
+    """How an import-path environment rebuilt now differs from the one archived (module source, version, config)."""
+    from ..env.registry import is_builtin, provenance
+
+    if is_builtin(cfg.env):
+        return []
+    if archived is None:
+        return [f"the archive has no environment record for {cfg.env} (written by an older sgim-repro)"]
+    now = provenance(cfg.env, dict(cfg.env_options), world.env)
+    names = {"module_sha256": "module source", "version": "version", "distribution": "distribution", "config": "config"}
+    return [
+        f"environment {cfg.env}: {label} archived {archived.get(k)!r}, now {now[k]!r}"
+        for k, label in names.items()
+        if archived.get(k) != now[k]
+    ]
+
+
 def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) -> VerifyResult:
     """Re-run ``run`` (a run directory or archive) and compare with its archive.
 
@@ -181,7 +198,10 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
     cfg, seed = config_of(arc)
     old = arc.events()
     m = read_manifest(path)
-    world = load_world(cfg)
+    try:
+        world = load_world(cfg)
+    except ConfigError as exc:
+        raise ArchiveError(f"{path}: cannot rebuild the world this run used: {exc}") from None
     added = added_fields(arc.started().config, to_dict(cfg))
     cmp = _Compare(old, prefix=not arc.complete, added=added)
     with tempfile.TemporaryDirectory() as tmp:
@@ -206,6 +226,7 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
         causes.append(f"code version: archived with sgim-repro {st.package_version}, re-run with {__version__}")
     if st.world_data_hash != world.data_hash:
         causes.append(f"world data (teachers, benchmark): archived {st.world_data_hash}, now {world.data_hash}")
+    causes += environment_changes(arc.metadata.get("environment"), cfg, world)
     if m is not None:
         here, there = platform_fingerprint(), m.get("platform") or {}
         diff = [k for k in sorted(set(there) | set(here)) if there.get(k) != here.get(k)]

@@ -65,6 +65,10 @@ class McapSink:
         self._closed = False
         self._busy = False  # inside emit: if an exception stops it there, the chunk in progress is not trusted
 
+    def annotate(self, name: str, fields: dict[str, str]) -> None:
+        """Write a metadata record ``name`` (text values), e.g. ``environment`` for an import-path world."""
+        self._w.add_metadata(name, {str(k): str(v) for k, v in fields.items()})
+
     def emit(self, event: Event) -> None:
         """Append one event."""
         self._busy = True

@@ -120,6 +120,46 @@ class Environment(Protocol):
         ...
 
 
+@dataclass(frozen=True)
+class Request:
+    """What a learner asks a teacher for (spec §2).
+
+    Attributes:
+        request: ``"mimicry"`` (a movement to copy, for ``goal``), ``"emulation"`` (an outcome to reach)
+            or ``"teacher"`` (the teacher's own choice, e.g. SGIM-D's scheduled demonstrations).
+        space: the outcome subspace ``goal`` is in.
+        goal: the learner's goal, in ``space``'s units (a teacher may ignore it).
+        rule: how a set of demonstrations answers: ``"nearest"`` (the one nearest ``goal``), ``"near"`` (one
+            of the ``k`` nearest, at random), ``"random"`` (any, at random) or ``"cycle"`` (its set in order:
+            the ``turn``-th, modulo its size).
+        k: for ``rule = "near"``.
+        turn: for ``rule = "cycle"``: how many such requests came before this one.
+    """
+
+    request: str
+    space: OutcomeSpace
+    goal: tuple[float, ...]
+    rule: str = "random"
+    k: int = 1
+    turn: int = 0
+
+
+@runtime_checkable
+class Teacher(Protocol):
+    """What a learner needs of a teacher: a name and an answer to a request.
+
+    ``answer`` returns a :class:`~sgim_repro.env.teachers.Demonstration` (a policy in the teacher's own
+    encoding and the outcome its body reached); any randomness comes from ``rng`` (the run's ``teachers``
+    generator). The built-in teachers are sets of demonstrations (:class:`~sgim_repro.env.teachers.SetTeacher`).
+    """
+
+    name: str
+
+    def answer(self, request: Request, rng: np.random.Generator) -> Any:
+        """A demonstration for ``request``."""
+        ...
+
+
 def check_policy(policy: Any, dim: int) -> tuple[float, ...]:
     """Validate a policy and return it as a tuple of Python floats.
 

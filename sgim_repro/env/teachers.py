@@ -1,4 +1,5 @@
-"""Teachers: sets of demonstrations, each a (policy, outcome) pair exact for the teacher's own body."""
+"""Teachers: the :class:`~sgim_repro.env.base.Teacher` protocol's built-in kind, a set of demonstrations,
+each a (policy, outcome) pair exact for the teacher's own body."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Outcome, OutcomeSpace, normalised_distance, rest_distance
+from .base import Outcome, OutcomeSpace, Request, normalised_distance, rest_distance
 
 
 @dataclass(frozen=True)
@@ -19,14 +20,14 @@ class Demonstration:
         policy: policy parameters, shape (policy_dim,), in the teacher's own encoding.
         kind: outcome type reached.
         outcome: outcome reached by the teacher's body (subspace units).
-        target: the grid target the oracle aimed at (subspace units).
+        target: the grid target the oracle aimed at (subspace units); None when there was none.
     """
 
     index: int
     policy: tuple[float, ...]
     kind: str
     outcome: tuple[float, ...]
-    target: tuple[float, ...]
+    target: tuple[float, ...] | None = None
 
     def as_outcome(self) -> Outcome:
         """The demonstrated outcome as an :class:`Outcome`."""
@@ -34,8 +35,10 @@ class Demonstration:
 
 
 @dataclass(frozen=True)
-class Teacher:
-    """A teacher: a name, the outcome type it is expert in, its body, and its demonstrations.
+class SetTeacher:
+    """A teacher that answers from a fixed set of demonstrations (implements :class:`~sgim_repro.env.base.Teacher`).
+
+    A name, the outcome type it is expert in, its body, and its demonstrations.
 
     Attributes:
         name: e.g. ``"teacher-1"``.
@@ -48,6 +51,18 @@ class Teacher:
     expert: str
     body: dict
     demos: tuple[Demonstration, ...]
+
+    def answer(self, request: Request, rng: np.random.Generator) -> Demonstration:
+        """Answer by ``request.rule``: :meth:`nearest_demo`, :meth:`near_demo`, :meth:`random_demo`, or in order."""
+        if request.rule == "nearest":
+            return self.nearest_demo(request.space, request.goal)
+        if request.rule == "near":
+            return self.near_demo(request.space, request.goal, request.k, rng)
+        if request.rule == "random":
+            return self.random_demo(rng)
+        if request.rule == "cycle":
+            return self.demos[request.turn % len(self.demos)]
+        raise ValueError(f"unknown request rule {request.rule!r}; expected nearest, near, random or cycle")
 
     def random_demo(self, rng: np.random.Generator) -> Demonstration:
         """A uniformly random demonstration (spec §2: asked for emulation)."""
@@ -79,3 +94,7 @@ class Teacher:
                 d.index,
             ),
         )
+
+
+#: The former name of :class:`SetTeacher` (kept so that older code and notebooks still import).
+Teacher = SetTeacher

@@ -120,6 +120,15 @@ class WorldConfig(Config):
         check=lambda v: 0 < v[0] <= v[1],
         expect="0 < low <= high",
     )
+    random_benchmark_policies: int = option(
+        1000,
+        "An import-path environment without its own benchmark: random policies whose outcomes the benchmark is "
+        "spread over (sgim_repro.env.registry.random_policy_benchmark).",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+        sparse=True,
+    )
     reach_benchmark_size: int = option(
         100,
         "Reaching arm: benchmark points, spread evenly over the reachable area (farthest points of 100x as many).",

@@ -153,6 +153,42 @@ class LearnerConfig(Config):
         check=lambda v: all(c > 0 for _, c in v),
         expect="positive costs",
     )
+    # SGIM-D (sgim_repro.learner.sgim_d): added after runs were archived, so sparse (left out of the record
+    # while at their defaults; every earlier run's config hash and bytes are unchanged).
+    sgim_d_every: int = option(
+        10,
+        "SGIM-D: a teacher interrupts the learner with a demonstration every this many episodes (the episode "
+        "whose index + 1 is a multiple of it). The fixed rhythm is SGIM-D's (Nguyen, Baranes & Oudeyer 2011); "
+        "its value here is ours.",
+        "ours",
+        check=lambda v: v >= 1,
+        expect=">= 1",
+        sparse=True,
+    )
+    sgim_d_teacher: int = option(
+        0,
+        "SGIM-D: the teacher who demonstrates: 0 for every teacher in turn, n for teacher n alone (SGIM-D "
+        "had one teacher; taking several in turn is ours).",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0 (0: in turn)",
+        sparse=True,
+    )
+    sgim_d_demo: Literal["random", "cycle"] = option(
+        "random",
+        "SGIM-D: the teacher's choice of demonstration: a random one of its set, or its set in order. The "
+        "teacher, not the learner's interest, chooses (Nguyen, Baranes & Oudeyer 2011).",
+        "lineage",
+        sparse=True,
+    )
+    sgim_d_imitation: Literal["mimicry", "emulation"] = option(
+        "mimicry",
+        "SGIM-D: the learner imitates a demonstration by replaying its policy with noise (mimicry_noise) or by "
+        "goal-directed exploration towards its outcome (emulation). SGIM-D repeats the demonstrated policy with "
+        "small variations (Nguyen, Baranes & Oudeyer 2011).",
+        "lineage",
+        sparse=True,
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -156,16 +156,19 @@ class MetaLevel:
         strategy: int,
         comp: float,
         episode: int,
-        rng: np.random.Generator,
         *,
         random: bool = False,
-    ) -> tuple[Region, Split | None]:
-        """Record an episode's competence in the region containing ``goal`` (subspace units); ``random``: the
-        episode explored randomly."""
+    ) -> Region:
+        """Record an episode's competence in the leaf containing ``goal`` (subspace units); ``random``: the
+        episode explored randomly. Returns that leaf."""
         unit = self.spaces[kind].normalise(goal)
-        region, split = self.tree.add(kind, unit, self.strategies[strategy], comp, episode, rng, random=random)
-        if split is None:
-            self._update(region, strategy)
-        else:
+        region = self.tree.record(kind, unit, self.strategies[strategy], comp, episode, random=random)
+        self._update(region, strategy)
+        return region
+
+    def split_if_full(self, region: Region, rng: np.random.Generator) -> Split | None:
+        """Cut ``region`` in two if it holds more than ``max_goals`` goals; the split made, if any."""
+        split = self.tree.split_if_full(region, rng)
+        if split is not None:
             self.refresh_weights()
-        return region, split
+        return split

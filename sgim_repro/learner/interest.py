@@ -200,13 +200,28 @@ class RegionTree:
 
         Returns the leaf credited (before any split) and the split made, if any.
         """
+        r = self.record(kind, goal, strategy, competence, episode, random=random)
+        return r, self.split_if_full(r, rng)
+
+    def record(
+        self,
+        kind: str,
+        goal: tuple[float, ...],
+        strategy: str,
+        competence: float,
+        episode: int,
+        *,
+        random: bool = False,
+    ) -> Region:
+        """Credit an episode to the leaf containing ``goal`` (normalised, clipped to [0, 1]); return that leaf."""
         g = tuple(min(1.0, max(0.0, v)) for v in goal)
         r = self.leaf(kind, g)
         r.history[strategy].append(Entry(g, competence, episode, random))
-        split = None
-        if r.n_goals() > self.max_goals:
-            split = self.split(r, rng)
-        return r, split
+        return r
+
+    def split_if_full(self, r: Region, rng: np.random.Generator) -> Split | None:
+        """Split ``r`` if it holds more than ``max_goals`` goals (see :meth:`split`); the split made, if any."""
+        return self.split(r, rng) if r.n_goals() > self.max_goals else None
 
     def split(self, r: Region, rng: np.random.Generator) -> Split | None:
         """Cut ``r`` at the best of ``cuts_per_dim`` random values per dimension (None if no cut is valid).

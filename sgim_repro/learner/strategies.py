@@ -1,8 +1,9 @@
 """The policy level: how an episode's movements are produced (spec §2).
 
-A strategy is an object with a ``name``, a ``method``, an optional ``teacher`` and ``run(ctx, space,
-goal, n)``, which executes ``n`` movements through ``ctx`` and returns an :class:`EpisodeResult`. Add a
-strategy by registering a factory in :data:`METHODS`; the loop does not change.
+A strategy implements :class:`Strategy`: a ``name``, a ``method``, an optional ``teacher`` and ``run(ctx,
+space, goal, n)``, which executes ``n`` movements through ``ctx`` and returns an :class:`EpisodeResult`.
+Add a strategy with :func:`register_strategy` (social or not, by its own declaration); the loop does not
+change. docs/extending.md walks through one.
 """
 
 from __future__ import annotations
@@ -20,19 +21,44 @@ from .memory import Memory
 
 
 class EpisodeContext(Protocol):
-    """What a strategy may use: execute movements, read memory, ask teachers, draw random numbers."""
+    """What a strategy may use: execute movements, read memory, ask teachers, draw random numbers.
+
+    Attributes:
+        memory: every movement so far (policies and outcomes).
+        rng: the run's ``learner`` generator (the only randomness a strategy may use).
+        config: the learner's parameters.
+        policy_dim: the environment's policy dimension.
+        episode: the index of the current episode (0-based).
+        n_teachers: how many teachers the world has (teacher numbers are 1..n_teachers).
+    """
 
     memory: Memory
     rng: np.random.Generator
     config: LearnerConfig
     policy_dim: int
+    episode: int
+    n_teachers: int
 
     def move(self, policy: np.ndarray) -> Outcome:
         """Execute one movement (stored, counted, logged)."""
         ...
 
-    def ask(self, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo:
-        """Ask teacher ``teacher`` for a demonstration: ``"mimicry"`` (nearest the goal) or ``"emulation"`` (random)."""
+    def ask(
+        self,
+        teacher: int,
+        request: str,
+        space: OutcomeSpace,
+        goal: tuple[float, ...],
+        *,
+        rule: str | None = None,
+        turn: int = 0,
+    ) -> Demo:
+        """Ask teacher ``teacher`` for a demonstration (logged as a ``demonstration`` event).
+
+        ``request``: ``"mimicry"`` (answered by ``config.mimicry_request``: nearest the goal by default),
+        ``"emulation"`` (a random one) or ``"teacher"`` (the teacher's choice, by ``rule``: ``random`` or
+        ``cycle``, the ``turn``-th of its set). ``rule`` overrides the request's default rule.
+        """
         ...
 
 
@@ -165,33 +191,124 @@ class Emulation:
         return EpisodeResult(tuple(outs), demo, demo.kind, demo.outcome, rnd)
 
 
-#: Strategy factories by method; a name is ``method`` or ``method-<teacher>``.
-METHODS: dict[str, Callable[[int | None], object]] = {
-    "random": lambda t: RandomPolicy(),
-    "autonomous": lambda t: Autonomous(),
-    "mimicry": lambda t: Mimicry(t, f"mimicry-{t}"),
-    "emulation": lambda t: Emulation(t, f"emulation-{t}"),
-}
-SOCIAL = ("mimicry", "emulation")
+class Strategy(Protocol):
+    """How an episode's movements are produced (the policy level).
+
+    Attributes:
+        name: the strategy's name in the run (logged with every decision), e.g. ``mimicry-2``.
+        method: the family it belongs to (``random``, ``autonomous``, ``mimicry``, ``emulation``, or a
+            registered one), logged with every decision.
+        teacher: the teacher it asks (1-based), or None.
+    """
+
+    name: str
+    method: str
+    teacher: int | None
+
+    def run(self, ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int) -> EpisodeResult:
+        """Execute ``n`` movements through ``ctx`` for ``goal`` (in ``space``'s units) and say what happened."""
+        ...
 
 
-def make_strategy(name: str, n_teachers: int):
+@dataclass(frozen=True)
+class Registration:
+    """A registered strategy.
+
+    Attributes:
+        factory: builds the strategy; called with the teacher number (``per_teacher``) or None.
+        social: it asks teachers, so it is refused in a world without teachers.
+        per_teacher: its names are ``<name>-<n>``, one per teacher ``n`` (``mimicry-2``).
+        doc: one line for listings.
+    """
+
+    factory: Callable[[int | None], Strategy]
+    social: bool
+    per_teacher: bool
+    doc: str
+
+
+#: Strategies by name (a ``per_teacher`` one is used as ``<name>-<n>``). Add yours with :func:`register_strategy`.
+STRATEGIES: dict[str, Registration] = {}
+
+
+def register_strategy(
+    name: str,
+    factory: Callable[[int | None], Strategy],
+    *,
+    social: bool = False,
+    per_teacher: bool | None = None,
+    doc: str = "",
+    replace: bool = False,
+) -> None:
+    """Register a strategy under ``name`` (any text without spaces; hyphens are fine).
+
+    Args:
+        name: the name runs use in ``RunConfig.strategies`` (``<name>-<n>`` if ``per_teacher``).
+        factory: ``factory(teacher)`` returns an object implementing :class:`Strategy`; ``teacher`` is the
+            teacher number for a ``per_teacher`` strategy, else None.
+        social: the strategy asks teachers (``ctx.ask``); a world without teachers refuses it.
+        per_teacher: one strategy per teacher, named ``<name>-<n>``; default: ``social``.
+        doc: one line describing it.
+        replace: allow replacing an existing registration.
+
+    Raises:
+        ValueError: an empty name, a name with whitespace, or a name taken (without ``replace``).
+    """
+    if not name or any(c.isspace() for c in name):
+        raise ValueError(f"strategy name {name!r}: expected a non-empty name without spaces")
+    if name in STRATEGIES and not replace:
+        raise ValueError(f"strategy {name!r} is already registered (pass replace=True to replace it)")
+    STRATEGIES[name] = Registration(factory, social, social if per_teacher is None else per_teacher, doc)
+
+
+register_strategy("random", lambda t: RandomPolicy(), doc="uniformly random policies (the goal is ignored)")
+register_strategy("autonomous", lambda t: Autonomous(), doc="SAGG-RIAC's goal-directed exploration")
+register_strategy("mimicry", lambda t: Mimicry(t, f"mimicry-{t}"), social=True, doc="replay a teacher's movement")
+register_strategy(
+    "emulation", lambda t: Emulation(t, f"emulation-{t}"), social=True, doc="reach a teacher's demonstrated outcome"
+)
+
+
+def parse_strategy(name: str) -> tuple[str, int | None]:
+    """Split a strategy name into its registered name and teacher number (``mimicry-2`` -> ``mimicry``, 2).
+
+    A registered name is taken whole (so ``my-strategy`` may contain hyphens); otherwise a trailing
+    ``-<n>`` names the teacher of a ``per_teacher`` strategy.
+
+    Raises:
+        ValueError: an unknown name, naming the registered ones.
+    """
+    if name in STRATEGIES:
+        return name, None
+    base, sep, t = name.rpartition("-")
+    if sep and t.isdigit() and base in STRATEGIES:
+        return base, int(t)
+    known = ", ".join(f"{k}-<teacher>" if r.per_teacher else k for k, r in STRATEGIES.items())
+    raise ValueError(f"unknown strategy {name!r}; registered: {known}")
+
+
+def make_strategy(name: str, n_teachers: int) -> Strategy:
     """Build a strategy from its name (``autonomous``, ``random``, ``mimicry-2``, ``emulation-3`` ...).
 
     Raises:
-        ValueError: unknown method, a missing or unknown teacher, naming the accepted values.
+        ValueError: unknown name, a missing or unknown teacher, a social strategy in a world without
+            teachers, naming the accepted values.
     """
-    method, _, t = name.partition("-")
-    if method not in METHODS:
-        raise ValueError(f"unknown strategy {name!r}; methods: {', '.join(METHODS)} (social ones take -<teacher>)")
-    if method in SOCIAL:
-        if not t.isdigit() or not 1 <= int(t) <= n_teachers:
-            have = f"1..{n_teachers}" if n_teachers else "none (this environment has no teachers)"
+    base, t = parse_strategy(name)
+    reg = STRATEGIES[base]
+    have = f"1..{n_teachers}" if n_teachers else "none (this environment has no teachers)"
+    if reg.per_teacher:
+        if t is None or not 1 <= t <= n_teachers:
             raise ValueError(f"strategy {name!r} needs a teacher number; teachers: {have}")
-        return METHODS[method](int(t))
-    if t:
-        raise ValueError(f"strategy {method!r} takes no teacher (got {name!r})")
-    return METHODS[method](None)
+    elif t is not None:
+        raise ValueError(f"strategy {base!r} takes no teacher (got {name!r})")
+    if reg.social and n_teachers == 0:
+        raise ValueError(f"strategy {name!r} asks teachers; teachers: {have}")
+    strategy = reg.factory(t)
+    missing = [a for a in ("name", "method", "teacher", "run") if not hasattr(strategy, a)]
+    if missing:
+        raise ValueError(f"strategy {name!r}: its factory returned an object without {', '.join(missing)}")
+    return strategy
 
 
 def competence(space_of: Callable[[str], OutcomeSpace], kind: str, goal: tuple[float, ...], outcomes) -> float:
