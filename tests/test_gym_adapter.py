@@ -263,3 +263,51 @@ def test_lazy_import_names_the_install_line(monkeypatch):
         fresh.mountain_car()
     with pytest.raises(ImportError, match=r"pip install 'sgim-repro\[gymnasium\]'"):
         fresh.make(id="Pendulum-v1")
+
+
+# ----- end to end: run, verify, figure 3 ----------------------------------------------------------------
+MOUNTAIN_CAR = "sgim_repro.env.gym_adapter:mountain_car"
+
+
+@pytest.mark.filterwarnings("ignore:No artists with labels found:UserWarning")  # fig3b: see test below
+def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
+    from typer.testing import CliRunner
+
+    from sgim_repro.analysis.runs import check_selection, stored_runs
+    from sgim_repro.archive.tables import tables
+    from sgim_repro.cli.app import app
+    from sgim_repro.paper_figures import make
+
+    cli = CliRunner()
+    runs = tmp_path / "runs"
+    small = ["--set", "world.random_benchmark_policies=300", "--set", "world.benchmark_size=50"]  # a quicker world
+    res = cli.invoke(
+        app, ["run", "-a", "sagg-riac", "--env", MOUNTAIN_CAR, "--movements", "300", *small, "--out", str(runs), "-q"]
+    )
+    assert res.exit_code == 0, res.output
+    run_dir = runs / "sagg-riac-s0"
+    assert (run_dir / "events.mcap").stat().st_size > 10_000 and "300 movements" in res.output
+    res = cli.invoke(app, ["inspect", str(run_dir), "--json"])
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.stdout)
+    assert info["complete"] and info["events"]["movement"] == 300
+    assert info["environment"]["factory"] == MOUNTAIN_CAR  # the adapter's config is archived with the run
+    assert json.loads(info["environment"]["config"]) == ga.mountain_car().config
+    # verify re-runs the archived config and seed (the env rebuilt from its import path) and compares bytes
+    res = cli.invoke(app, ["verify", str(run_dir), "-q"])
+    assert res.exit_code == 0 and "identical" in res.output, res.output
+    # figure 3 from these runs: `figure 3 --runs` asks for all nine algorithms (a world without teachers runs
+    # two), so call the functions it calls, with sagg-riac alone
+    recs = stored_runs(runs)
+    check_selection(recs, ["sagg-riac"], runs)
+    files = make("3", tables([r.archive for r in recs]), tmp_path / "fig")
+    assert {f.name for f in files} >= {"fig3.csv", "fig3a.png", "fig3b.png"}
+    assert all(f.stat().st_size > 400 for f in files)
+    import polars as pl
+
+    table = pl.read_csv(tmp_path / "fig" / "fig3.csv")
+    sagg = table.filter(pl.col("algorithm") == "sagg-riac")
+    assert set(sagg["subspace"]) == {"both", "final"}
+    assert sagg.filter(pl.col("subspace") == "both")["movement"].to_list() == [0, 250, 300]
+    final_error = sagg.filter((pl.col("subspace") == "both") & (pl.col("movement") == 300))["mean"][0]
+    assert 0.0 < final_error < 1.0  # the learner reached into the benchmark's area
