@@ -1,0 +1,306 @@
+"""Your own world, teachers and strategies (issue 12): the contracts of docs/extending.md, end to end."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+import textwrap
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from sgim_repro.config import ConfigError, config_hash, to_dict
+from sgim_repro.env.base import Outcome, OutcomeSpace, Request, Teacher, check_policy
+from sgim_repro.env.registry import EnvError, is_env_spec, make_env, random_policy_benchmark
+from sgim_repro.env.teachers import Demonstration
+from sgim_repro.events import Decision, EpisodeCompetence, RunStarted
+from sgim_repro.events import Demonstration as DemoEvent
+from sgim_repro.experiment import RunConfig, algorithm_strategies, load_world, run
+from sgim_repro.learner.config import LearnerConfig
+from sgim_repro.learner.sgim_d import SgimD
+from sgim_repro.learner.strategies import STRATEGIES, EpisodeResult, make_strategy, register_strategy
+from sgim_repro.sinks import MemorySink
+
+# ----- a toy world: a two-joint arm with two teachers that compute their demonstrations ---------------
+
+
+class ToyArm:
+    """A two-joint planar arm (links 0.6 and 0.4 m), joint angles pi * policy; outcome: the hand."""
+
+    name = "toy-arm"
+    policy_dim = 2
+    deterministic = True
+
+    def __init__(self, teachers: int = 0, own_benchmark: bool = False) -> None:
+        self.spaces = (OutcomeSpace("hand", ("x_m", "y_m"), (-1.0, -1.0), (1.0, 1.0)),)
+        self.config = {"links": [0.6, 0.4]}
+        self.teachers = tuple(ToyTeacher(f"toy-teacher-{i}", offset=0.1 * i) for i in range(1, teachers + 1))
+        if own_benchmark:
+            self.benchmark = lambda rng, n: {"hand": [tuple(rng.uniform(-0.5, 0.5, 2)) for _ in range(n)]}
+
+    def execute(self, policy, rng=None, *, trace=False):
+        a, b = (math.pi * v for v in check_policy(policy, 2))
+        return Outcome("hand", (0.6 * math.cos(a) + 0.4 * math.cos(a + b), 0.6 * math.sin(a) + 0.4 * math.sin(a + b)))
+
+
+@dataclass(frozen=True)
+class ToyTeacher:
+    """Answers any request with a policy that reaches near the goal (a coarse inverse model) or a random one."""
+
+    name: str
+    offset: float
+
+    def answer(self, request: Request, rng: np.random.Generator) -> Demonstration:
+        arm = ToyArm()
+        if request.request == "mimicry":
+            x, y = request.goal
+            pol = (max(-1.0, min(1.0, math.atan2(y, x) / math.pi)), self.offset)
+        else:
+            pol = tuple(float(v) for v in rng.uniform(-1.0, 1.0, 2))
+        o = arm.execute(pol)
+        return Demonstration(request.turn, pol, o.kind, o.value)
+
+
+def make_toy(teachers: int = 0, own_benchmark: bool = False) -> ToyArm:
+    return ToyArm(teachers, own_benchmark)
+
+
+SPEC = f"{__name__}:make_toy"
+
+
+@pytest.fixture(autouse=True)
+def _importable(monkeypatch):
+    """This test module is importable by its name (as a user's module would be)."""
+    monkeypatch.setitem(sys.modules, __name__, sys.modules[__name__])
+
+
+# ----- environments by name or import path -------------------------------------------------------------
+def test_env_specs_are_names_or_import_paths():
+    assert is_env_spec("tabletop") and is_env_spec("reach") and is_env_spec("a.b_c:make") and is_env_spec("m:C.f")
+    for bad in ("moon", "a.b", ":make", "a:", "a:b:c", "a-b:make", 3):
+        assert not is_env_spec(bad), bad
+    with pytest.raises(ConfigError, match=r"import path PACKAGE\.MODULE:FACTORY"):
+        RunConfig(env="toy_env.make")
+
+
+@pytest.mark.parametrize(
+    ("spec", "options", "needle"),
+    [
+        ("no_such_module_xyz:make", {}, "no module named 'no_such_module_xyz'"),
+        (f"{__name__}:nothing", {}, "has no attribute 'nothing'"),
+        (f"{__name__}:SPEC", {}, "is not callable"),
+        (SPEC, {"legs": 4}, "the factory raised TypeError"),
+        (f"{__name__}:ToyTeacher.__doc__", {}, "is not callable"),
+        ("math:floor", {}, "the factory raised TypeError"),
+        ("builtins:dict", {}, "lacks name, policy_dim, spaces, deterministic, execute"),
+    ],
+)
+def test_bad_environments_are_named(spec, options, needle):
+    with pytest.raises(EnvError, match=needle):
+        make_env(spec, options)
+
+
+def test_env_options_reach_the_factory_and_are_sparse():
+    base = RunConfig(env=SPEC)
+    assert "env_options" not in to_dict(base)  # sparse: absent at its default, so old hashes hold
+    cfg = RunConfig(env=SPEC, env_options={"teachers": 2})
+    assert to_dict(cfg)["env_options"] == [["teachers", 2]]
+    assert config_hash(cfg) != config_hash(base)
+    assert len(load_world(cfg).teachers) == 2
+    with pytest.raises(ConfigError, match="env_options is for import paths"):
+        RunConfig(env="reach", env_options={"n_joints": 3})
+    assert (
+        "sgim_d_every" not in to_dict(LearnerConfig()) and to_dict(LearnerConfig(sgim_d_every=5))["sgim_d_every"] == 5
+    )
+
+
+def test_a_world_without_teachers_runs_autonomous_algorithms_only():
+    world = load_world(RunConfig(env=SPEC))
+    assert world.teachers == ()
+    fin = run(RunConfig(env=SPEC, algorithm="sagg-riac", movements=200), 0, MemorySink(), world=world)
+    assert fin.movements == 200 and set(fin.final_errors) == {"hand"}
+    for algo in ("sgim-acts", "mimicry-1", "emulation-1", "sgim-d"):
+        with pytest.raises(ConfigError, match="no teachers"):
+            run(RunConfig(env=SPEC, algorithm=algo, movements=50), 0, MemorySink(), world=world)
+
+
+def test_the_default_benchmark_is_spread_over_random_outcomes_and_seeded_by_the_world():
+    env = make_toy()
+    a = random_policy_benchmark(env, 20, 500, world_seed=0)
+    assert a == random_policy_benchmark(env, 20, 500, world_seed=0)
+    assert a != random_policy_benchmark(env, 20, 500, world_seed=1)
+    pts = np.asarray(a["hand"])
+    assert pts.shape == (20, 2) and all(env.spaces[0].contains(p) for p in a["hand"])
+    # farthest-point: no two chosen points closer than the 20th choice's distance to the others
+    d = np.sqrt(((pts[:, None] - pts[None]) ** 2).sum(-1)) + np.eye(20) * 9
+    assert d.min() > 0.1
+    own = load_world(RunConfig(env=SPEC, env_options={"own_benchmark": True}))
+    assert len(own.benchmark["hand"]) == 100 and own.data_hash != load_world(RunConfig(env=SPEC)).data_hash
+
+
+def test_teachers_by_protocol_serve_every_social_algorithm():
+    cfg = RunConfig(env=SPEC, env_options={"teachers": 2}, movements=300)
+    world = load_world(cfg)
+    assert all(isinstance(t, Teacher) for t in world.teachers)
+    assert algorithm_strategies("sgim-acts", 2) == (
+        "autonomous",
+        "mimicry-1",
+        "mimicry-2",
+        "emulation-1",
+        "emulation-2",
+    )
+    sink = MemorySink()
+    run(RunConfig(env=SPEC, env_options={"teachers": 2}, movements=300, algorithm="sgim-acts"), 0, sink, world=world)
+    assert sink.of(RunStarted)[0].strategies == ("autonomous", "mimicry-1", "mimicry-2", "emulation-1", "emulation-2")
+    asked = {d.teacher for d in sink.of(DemoEvent)}
+    assert asked == {1, 2}
+    run(
+        RunConfig(env=SPEC, env_options={"teachers": 2}, movements=100, algorithm="mimicry-2"),
+        0,
+        MemorySink(),
+        world=world,
+    )
+    with pytest.raises(ConfigError, match=r"teachers 1\.\.2"):
+        run(RunConfig(env=SPEC, env_options={"teachers": 2}, algorithm="emulation-3"), 0, MemorySink(), world=world)
+
+
+# ----- strategies by protocol ----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Nudge:
+    """A toy strategy: the policy of the nearest stored outcome, nudged by a fixed step (or random at first)."""
+
+    name: str = "nudge-the-best"
+    method: str = "nudge"
+    teacher: int | None = None
+
+    def run(self, ctx, space, goal, n):
+        outs = []
+        for _ in range(n):
+            if len(ctx.memory) == 0:
+                p = ctx.rng.uniform(-1, 1, ctx.policy_dim)
+            else:
+                p = np.clip(ctx.memory.policy(ctx.memory.nearest(space, goal).index) + 0.05, -1, 1)
+            outs.append(ctx.move(p))
+        return EpisodeResult(tuple(outs), None, space.name, goal, False)
+
+
+def test_a_registered_strategy_with_a_hyphenated_name_runs_end_to_end():
+    register_strategy("nudge-the-best", lambda t: Nudge(), doc="toy", replace=True)
+    try:
+        with pytest.raises(ValueError, match="already registered"):
+            register_strategy("nudge-the-best", lambda t: Nudge())
+        cfg = RunConfig(env=SPEC, algorithm="sagg-riac", strategies=("autonomous", "nudge-the-best"), movements=200)
+        sink = MemorySink()
+        run(cfg, 0, sink)
+        assert {d.strategy for d in sink.of(Decision)} == {"autonomous", "nudge-the-best"}
+        assert {d.method for d in sink.of(Decision)} == {"autonomous", "nudge"}
+    finally:
+        del STRATEGIES["nudge-the-best"]
+
+
+def test_strategy_names_and_teacher_numbers():
+    assert make_strategy("mimicry-12", 12).teacher == 12
+    register_strategy("ask-2x", lambda t: Nudge(name=f"ask-2x-{t}", teacher=t), social=True)
+    try:
+        assert make_strategy("ask-2x-2", 3).teacher == 2
+        with pytest.raises(ValueError, match="needs a teacher number"):
+            make_strategy("ask-2x", 3)
+        register_strategy("lonely-social", lambda t: Nudge(), social=True, per_teacher=False)
+        with pytest.raises(ValueError, match="asks teachers"):
+            make_strategy("lonely-social", 0)
+    finally:
+        STRATEGIES.pop("ask-2x", None)
+        STRATEGIES.pop("lonely-social", None)
+    with pytest.raises(ValueError, match="without spaces"):
+        register_strategy("two words", lambda t: Nudge())
+
+
+# ----- SGIM-D ----------------------------------------------------------------------------------------------
+def test_sgim_d_demonstrates_on_the_teachers_schedule(world):
+    cfg = RunConfig(algorithm="sgim-d", movements=600, learner=LearnerConfig(sgim_d_every=4))
+    sink = MemorySink()
+    run(cfg, 0, sink, world=world)
+    demos = sink.of(DemoEvent)
+    episodes = [d.episode for d in demos]
+    assert episodes == [e for e in range(60) if (e + 1) % 4 == 0]  # every 4th episode, none other
+    assert [d.teacher for d in demos] == [1 + (e // 4) % 3 for e in episodes]  # the teachers in turn
+    assert {d.request for d in demos} == {"teacher"}
+    credited = {c.episode: c for c in sink.of(EpisodeCompetence)}
+    for d in demos:  # a demonstration episode is credited to the demonstrated outcome
+        assert credited[d.episode].goal == d.outcome and credited[d.episode].kind == d.kind
+    assert {d.strategy for d in sink.of(Decision)} == {"sgim-d"}
+    assert SgimD.demonstration_due(9, 10) and not SgimD.demonstration_due(10, 10)
+
+
+def test_sgim_d_teacher_and_cycle_rules(world):
+    cfg = RunConfig(
+        algorithm="sgim-d",
+        movements=400,
+        learner=LearnerConfig(sgim_d_every=2, sgim_d_teacher=2, sgim_d_demo="cycle", sgim_d_imitation="emulation"),
+    )
+    sink = MemorySink()
+    run(cfg, 0, sink, world=world)
+    demos = sink.of(DemoEvent)
+    assert {d.teacher for d in demos} == {2}
+    assert [d.index for d in demos] == [i % len(world.teacher(2).demos) for i in range(len(demos))]
+
+
+# ----- the record -------------------------------------------------------------------------------------------
+#: sha256 of the archives of two built-in runs as made at commit 9d4f6b7, before environments, teachers and
+#: strategies became pluggable (seed 3, 300 movements, eval_every 100): the refactor must not change a byte.
+GOLDEN = {
+    ("tabletop", "sgim-acts"): "4eaae45e27015ecb7c909b2dde605059accb075979354b5373ee11273ceeb0f0",
+    ("reach", "sagg-riac"): "a14afec7897019ecf1616e92251d19097e8e2e07f56d26dbe2e3e35f4c7c427b",
+}
+
+
+@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN))
+def test_builtin_records_are_byte_identical_to_before_the_refactor(tmp_path, env, algorithm):
+    from sgim_repro.runner import run_to_dir
+
+    s = run_to_dir(RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100), 3, tmp_path)
+    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN[(env, algorithm)]
+
+
+def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypatch):
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.verify import verify
+    from sgim_repro.runner import run_to_dir
+
+    mod = tmp_path / "toy_env_for_verify.py"
+    mod.write_text(
+        textwrap.dedent(
+            """
+            import math
+            from sgim_repro.env.base import Outcome, OutcomeSpace, check_policy
+
+            __version__ = "1.0"
+
+            class Arm:
+                name, policy_dim, deterministic = "arm", 2, True
+                spaces = (OutcomeSpace("hand", ("x", "y"), (-1.0, -1.0), (1.0, 1.0)),)
+                def execute(self, policy, rng=None, *, trace=False):
+                    a, b = (math.pi * v for v in check_policy(policy, 2))
+                    return Outcome("hand", (0.6 * math.cos(a) + 0.4 * math.cos(a + b), 0.6 * math.sin(a) + 0.4 * math.sin(a + b)))
+
+            def make():
+                return Arm()
+            """
+        )
+    )
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    s = run_to_dir(RunConfig(algorithm="sagg-riac", env="toy_env_for_verify:make", movements=100), 0, tmp_path / "runs")
+    arc = read_archive(s.path / "events.mcap")
+    env = arc.metadata["environment"]
+    assert env["factory"] == "toy_env_for_verify:make" and env["version"] == "1.0"
+    assert env["module_sha256"] == hashlib.sha256(mod.read_bytes()).hexdigest()
+    assert verify(s.path).identical
+    mod.write_text(mod.read_text().replace('"1.0"', '"1.1"'))  # a new version of the module, same physics
+    sys.modules.pop("toy_env_for_verify")
+    res = verify(s.path)
+    assert any("module source archived" in c for c in res.causes) and any(
+        "version archived '1.0'" in c for c in res.causes
+    )
