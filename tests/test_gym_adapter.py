@@ -6,6 +6,7 @@ import importlib
 import json
 import math
 import pickle
+import subprocess
 import sys
 
 import numpy as np
@@ -184,6 +185,31 @@ def test_reset_seed_is_one_draw_from_the_generator():
     assert o.info["reset_seed"] == int(np.random.default_rng(5).integers(2**32))
     start, _ = Line(noise=1.0).reset(seed=o.info["reset_seed"])
     assert o.value == (float(start[0]),)  # the start state is the one reset(seed) gives
+
+
+def test_same_outcomes_in_a_fresh_process():
+    code = (
+        "import numpy as np\n"
+        "from sgim_repro.env.gym_adapter import mountain_car\n"
+        "env, rng = mountain_car(), np.random.default_rng(3)\n"
+        "pols = np.random.default_rng(4).uniform(-1, 1, (8, env.policy_dim))\n"
+        "print([env.execute(p, rng).value for p in pols])\n"
+    )
+    out = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    env, rng = ga.mountain_car(), np.random.default_rng(3)
+    pols = np.random.default_rng(4).uniform(-1, 1, (8, env.policy_dim))
+    assert out.stdout.strip() == repr([env.execute(p, rng).value for p in pols])
+
+
+def test_built_by_import_path_with_options():
+    from sgim_repro.env.registry import make_env
+
+    env = make_env(
+        "sgim_repro.env.gym_adapter:make",
+        {"id": "Pendulum-v1", "knots": 3, "horizon": 50, "outcome": (0, 1), "low": (-1, -1), "high": (1, 1)},
+    )
+    assert env.policy_dim == 3 and env.config["outcome"] == [0, 1] and env.config["horizon"] == 50
+    assert make_env("sgim_repro.env.gym_adapter:mountain_car", {"deterministic": True}).deterministic is True
 
 
 # ----- errors ----------------------------------------------------------------------------------------
