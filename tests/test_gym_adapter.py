@@ -269,6 +269,13 @@ def test_outcome_function_needs_bounds():
         ga.GymEnvironment("Pendulum-v1", outcome=ga.pendulum_state, horizon=5)
 
 
+def test_outcome_function_path_must_resolve():
+    with pytest.raises(ValueError, match=r"'sgim_repro.env.gym_adapter' has no attribute 'nothing'"):
+        ga.make(id="Pendulum-v1", outcome="sgim_repro.env.gym_adapter:nothing", low=(0,), high=(1,))
+    with pytest.raises(ValueError, match=r"must read 'module:function', got 'pendulum_state'"):
+        ga.make(id="Pendulum-v1", outcome="pendulum_state", low=(0,), high=(1,))
+
+
 def test_non_finite_outcome_is_refused():
     env = ga.GymEnvironment(LINE, outcome=lambda obs: (math.nan,), low=(0,), high=(1,), knots=1, horizon=2)
     with pytest.raises(ValueError, match=r"outcome read from the final observation is \(nan,\); expected 1 finite"):

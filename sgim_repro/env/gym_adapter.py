@@ -92,6 +92,10 @@ def _resolve(path: str) -> Callable:
         raise ValueError(f"an outcome function path must read 'module:function', got {path!r}")
     obj: Any = importlib.import_module(module)
     for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(
+                f"outcome function {path!r}: {module!r} has no attribute {attr!r} (use a module-level function)"
+            )
         obj = getattr(obj, part)
     if not callable(obj):
         raise ValueError(f"{path!r} is not callable")
