@@ -34,10 +34,10 @@ def refuse_overwrite(targets: Iterable[Path], force: bool) -> None:
 def build_config(algorithm: str | None, config: Path | None, overrides: list[str], **direct):
     """A :class:`RunConfig` from a TOML file, the algorithm, direct options and ``--set`` overrides."""
     from sgim_repro.config import apply_overrides, load_toml
-    from sgim_repro.experiment import ALGORITHMS, RunConfig
+    from sgim_repro.experiment import ALGORITHM_EXPECT, RunConfig, is_algorithm
 
-    if algorithm is not None and algorithm not in ALGORITHMS:
-        fail(f"unknown algorithm {algorithm!r}; expected one of: {', '.join(ALGORITHMS)}")
+    if algorithm is not None and not is_algorithm(algorithm):
+        fail(f"unknown algorithm {algorithm!r}; expected {ALGORITHM_EXPECT}")
     try:
         cfg = load_toml(RunConfig, config) if config is not None else RunConfig()
         sets = [f"algorithm={algorithm!r}".replace("'", '"')] if algorithm is not None else []
