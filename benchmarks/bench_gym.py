@@ -36,7 +36,7 @@ def adapter_loop(env: gym_adapter.GymEnvironment, policies: np.ndarray, seed: in
 
 def bare_loop(env: gym_adapter.GymEnvironment, steps: list[int], seed: int) -> float:
     """Seconds for the bare gym env: the same resets, then ``steps[i]`` steps of a constant action."""
-    gym_env = env._env
+    gym_env = env.gym_env
     action = np.zeros(env.action_shape, dtype=env.action_dtype)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -49,7 +49,7 @@ def bare_loop(env: gym_adapter.GymEnvironment, steps: list[int], seed: int) -> f
 
 def replay_loop(env: gym_adapter.GymEnvironment, policies: np.ndarray, steps: list[int], seed: int) -> float:
     """Seconds for the bare gym env: the same resets, then the adapter's own actions (decoded before timing)."""
-    gym_env = env._env
+    gym_env = env.gym_env
     actions = [env.actions(p)[:n] for p, n in zip(policies, steps, strict=True)]
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()

@@ -312,6 +312,11 @@ class GymEnvironment:
         }
         return Outcome(self.space.name, value, info)
 
+    @property
+    def gym_env(self) -> Any:
+        """The Gymnasium env (with the wrappers ``gymnasium.make`` adds), made once, reset per movement."""
+        return self._env
+
     def close(self) -> None:
         """Close the gym env (a closed adapter can no longer execute)."""
         self._env.close()
