@@ -155,10 +155,15 @@ class GymEnvironment:
         kwargs = dict(make_kwargs or {})
         self._env = env = gym.make(id, **kwargs)
         try:
-            self._setup(gym, id, knots, horizon, outcome, low, high, labels, outcome_name, deterministic, seed)
+            self._check_actions(gym, id, horizon)
+            self.space = self._outcome_space(gym, id, outcome, low=low, high=high, labels=labels, name=outcome_name)
         except BaseException:
             env.close()
             raise
+        self.knots, self.horizon = knots, horizon
+        self.policy_dim = knots * self.action_dim
+        self.deterministic, self.seed = bool(deterministic), seed
+        self.spaces = (self.space,)
         self.name = name or f"gym:{id}"
         self.config: dict[str, Any] = {
             "id": id,
@@ -176,7 +181,8 @@ class GymEnvironment:
             "gymnasium": str(gym.__version__),  # a release may change an env's dynamics
         }
 
-    def _setup(self, gym, id, knots, horizon, outcome, low, high, labels, outcome_name, deterministic, seed) -> None:
+    def _check_actions(self, gym: Any, id: str, horizon: int) -> None:
+        """Refuse a non-Box or unbounded action space and a horizon past the time limit; keep the action bounds."""
         env = self._env
         act = env.action_space
         if not isinstance(act, gym.spaces.Box):
@@ -199,13 +205,22 @@ class GymEnvironment:
         self.action_dtype = act.dtype
         self.action_low = np.asarray(act.low, dtype=np.float64).reshape(-1)
         self.action_high = np.asarray(act.high, dtype=np.float64).reshape(-1)
-        self.knots, self.horizon = knots, horizon
-        self.policy_dim = knots * self.action_dim
-        self.deterministic, self.seed = bool(deterministic), seed
 
+    def _outcome_space(
+        self,
+        gym: Any,
+        id: str,
+        outcome: Any,
+        *,
+        low: Sequence[float] | None,
+        high: Sequence[float] | None,
+        labels: Sequence[str] | None,
+        name: str,
+    ) -> OutcomeSpace:
+        """The outcome space; sets how the outcome is read (``_read``) and recorded (``indices``, ``_outcome_path``)."""
         self._outcome_path: str | None = None
         self.indices: tuple[int, ...] = ()
-        obs_space = env.observation_space
+        obs_space = self._env.observation_space
         if callable(outcome) or isinstance(outcome, str):
             fn = _resolve(outcome) if isinstance(outcome, str) else outcome
             self._outcome_path = outcome if isinstance(outcome, str) else _import_path(fn)
@@ -255,8 +270,7 @@ class GymEnvironment:
             raise ValueError(f"the outcome has {len(labels)} dimensions; low has {len(lo)} values, high {len(hi)}")
         if not all(math.isfinite(v) for v in lo + hi):
             raise ValueError(f"outcome bounds must be finite, got low={lo}, high={hi}")
-        self.space = OutcomeSpace(outcome_name, tuple(str(s) for s in labels), lo, hi)
-        self.spaces = (self.space,)
+        return OutcomeSpace(name, tuple(str(s) for s in labels), lo, hi)
 
     # ----- one movement ------------------------------------------------------------------------------
     def actions(self, policy: np.ndarray) -> np.ndarray:
