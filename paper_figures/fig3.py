@@ -9,9 +9,9 @@ from __future__ import annotations
 import polars as pl
 
 from sgim_repro.analysis.stats import mean_t_interval
-from sgim_repro.experiment import ALGORITHMS
+from sgim_repro.experiment import algorithm_order
 
-from .style import ALGORITHM_MARKER, ALGORITHM_STYLE, caption, new_figure
+from .style import ALGORITHM_MARKER, algorithm_style, caption, new_figure
 
 CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
 
@@ -32,7 +32,7 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
         return pl.concat(parts)
     ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm"), on="run")
     rows = []
-    order = [a for a in ALGORITHMS if a in set(ev["algorithm"].to_list())]
+    order = algorithm_order(ev["algorithm"].to_list())
     kinds = ["mean", *sorted(k for k in set(ev["kind"].to_list()) if k != "mean")]
     for alg in order:
         for kind in kinds:
@@ -61,11 +61,11 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
 
 
 def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
-    for alg in [a for a in ALGORITHMS if a in set(table["algorithm"].to_list())]:
+    for alg in algorithm_order(table["algorithm"].to_list()):
         sub = table.filter((pl.col("algorithm") == alg) & (pl.col("subspace") == subspace)).sort("movement")
         if sub.height == 0:
             continue
-        colour, style = ALGORITHM_STYLE.get(alg, ("#333333", "-"))
+        colour, style = algorithm_style(alg)
         m = sub["movement"].to_numpy()
         ax.fill_between(m, sub["low"].to_numpy(), sub["high"].to_numpy(), color=colour, alpha=0.15, lw=0)
         marker, first = ALGORITHM_MARKER.get(alg, ("", 0))
@@ -100,9 +100,11 @@ def plot_a(table: pl.DataFrame):
 
 
 def plot_b(table: pl.DataFrame):
-    """Fig. 3b: error for throwing and for placing separately (one row per group, if grouped)."""
+    """Fig. 3b: error for throwing and for placing separately (one row per group, if grouped); another
+    world's outcome types, one panel each, in their sorted order."""
     groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
-    subspaces = [s for s in ("throw", "place") if s in set(table["subspace"].to_list())] or ["hand"]
+    present = set(table["subspace"].to_list()) - {"both"}
+    subspaces = [s for s in ("throw", "place") if s in present] or sorted(present)
     fig, axes = new_figure(6.0 * len(subspaces), 5.0, ncols=len(subspaces), nrows=len(groups))
     for gi, g in enumerate(groups):
         sub = table if g is None else table.filter(pl.col("group") == g)

@@ -57,6 +57,13 @@ ALGORITHM_EXPECT = (
 )
 
 
+def algorithm_order(names) -> list[str]:
+    """``names`` in the canonical order: the paper's nine, then sgim-d, then any other (mimicry-4 ...) sorted."""
+    known = [*ALGORITHMS, *EXTRA_ALGORITHMS]
+    names = set(names)
+    return [a for a in known if a in names] + sorted(names - set(known))
+
+
 def _numbered(name: str, prefix: str) -> int | None:
     rest = name[len(prefix) :] if name.startswith(prefix) else ""
     return int(rest) if rest.isdigit() and int(rest) >= 1 else None
