@@ -57,20 +57,40 @@ class _App(TyperGroup):
                 fail(line.replace("\n", " "))
 
 
+EXIT_CODES = (
+    "Exit codes: 0 ok; 1 a finding (a claim that does not hold, a run that does not reproduce, an environment "
+    "check that fails); 2 an error in the input (a bad option, config, file or archive); 70 a bug; 128 + N "
+    "stopped by signal N (130 Ctrl-C, 143 SIGTERM). Messages and progress go to stderr, results to stdout."
+)
+
 app = typer.Typer(
     name="sgim-repro",
     help="SGIM-ACTS reproduction toolkit: the world, its teachers and benchmark, the learners and their runs.",
+    epilog=EXIT_CODES,
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
     cls=_App,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        from sgim_repro import __version__
+
+        typer.echo(f"sgim-repro {__version__}")
+        raise typer.Exit()
 
 
 @app.callback()
 def _options(
     debug: Annotated[
         bool, typer.Option("--debug", help="Show the Python traceback of an error instead of one line.")
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option("--version", "-V", callback=_version, is_eager=True, help="Print the version and exit."),
     ] = False,
 ) -> None:
     pass  # read by _App.invoke

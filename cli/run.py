@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -44,7 +44,8 @@ def run_command(
     ),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
     viewer: Annotated[
-        str, typer.Option(help="Rerun view while running: none, save (<run dir>/recording.rrd), spawn, serve.")
+        Literal["none", "save", "spawn", "serve"],
+        typer.Option(help="Rerun view while running: none, save (<run dir>/recording.rrd), spawn, serve."),
     ] = "none",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
@@ -66,8 +67,6 @@ def run_command(
         seed_list = parse_seeds(seeds)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--seeds") from None
-    if viewer not in ("none", "save", "spawn", "serve"):
-        fail(f"--viewer must be none, save, spawn or serve, got {viewer!r}")
     cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
     refuse_overwrite([out / f"{cfg.algorithm}-s{s}" for cfg in cfgs for s in seed_list], force)
     writable_folder(out, "--out")
@@ -98,6 +97,7 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
     from sgim_repro.runner import RunExistsError, run_to_dir
 
     worlds: dict = {}
+    from rich.console import Console
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -115,6 +115,7 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
         TimeRemainingColumn(),
         disable=quiet,
         transient=True,
+        console=Console(stderr=True),
     ) as bar:
         for cfg in cfgs:
             key = world_id(cfg)
