@@ -1,4 +1,4 @@
-"""``sgim-repro env``: check, draw and rebuild the world (arm, teachers, benchmark)."""
+"""``sgim-repro env``: check any environment; draw and rebuild the tabletop world (arm, teachers, benchmark)."""
 
 from __future__ import annotations
 
@@ -11,51 +11,90 @@ import typer
 
 from sgim_repro.config import ConfigError
 
-from .common import refuse_overwrite
+from .common import build_config, fail, refuse_overwrite
 
 app = typer.Typer(help="The environment: check its properties, draw it, rebuild the teachers.", no_args_is_help=True)
 
 
-def _world(env_name: str):
-    from sgim_repro.env.world import reach_world, tabletop_world
+def _tabletop_only(command: str, env_name: str) -> None:
+    """Refuse another environment for the commands that draw or rebuild the tabletop world (exit 2)."""
+    if env_name != "tabletop":
+        fail(
+            f"`env {command}` is for the tabletop arm only (got --env {env_name}); "
+            f"`sgim-repro env check --env {env_name}` checks any environment"
+        )
 
-    if env_name == "tabletop":
-        return tabletop_world(progress=lambda m: typer.echo(f"building the world: {m}", err=True))
-    if env_name == "reach":
-        return reach_world()
-    raise typer.BadParameter(f"unknown environment {env_name!r}; expected tabletop or reach", param_hint="--env")
+
+_ENV_HELP = (
+    "Environment: tabletop, reach, or an import path MODULE:FACTORY (e.g. toy_env:make, from the current folder)."
+)
 
 
 @app.command()
 def check(
-    as_json: Annotated[bool, typer.Option("--json", help="Print the measured properties as one JSON object.")] = False,
+    env: Annotated[str, typer.Option("--env", help=_ENV_HELP)] = "tabletop",
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", help="A TOML config file (its env, env_options and tabletop or reach tables)."),
+    ] = None,
+    set_: Annotated[
+        list[str],
+        typer.Option("--set", help="Override a config field: --set 'env_options={l1=0.7}', --set reach.noise=0."),
+    ] = [],  # noqa: B006 (typer reads the default; it is never mutated)
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the checks and measured values as one JSON object.")
+    ] = False,
     no_subprocess: Annotated[
-        bool, typer.Option("--no-subprocess", help="Skip the fresh-process determinism comparison.")
+        bool, typer.Option("--no-subprocess", help="Skip the fresh-process determinism comparisons.")
     ] = False,
 ) -> None:
-    """Measure the tabletop world's required properties (spec §3-4) and exit non-zero naming any that fail.
+    """Check an environment against the Environment contract and exit non-zero naming what fails.
 
-    Reports random throw/place shares, determinism (this process and a fresh one), smoothness, the
-    teachers' replay errors, the benchmark and movements per second (speed is reported, never a failure).
+    Any environment (the generic checks, in the spirit of Gymnasium's env checker): the protocol's
+    attributes; bad policies (wrong shape, NaN, inf, outside [-1, 1]) refused with a ValueError, the
+    corners accepted; the outcomes' types, dimensions, numbers and info; the share of random policies
+    inside each type's bounds; determinism in this process and in a fresh one (a deterministic
+    environment), or the seeding contract and the measured noise (a noisy one); the trace; the teachers'
+    answers; movements per second (reported, never a failure). The tabletop arm then runs its own
+    section (spec §3-4): throw/place shares, determinism, smoothness, the slide, the teachers' replay
+    errors, the benchmark.
 
-    Example: sgim-repro env check --json
+    One line per check: ok, warn (not a failure) or FAIL with its reason. Exit 0 when nothing fails, 1 when
+    a check fails, 2 when the environment cannot be built.
+
+    Examples:
+      sgim-repro env check --json
+      sgim-repro env check --env reach --set reach.noise=0
+      sgim-repro env check --env toy_env:make --set 'env_options={l1=0.7, l2=0.3}'
     """
-    from sgim_repro.env.check import check_tabletop
+    from sgim_repro.env.check import check_env
+    from sgim_repro.env.registry import EnvError
 
-    world = _world("tabletop")
-    rep = check_tabletop(world, subprocess_check=not no_subprocess)
+    cfg = build_config(None, config, set_, env=env)
+    try:
+        result = check_env(
+            cfg,
+            subprocess_check=not no_subprocess,
+            progress=lambda m: typer.echo(f"building the world: {m}", err=True),
+        )
+    except (EnvError, ConfigError) as exc:
+        fail(str(exc).replace("\n", " "))
     if as_json:
-        typer.echo(json.dumps({**rep.values, "ok": rep.ok, "failures": rep.failures}, indent=2, sort_keys=True))
+        typer.echo(json.dumps(result.as_json(), indent=2, sort_keys=True, default=repr))
     else:
-        for k, v in rep.values.items():
-            if k == "platform":
-                continue
-            typer.echo(f"{k:40s} {v:.4g}" if isinstance(v, float) else f"{k:40s} {v}")
-        typer.echo("platform: " + ", ".join(f"{k}={v}" for k, v in rep.values["platform"].items()))
-        for name, why in rep.failures.items():
-            typer.echo(f"FAILED {name}: {why}", err=True)
-        typer.echo("all properties hold" if rep.ok else f"{len(rep.failures)} propert(y/ies) failed", err=not rep.ok)
-    raise typer.Exit(0 if rep.ok else 1)
+        section = None
+        for line in result.lines:
+            if line.section != section:
+                section = line.section
+                typer.echo(f"[{section}] {result.env}" if section == "contract" else f"[{section}]")
+            typer.echo(f"{line.status:4s}  {line.name:32s} {line.detail}")
+        typer.echo("platform: " + ", ".join(f"{k}={v}" for k, v in result.as_json()["platform"].items()))
+        n_warn, n_fail = len(result.warnings), len(result.failures)
+        summary = f"{result.env}: {len(result.lines) - n_warn - n_fail} ok, {n_warn} warning(s), {n_fail} failure(s)"
+        if n_fail:
+            summary += " (" + ", ".join(result.failures) + ")"
+        typer.echo(summary, err=not result.ok)
+    raise typer.Exit(0 if result.ok else 1)
 
 
 @app.command()
@@ -64,16 +103,21 @@ def show(
     samples: Annotated[int, typer.Option(min=0, max=50, help="Sample movements drawn with the ball's path.")] = 6,
     seed: Annotated[int, typer.Option(min=0, help="Seed of the sample movements.")] = 0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing images.")] = False,
+    env: Annotated[
+        str, typer.Option("--env", help="The tabletop arm only (the other environments have no picture).")
+    ] = "tabletop",
 ) -> None:
     """Draw the set-up: the arm, sample movements with the ball's path, the reachable throw and place regions,
     the three teachers' demonstrated outcomes and the benchmark points (PNG and SVG).
 
     Example: sgim-repro env show --out figures/
     """
+    from sgim_repro.env.world import tabletop_world
     from sgim_repro.viewers.world_plot import save_world_figure
 
+    _tabletop_only("show", env)
     refuse_overwrite([out / "world.png", out / "world.svg"], force)
-    world = _world("tabletop")
+    world = tabletop_world(progress=lambda m: typer.echo(f"building the world: {m}", err=True))
     paths = save_world_figure(world, out, samples=samples, seed=seed)
     for p in paths:
         typer.echo(f"wrote {p}")
@@ -86,6 +130,9 @@ def build(
     ] = None,
     world_seed: Annotated[int, typer.Option(min=0, help="World seed (teachers' sets and benchmark).")] = 0,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out file.")] = False,
+    env: Annotated[
+        str, typer.Option("--env", help="The tabletop arm only (the only one with an oracle).")
+    ] = "tabletop",
 ) -> None:
     """Rebuild the teachers' demonstration sets and the benchmark with the oracle, and report the time.
 
@@ -103,6 +150,7 @@ def build(
         write_json_atomic,
     )
 
+    _tabletop_only("build", env)
     refuse_overwrite([out] if out is not None else [], force)
     try:
         wcfg = WorldConfig(world_seed=world_seed)
