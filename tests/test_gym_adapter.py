@@ -302,7 +302,6 @@ def test_lazy_import_names_the_install_line(monkeypatch):
 MOUNTAIN_CAR = "sgim_repro.env.gym_adapter:mountain_car"
 
 
-@pytest.mark.filterwarnings("ignore:No artists with labels found:UserWarning")  # fig3b: see test below
 def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
     from typer.testing import CliRunner
 
