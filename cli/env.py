@@ -32,7 +32,7 @@ _ENV_HELP = (
 
 @app.command()
 def check(
-    env: Annotated[str, typer.Option("--env", help=_ENV_HELP)] = "tabletop",
+    env: Annotated[str | None, typer.Option("--env", help=_ENV_HELP + " Default: the config's (tabletop).")] = None,
     config: Annotated[
         Path | None,
         typer.Option("--config", help="A TOML config file (its env, env_options and tabletop or reach tables)."),

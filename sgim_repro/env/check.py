@@ -668,7 +668,7 @@ def _random_outcomes(rep: CheckReport, env: Any, policies: np.ndarray, cfg: Cont
         "outcome_type",
         not not_outcome,
         f"returned {', '.join(f'{k} ({c}x)' for k, c in not_outcome.items())}, not sgim_repro.env.base.Outcome",
-        f"{len(outs)} random policies each gave an Outcome",
+        f"{len(outs)} of {n} random policies gave an Outcome" + (" (the others raised)" if errors else ""),
     )
     unknown = Counter(o.kind for o in outs if o.kind not in names)
     rep.require(
@@ -705,10 +705,14 @@ def _random_outcomes(rep: CheckReport, env: Any, policies: np.ndarray, cfg: Cont
     )
     ran = n - len(errors)
     rep.values["movements_per_second"] = ran / max(spent, 1e-12) if ran else None
+    rep.values["timed_movements"] = ran
     return [o for o in outs if o.kind in names and _valid_value(o, dim)]
 
 
 def _bounds(rep: CheckReport, env: Any, outs: list[Outcome], n: int) -> None:
+    if not outs:
+        rep.warn("bounds", "not measured: no random policy gave a valid outcome (see the failures above)")
+        return
     inside: dict[str, float] = {}
     ranges: dict[str, dict[str, list[float]]] = {}
     for s in env.spaces:
@@ -981,7 +985,7 @@ def check_contract(
     guarded("teachers", _teachers, rep, env, teachers, cfg)
     mps = rep.values.get("movements_per_second")
     if mps is not None:
-        rep.passed("speed", f"{mps:,.0f} movements/s over {len(policies)} random movements (reported)")
+        rep.passed("speed", f"{mps:,.0f} movements/s over {rep.values['timed_movements']} random movements (reported)")
     return rep
 
 
