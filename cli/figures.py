@@ -88,11 +88,12 @@ def _records(
         check_selection,
         fresh_jobs,
         fresh_runs,
+        group_value,
         protocol_config,
         seed_text,
         stored_runs,
     )
-    from sgim_repro.analysis.sweep import SweepError, group_value, load_sweep, status
+    from sgim_repro.analysis.sweep import SweepError, load_sweep, status
     from sgim_repro.archive.tables import run_ids
     from sgim_repro.runner import parse_seeds
 

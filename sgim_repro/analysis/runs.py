@@ -31,7 +31,7 @@ from pathlib import Path
 
 from ..archive.reader import MAGIC, Archive, ArchiveError, read_archive
 from ..archive.verify import config_of
-from ..config import config_hash
+from ..config import ConfigError, config_hash, get_value
 from ..env.world import user_cache_dir
 from ..experiment import ALGORITHMS, RunConfig, load_world, world_id
 from ..runner import ARCHIVE, MANIFEST
@@ -427,8 +427,6 @@ def check_selection(
     for r in runs:
         by_alg.setdefault(r.algorithm, set()).add(r.seed)
     if group_by is not None:  # every group must hold every algorithm and seed: check per group
-        from .sweep import group_value
-
         groups: dict[str, list[RunRecord]] = {}
         for r in runs:
             groups.setdefault(group_value(r.config, group_by), []).append(r)
@@ -454,7 +452,7 @@ def check_selection(
     def neutral(cfg: RunConfig) -> str:
         cfg = dataclasses.replace(cfg, algorithm="sgim-acts")
         if group_by is not None:
-            from ..config import apply_values, get_value
+            from ..config import apply_values
 
             cfg = apply_values(cfg, {group_by: get_value(RunConfig(), group_by)})
         return config_hash(cfg)
@@ -466,6 +464,19 @@ def check_selection(
             + (f" and {group_by}" if group_by else "")
             + "): use one protocol per folder, or --group-by the field that differs"
         )
+
+
+def group_value(cfg: RunConfig, field: str) -> str:
+    """The value of ``field`` (a dotted config path, e.g. ``learner.window``) in a run's config, as a label
+    ``field=value``.
+
+    Raises:
+        RunSelectionError: ``field`` is not a config field.
+    """
+    try:
+        return f"{field}={get_value(cfg, field)}"
+    except ConfigError as exc:
+        raise RunSelectionError(f"--group-by: {exc}") from None
 
 
 def seed_text(seeds: set[int]) -> str:

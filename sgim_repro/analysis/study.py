@@ -7,6 +7,7 @@ A point that does not run every algorithm takes the missing ones from the study'
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,8 +17,9 @@ from scipy import stats as sps
 
 from ..experiment import ALGORITHMS
 from .claims import ClaimResult, ClaimsConfig, check_claims
-from .runs import RunRecord, RunSelectionError, fresh_jobs, stored_runs
+from .runs import RunRecord, RunSelectionError, stored_runs
 from .stats import welch_interval
+from .sweep import Sweep, cached_runs, load_sweep
 
 #: Tables the claims and the atlas read (the movement table is not needed: stored counts come from the
 #: last evaluation event).
@@ -35,21 +37,23 @@ class Point:
     claims: list[ClaimResult] = field(default_factory=list)
 
 
-def points_of_sweep(path: Path, cache_dir: Path | None = None) -> list[tuple[str, list[RunRecord]]]:
-    """Each point of a sweep file and its runs, from the run cache (every run must be there).
+def points_of_sweep(
+    sweep: Path | Sweep,
+    cache_dir: Path | None = None,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> list[tuple[str, list[RunRecord]]]:
+    """Each point of a sweep (a file, or one already loaded) and its runs, from the run cache (every run
+    must be there), in the sweep's point order.
 
     Raises:
+        SweepError: the sweep file cannot be read or is invalid.
         RunSelectionError: runs are missing (the message names the sweep command that makes them).
     """
-    from .sweep import load_sweep, status
-
-    sweep = load_sweep(path)
-    done, total, _ = status(sweep, cache_dir)
-    if done < total:
-        raise RunSelectionError(
-            f"{total - done} of the {total} runs of {path} are missing: run `sgim-repro sweep run {path}` first"
-        )
-    recs = fresh_jobs([(c, s) for c, s, _ in sweep.jobs], cache_dir=cache_dir)
+    if not isinstance(sweep, Sweep):
+        sweep = load_sweep(sweep)
+    recs = cached_runs(sweep, cache_dir, progress=progress, warn=warn)
     out: list[tuple[str, list[RunRecord]]] = [(pt.label, []) for pt in sweep.points]
     where = {pt.label: i for i, pt in enumerate(sweep.points)}
     for r, label in zip(recs, sweep.labels, strict=True):
@@ -61,6 +65,10 @@ def points_of_folder(folder: Path) -> list[tuple[str, list[RunRecord]]]:
     """Each subfolder of ``folder`` (a sweep's ``--out``: ``<point>/<algorithm>-s<seed>/``) as a point, in
     name order with ``base`` first."""
     folder = Path(folder)
+    if not folder.is_dir():
+        raise RunSelectionError(
+            f"{folder} is not a folder of point folders (expected <point>/<algorithm>-s<seed>/events.mcap inside)"
+        )
     subs = sorted((d for d in folder.iterdir() if d.is_dir()), key=lambda d: (d.name != "base", d.name))
     if not subs:
         raise RunSelectionError(f"{folder} holds no point folders (<point>/<algorithm>-s<seed>/events.mcap)")

@@ -21,13 +21,24 @@ from __future__ import annotations
 
 import itertools
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, apply_values, get_value
+from ..config import ConfigError, apply_values
 from ..experiment import ALGORITHMS, RunConfig, world_id
 from ..runner import parse_seeds
-from .runs import ARCHIVE, PROTOCOLS, cache_key, cache_root, protocol_config, world_hashes
+from .runs import (
+    ARCHIVE,
+    PROTOCOLS,
+    RunRecord,
+    RunSelectionError,
+    cache_key,
+    cache_root,
+    fresh_jobs,
+    protocol_config,
+    world_hashes,
+)
 
 
 class SweepError(ValueError):
@@ -195,9 +206,27 @@ def status(sweep: Sweep, cache_dir: Path | None = None) -> tuple[int, int, list[
     return len(sweep.jobs) - len(missing), len(sweep.jobs), missing
 
 
-def group_value(cfg: RunConfig, field: str) -> str:
-    """The value of ``field`` in a run's config, as a label."""
-    try:
-        return f"{field}={get_value(cfg, field)}"
-    except ConfigError as exc:
-        raise SweepError(f"--group-by: {exc}") from None
+def cached_runs(
+    sweep: Sweep,
+    cache_dir: Path | None = None,
+    *,
+    unique: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> list[RunRecord]:
+    """The run of each of the sweep's jobs, from the run cache, in job order (``unique``: each distinct
+    (config, seed) once, at its first job). Every run must be there already: this never starts a run.
+
+    Raises:
+        RunSelectionError: runs are missing (the message names the sweep command that makes them), or a
+            cache entry fails its check and could not be recomputed.
+    """
+    done, total, _ = status(sweep, cache_dir)
+    if done < total:
+        raise RunSelectionError(
+            f"{total - done} of the {total} runs of {sweep.path} are missing: run `sgim-repro sweep run {sweep.path}` first"
+        )
+    pairs = [(c, s) for c, s, _ in sweep.jobs]
+    if unique:
+        pairs = list(dict.fromkeys(pairs))
+    return fresh_jobs(pairs, cache_dir=cache_dir, progress=progress, warn=warn)
