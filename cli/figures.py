@@ -1,4 +1,8 @@
-"""``sgim-repro figure``, ``sgim-repro claims`` and ``sgim-repro cache``: from runs to the paper's results."""
+"""``sgim-repro figure``, ``claims``, ``report`` and ``cache``: from runs to the paper's results.
+
+Which runs a command uses is decided by :mod:`sgim_repro.analysis.selection` (``select_runs``,
+``select_points``); the commands here parse their options, pass them on, and print.
+"""
 
 from __future__ import annotations
 
@@ -49,15 +53,26 @@ CacheOpt = Annotated[
 
 
 def _progress(quiet: bool):
+    """A transient progress bar of runs on stderr: off with ``quiet``, or when stderr is not a terminal (a
+    bar drawn into a pipe or a log is noise, and rich would end it with a blank line)."""
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    console = Console(stderr=True)
     return Progress(
-        TextColumn("runs"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), disable=quiet, transient=True
+        TextColumn("runs"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=quiet or not console.is_terminal,
+        transient=True,
     )
 
 
 def executor_from(kind: str, jobs: int | None, scheduler: str | None):
-    """The executor of --executor / --jobs / --scheduler (errors before any run starts)."""
+    """The executor of --executor / --jobs / --scheduler (errors before any run starts), for ``sweep run``;
+    figure, claims and report pass the options to the run selection, which makes its executor itself."""
     from sgim_repro.analysis.executors import make_executor
 
     try:
@@ -66,92 +81,22 @@ def executor_from(kind: str, jobs: int | None, scheduler: str | None):
         fail(str(exc))
 
 
-def _records(
-    dataset: str | None,
-    runs: Path | None,
-    seeds: str | None,
-    protocol: str,
-    jobs: int | None,
-    cache: Path | None,
-    algorithms: tuple[str, ...],
-    quiet: bool,
-    *,
-    executor: str = "local",
-    scheduler: str | None = None,
-    group_by: str | None = None,
-):
-    """The run records to use, where they came from, and each run's group label (with --group-by)."""
-    from sgim_repro.analysis.runs import (
-        PROTOCOLS,
-        RunRecord,
-        RunSelectionError,
-        check_selection,
-        fresh_jobs,
-        fresh_runs,
-        group_value,
-        protocol_config,
-        seed_text,
-        stored_runs,
-    )
-    from sgim_repro.analysis.sweep import SweepError, load_sweep, status
-    from sgim_repro.archive.tables import run_ids
-    from sgim_repro.runner import parse_seeds
-
-    if dataset is not None and runs is not None:
-        fail("choose one of --dataset and --runs")
+def _select(function, quiet: bool, **options):
+    """Call a run-selection function of :mod:`sgim_repro.analysis.selection` with a progress bar on stderr
+    (shown once runs are counted); a bad selection is one line ``error: ...``, exit 2."""
     try:
-        if dataset is not None:
-            from sgim_repro.datasets import DatasetError, load
+        with _progress(quiet) as bar:
+            task = None
 
-            try:
-                ds = load(dataset)
-            except DatasetError as exc:
-                fail(str(exc))
-            recs = [RunRecord.of(arc) for arc in ds.archives()]
-            source = f"{len(recs)} runs of dataset {ds.name}"
-        elif runs is not None and runs.suffix == ".toml":
-            sweep = load_sweep(runs)
-            done, total, missing = status(sweep, cache)
-            if missing:
-                fail(
-                    f"{total - done} of the {total} runs of {runs} are missing: run `sgim-repro sweep run {runs}` first"
-                )
-            recs = fresh_jobs(list(dict.fromkeys((c, s) for c, s, _ in sweep.jobs)), cache_dir=cache)
-            algorithms = tuple(a for a in algorithms if a in sweep.algorithms)  # a sweep draws its own algorithms
-            source = f"{len(recs)} runs of sweep {sweep.name}"
-        elif runs is not None:
-            recs = stored_runs(runs)
-            source = f"{len(recs)} stored runs in {runs}"
-        else:
-            if protocol not in PROTOCOLS:
-                fail(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
-            seed_list = parse_seeds(seeds) if seeds else list(PROTOCOLS[protocol]["seeds"])
-            cfgs = [protocol_config(protocol, a) for a in algorithms]
-            ex = executor_from(executor, jobs, scheduler)
-            try:
-                with _progress(quiet) as bar:
-                    task = bar.add_task("runs", total=len(cfgs) * len(seed_list))
-                    recs = fresh_runs(
-                        cfgs,
-                        seed_list,
-                        executor=ex,
-                        cache_dir=cache,
-                        progress=lambda d, n: bar.update(task, completed=d, total=n),
-                    )
-            finally:
-                ex.close()
-            source = f"{len(recs)} runs of the {protocol} protocol (seeds {seeds or seed_text(set(seed_list))})"
-        check_selection(recs, algorithms, runs if runs is not None and runs.is_dir() else None, group_by=group_by)
-        recs = [r for r in recs if r.algorithm in algorithms]
-        groups = None
-        if group_by is not None:
-            ids = run_ids([r.archive for r in recs])
-            groups = {rid: group_value(r.config, group_by) for rid, r in zip(ids, recs, strict=True)}
-    except (RunSelectionError, SweepError) as exc:
+            def progress(done: int, total: int) -> None:
+                nonlocal task
+                if task is None:
+                    task = bar.add_task("runs", total=total)
+                bar.update(task, completed=done, total=total)
+
+            return function(progress=progress, **options)
+    except ValueError as exc:  # RunSelectionError, SweepError, DatasetError: one line naming the value or file
         fail(str(exc))
-    except ValueError as exc:
-        fail(str(exc))
-    return recs, source, groups
 
 
 def figure_command(
@@ -188,6 +133,7 @@ def figure_command(
       sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
       sgim-repro figure 3 --runs window.toml --group-by learner.window   # an ablation sweep
     """
+    from sgim_repro.analysis.selection import select_runs
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
 
     numbers = list(FIGURES) if number == "all" else [number]
@@ -197,26 +143,25 @@ def figure_command(
     if group_by is not None and numbers != ["3"]:
         fail("--group-by is for figure 3")
     refuse_overwrite(_figure_files(out, numbers), force)
-    recs, source, groups = _records(
-        dataset,
-        runs,
-        seeds,
-        protocol,
-        jobs,
-        cache,
-        needed_algorithms(numbers),
+    sel = _select(
+        select_runs,
         quiet,
-        executor=executor,
-        scheduler=scheduler,
+        runs=runs,
+        dataset=dataset,
+        protocol=protocol,
+        seeds=seeds,
+        algorithms=needed_algorithms(numbers),
         group_by=group_by,
+        cache=cache,
+        executor=executor,
+        jobs=jobs,
+        scheduler=scheduler,
     )
-    from sgim_repro.archive.tables import tables
-
-    tabs = tables([r.archive for r in recs])
+    tabs = sel.tables()
     for n in numbers:
-        for p in make(n, tabs, out, groups):
+        for p in make(n, tabs, out, sel.groups):
             typer.echo(f"wrote {p}")
-    typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
+    typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 
 
 def _figure_files(out: Path, numbers: list[str]) -> list[Path]:
@@ -237,57 +182,11 @@ GroupByOpt = Annotated[
 ]
 
 
-def _study_points(runs: Path, cache: Path | None, group_by: str):
-    """The points of a study: a sweep file's (from the cache) or a folder's subfolders."""
-    from sgim_repro.analysis.runs import RunSelectionError
-    from sgim_repro.analysis.study import points_of_folder, points_of_sweep
-    from sgim_repro.analysis.sweep import SweepError, load_sweep
+def _points(quiet: bool, **options):
+    """The points of :func:`~sgim_repro.analysis.selection.select_points` (claims, report)."""
+    from sgim_repro.analysis.selection import select_points
 
-    try:
-        if runs.suffix == ".toml":
-            sweep = load_sweep(runs)
-            if group_by not in ("variant", "point", *sweep.fields):
-                fail(
-                    f"--group-by {group_by!r}: a sweep's claims group by its points: use variant or one of {', '.join(sweep.fields) or '(no fields)'}"
-                )
-            return points_of_sweep(runs, cache)
-        if group_by not in ("variant", "point"):
-            fail(f"--group-by {group_by!r}: a folder of point folders groups by folder: use variant")
-        return points_of_folder(runs)
-    except (RunSelectionError, SweepError) as exc:
-        fail(str(exc))
-
-
-def _points(dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by):
-    """(points, source, protocol): the study's points with --group-by, else one point of the selected runs."""
-    from sgim_repro.analysis.runs import PROTOCOLS
-    from sgim_repro.analysis.study import build_points
-    from sgim_repro.experiment import ALGORITHMS
-
-    if group_by is not None:
-        if runs is None:
-            fail("--group-by needs --runs STUDY.toml or a folder of point folders")
-        raw = _study_points(runs, cache, group_by)
-        source = f"{sum(len(r) for _, r in raw)} runs in {len(raw)} points of {runs}"
-    else:
-        recs, source, _ = _records(
-            dataset,
-            runs,
-            seeds,
-            protocol,
-            jobs,
-            cache,
-            tuple(ALGORITHMS),
-            quiet,
-            executor=executor,
-            scheduler=scheduler,
-        )
-        raw = [(protocol if runs is None and dataset is None else "runs", recs)]
-    points = build_points(raw)
-    budget = int(points[0].tables["runs"]["movements"].max())
-    if runs is not None or dataset is not None:
-        protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
-    return points, source, protocol
+    return _select(select_points, quiet, **options)
 
 
 def _print_claims(results, protocol: str, source: str) -> None:
@@ -347,13 +246,21 @@ def claims_command(
     """
     import polars as pl
 
-    from sgim_repro.analysis.claims import final_errors
-    from sgim_repro.analysis.study import atlas
     from sgim_repro.experiment import ALGORITHMS
 
-    points, source, protocol = _points(
-        dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by
+    sel = _points(
+        quiet,
+        runs=runs,
+        dataset=dataset,
+        protocol=protocol,
+        seeds=seeds,
+        group_by=group_by,
+        cache=cache,
+        executor=executor,
+        jobs=jobs,
+        scheduler=scheduler,
     )
+    points, source, protocol = sel.points, sel.source, sel.protocol
     if group_by is not None:
         if as_json:
             typer.echo(
@@ -366,7 +273,7 @@ def claims_command(
                 )
             )
         else:
-            at = atlas(points)
+            at = sel.atlas()
             labels = [p.label for p in points]
             typer.echo(f"claims atlas on {source}: verdict (tests holding) per point")
             w = max(16, *(len(x) for x in labels))
@@ -385,10 +292,7 @@ def claims_command(
             typer.echo(json.dumps([r.to_dict() for r in results], indent=2))
         else:
             _print_claims(results, protocol, source)
-            fin = final_errors(points[0].tables)
-            summary = fin.group_by("algorithm", "kind").agg(
-                pl.col("error").mean().alias("mean"), pl.col("error").std().alias("sd"), pl.len().alias("runs")
-            )
+            summary = sel.final_errors()
             typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = both subspaces):")
             kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
             typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
@@ -434,8 +338,17 @@ def report_command(
 
     refuse_overwrite([out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"], force)
     t0 = time.perf_counter()
-    points, source, protocol = _points(
-        dataset, runs, seeds, protocol, jobs, cache, quiet, executor, scheduler, group_by
+    sel = _points(
+        quiet,
+        runs=runs,
+        dataset=dataset,
+        protocol=protocol,
+        seeds=seeds,
+        group_by=group_by,
+        cache=cache,
+        executor=executor,
+        jobs=jobs,
+        scheduler=scheduler,
     )
     if dataset is not None:
         how = f"--dataset {dataset}"
@@ -446,9 +359,9 @@ def report_command(
     command = f"sgim-repro report {how} --out {out.as_posix()} --force"
     if runs is not None and runs.suffix == ".toml":
         command = f"sgim-repro sweep run {runs.as_posix()} --jobs 2 && {command}"
-    for p in write_report(points, out, command):
+    for p in write_report(list(sel.points), out, command):
         typer.echo(f"wrote {p}")
-    typer.echo(f"from {source} in {time.perf_counter() - t0:.0f} s")
+    typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 
 
 def _count(n: int, one: str, many: str) -> str:

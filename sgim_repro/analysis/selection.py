@@ -1,0 +1,319 @@
+"""Run selection: which runs a figure, the claims or the report are computed from, decided in one place.
+
+A selection is exactly one of:
+
+* a published dataset (``dataset="quick"``, ``NAME@VERSION``, a folder or a ``.tar``);
+* stored run directories (``runs=FOLDER`` holding ``<algorithm>-s<seed>/events.mcap``);
+* the runs of a sweep file (``runs="SWEEP.toml"``), every one already in the run cache;
+* fresh seeded runs of a protocol (the default: ``protocol="quick"``), taken from the run cache or made
+  by an executor and cached.
+
+:func:`select_runs` returns the checked runs (every algorithm asked for, each with the same seeds, one
+config apart from the algorithm and the ``group_by`` field); :func:`select_points` returns the points of
+a study (or one point of a selection) with their tables and claims. ``sgim-repro figure``, ``claims`` and
+``report`` call these with their options and only print; a notebook calling them with the same arguments
+gets the same runs, so the same tables and bytes.
+
+Every bad selection raises a ``ValueError`` whose message is one line naming the value or file at fault:
+:class:`~sgim_repro.analysis.runs.RunSelectionError` (missing, incomplete or mixed runs, an unknown
+protocol, algorithm or seed list, an executor that cannot start), or, from the loaders,
+:class:`~sgim_repro.analysis.sweep.SweepError` (a bad sweep file) and ``DatasetError`` (a dataset that
+cannot be loaded). Nothing here prints: progress and warnings go to the callbacks given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
+
+from ..experiment import ALGORITHMS
+from .runs import (
+    PROTOCOLS,
+    RunRecord,
+    RunSelectionError,
+    check_selection,
+    fresh_runs,
+    group_value,
+    protocol_config,
+    seed_text,
+    stored_runs,
+)
+from .sweep import cached_runs, load_sweep
+
+if TYPE_CHECKING:
+    import polars as pl
+
+    from .claims import ClaimsConfig
+    from .study import Point
+
+#: ``progress(done, total)``: runs available so far (cache hits count) out of all asked for; called once
+#: before any run starts and after each finished run.
+ProgressFn = Callable[[int, int], None]
+#: ``warn(message)``: one line about something recovered from (a bad cache entry moved aside and recomputed).
+WarnFn = Callable[[str], None]
+
+
+class Executor(Protocol):
+    """Where fresh runs execute (:mod:`sgim_repro.analysis.executors`)."""
+
+    def map_runs(self, jobs: list[tuple], on_done: Callable) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The runs selected, checked.
+
+    Attributes:
+        records: the runs, of the algorithms asked for only, in the order the figures read them.
+        source: where they came from, in words (e.g. ``18 runs of the tiny protocol (seeds 0,1)``).
+        origin: ``dataset``, ``stored`` (a folder of runs), ``sweep`` (a sweep file's cached runs) or
+            ``protocol`` (fresh seeded runs).
+        groups: with ``group_by``: run id (the ``run`` column of the tables) -> ``field=value``; else None.
+    """
+
+    records: tuple[RunRecord, ...]
+    source: str
+    origin: str
+    groups: dict[str, str] | None = None
+
+    def tables(self, only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
+        """The tables of the runs (:func:`sgim_repro.archive.tables.tables`), what ``figure`` plots from."""
+        from ..archive.tables import tables
+
+        return tables([r.archive for r in self.records], only=only)
+
+
+@dataclass(frozen=True)
+class PointSelection:
+    """The points of a study (or the one point of a selection), each with its tables and claims.
+
+    Attributes:
+        points: the points, the base (the study's first point) first.
+        source: where the runs came from, in words.
+        protocol: the protocol the runs follow: the one asked for (fresh runs), else the one whose budget
+            the stored runs have, or ``custom``.
+    """
+
+    points: tuple[Point, ...]
+    source: str
+    protocol: str
+
+    def atlas(self) -> pl.DataFrame:
+        """Claim x point: verdict, tests holding, seeds needed (:func:`sgim_repro.analysis.study.atlas`)."""
+        from .study import atlas
+
+        return atlas(list(self.points))
+
+    def final_errors(self) -> pl.DataFrame:
+        """Per point, algorithm (its own runs) and subspace: mean and s.d. of the final error, and the number
+        of runs (columns variant, algorithm, kind, mean, sd, runs)."""
+        from .study import final_error_table
+
+        return final_error_table(list(self.points))
+
+
+def select_runs(
+    *,
+    runs: str | Path | None = None,
+    dataset: str | None = None,
+    protocol: str = "quick",
+    seeds: str | Sequence[int] | None = None,
+    algorithms: Iterable[str] | None = None,
+    group_by: str | None = None,
+    cache: str | Path | None = None,
+    executor: str | Executor = "local",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: ProgressFn | None = None,
+    warn: WarnFn | None = None,
+) -> Selection:
+    """The runs of a dataset, a folder, a sweep file, or fresh seeded runs of a protocol; checked.
+
+    Args:
+        runs: a folder of run directories, or a sweep file (``*.toml``) whose runs are all cached.
+        dataset: a published dataset: registry name, ``NAME@VERSION``, a folder or a ``.tar``.
+        protocol: fresh runs (neither ``runs`` nor ``dataset``): ``quick``, ``paper`` or ``tiny``.
+        seeds: fresh runs: ``"0-9"``, ``"0,3,5"`` or a sequence of ints; default the protocol's.
+        algorithms: the algorithms needed (default all nine); other runs are left out.
+        group_by: a config field the runs may differ in (e.g. ``learner.window`` over a sweep);
+            ``groups`` then maps each run to its value.
+        cache: the run cache folder (default ``$XDG_CACHE_HOME/sgim-repro/runs``).
+        executor: fresh runs: ``local`` (``jobs`` processes, default the number of cores), ``dask``
+            (``scheduler``, or a local cluster), or an executor object (the caller closes it). Made only
+            when a fresh run is asked for.
+        progress: ``progress(done, total)`` as runs become available (fresh runs and sweep files).
+        warn: one line per bad cache entry moved aside and recomputed (default: stderr).
+
+    Raises:
+        RunSelectionError: both ``runs`` and ``dataset``; an unknown protocol, algorithm or seed list; an
+            executor that cannot start; runs missing, incomplete, lacking seeds or mixing configs (the
+            message names them and the command that makes them).
+        SweepError: the sweep file cannot be read or is invalid.
+        DatasetError: the dataset cannot be found, fetched or read.
+    """
+    if dataset is not None and runs is not None:
+        raise RunSelectionError("choose one of --dataset and --runs")
+    wanted = _algorithms(algorithms)
+    runs = Path(runs) if runs is not None else None
+    cache = Path(cache) if cache is not None else None
+    folder = None
+    if dataset is not None:
+        from sgim_repro.datasets import load
+
+        ds = load(dataset)
+        recs = [RunRecord.of(arc) for arc in ds.archives()]
+        origin, source = "dataset", f"{len(recs)} runs of dataset {ds.name}"
+    elif runs is not None and runs.suffix == ".toml":
+        sweep = load_sweep(runs)
+        recs = cached_runs(sweep, cache, unique=True, progress=progress, warn=warn)
+        wanted = tuple(a for a in wanted if a in sweep.algorithms)  # a sweep draws its own algorithms
+        origin, source = "sweep", f"{len(recs)} runs of sweep {sweep.name}"
+    elif runs is not None:
+        recs = stored_runs(runs)
+        folder = runs
+        origin, source = "stored", f"{len(recs)} stored runs in {runs}"
+    else:
+        if protocol not in PROTOCOLS:
+            raise RunSelectionError(f"unknown protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+        seed_list, text = _seeds(seeds, protocol)
+        cfgs = [protocol_config(protocol, a) for a in wanted]
+        ex, ours = _executor(executor, jobs, scheduler)
+        try:
+            recs = fresh_runs(cfgs, seed_list, executor=ex, cache_dir=cache, progress=progress, warn=warn)
+        finally:
+            if ours:
+                ex.close()
+        origin, source = "protocol", f"{len(recs)} runs of the {protocol} protocol (seeds {text})"
+    check_selection(recs, wanted, folder, group_by=group_by)
+    recs = [r for r in recs if r.algorithm in wanted]
+    groups = None
+    if group_by is not None:
+        from ..archive.tables import run_ids
+
+        ids = run_ids([r.archive for r in recs])
+        groups = {rid: group_value(r.config, group_by) for rid, r in zip(ids, recs, strict=True)}
+    return Selection(tuple(recs), source, origin, groups)
+
+
+def select_points(
+    *,
+    runs: str | Path | None = None,
+    dataset: str | None = None,
+    protocol: str = "quick",
+    seeds: str | Sequence[int] | None = None,
+    group_by: str | None = None,
+    cache: str | Path | None = None,
+    executor: str | Executor = "local",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: ProgressFn | None = None,
+    warn: WarnFn | None = None,
+    claims: ClaimsConfig | None = None,
+) -> PointSelection:
+    """The points of a study with ``group_by``, else the one point of :func:`select_runs` (all nine
+    algorithms); each point with its tables and claims (what ``claims`` and ``report`` print).
+
+    With ``group_by``, ``runs`` is a study or sweep file (its points: ``variant``, or one of its fields) or a
+    folder of point folders ``<point>/<algorithm>-s<seed>/`` (``variant``); a point lacking an algorithm
+    borrows the base's runs. Without, the point is labelled by the protocol (fresh runs) or ``runs``. The
+    other arguments are :func:`select_runs`'s; ``claims`` configures the claims' statistics.
+
+    Raises:
+        RunSelectionError: as :func:`select_runs`; ``group_by`` without ``runs``, or a ``group_by`` the
+            study does not group by.
+        SweepError: the sweep file cannot be read or is invalid.
+        DatasetError: the dataset cannot be found, fetched or read.
+    """
+    from .study import build_points
+
+    if dataset is not None and runs is not None:
+        raise RunSelectionError("choose one of --dataset and --runs")
+    if group_by is not None:
+        if runs is None:
+            raise RunSelectionError("--group-by needs --runs STUDY.toml or a folder of point folders")
+        raw = _study(Path(runs), group_by, Path(cache) if cache is not None else None, progress, warn)
+        source = f"{sum(len(r) for _, r in raw)} runs in {len(raw)} points of {runs}"
+    else:
+        sel = select_runs(
+            runs=runs,
+            dataset=dataset,
+            protocol=protocol,
+            seeds=seeds,
+            cache=cache,
+            executor=executor,
+            jobs=jobs,
+            scheduler=scheduler,
+            progress=progress,
+            warn=warn,
+        )
+        raw = [(protocol if sel.origin == "protocol" else "runs", list(sel.records))]
+        source = sel.source
+    points = build_points(raw, claims)
+    if runs is not None or dataset is not None:
+        budget = int(points[0].tables["runs"]["movements"].max())
+        protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == budget), "custom")
+    return PointSelection(tuple(points), source, protocol)
+
+
+def _algorithms(algorithms: Iterable[str] | None) -> tuple[str, ...]:
+    if algorithms is None:
+        return tuple(ALGORITHMS)
+    wanted = tuple(dict.fromkeys([algorithms] if isinstance(algorithms, str) else algorithms))
+    bad = [a for a in wanted if a not in ALGORITHMS]
+    if bad:
+        raise RunSelectionError(f"unknown algorithm(s) {', '.join(map(repr, bad))}; expected {', '.join(ALGORITHMS)}")
+    return wanted
+
+
+def _seeds(seeds: str | Sequence[int] | None, protocol: str) -> tuple[list[int], str]:
+    """The seed list and its text for the source line (the text as given, else the list's)."""
+    from ..runner import parse_seeds
+
+    if seeds is None or (isinstance(seeds, str) and not seeds):
+        out = list(PROTOCOLS[protocol]["seeds"])
+        return out, seed_text(set(out))
+    if isinstance(seeds, str):
+        try:
+            return parse_seeds(seeds), seeds
+        except ValueError as exc:
+            raise RunSelectionError(str(exc)) from None
+    vals = list(seeds)
+    if not vals or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in vals):
+        raise RunSelectionError(f"seeds must be non-negative integers, got {seeds!r}")
+    out = sorted(set(vals))
+    return out, seed_text(set(out))
+
+
+def _executor(executor: str | Executor, jobs: int | None, scheduler: str | None) -> tuple[Executor, bool]:
+    """(the executor, whether it is ours to close)."""
+    if not isinstance(executor, str):
+        return executor, False
+    from .executors import make_executor
+
+    try:
+        return make_executor(executor, jobs=jobs, scheduler=scheduler), True
+    except (ValueError, RuntimeError) as exc:
+        raise RunSelectionError(str(exc)) from None
+
+
+def _study(
+    runs: Path, group_by: str, cache: Path | None, progress: ProgressFn | None, warn: WarnFn | None
+) -> list[tuple[str, list[RunRecord]]]:
+    """The points of a sweep file (from the cache) or of a folder's subfolders, ``group_by`` checked."""
+    from .study import points_of_folder, points_of_sweep
+
+    if runs.suffix == ".toml":
+        sweep = load_sweep(runs)
+        if group_by not in ("variant", "point", *sweep.fields):
+            raise RunSelectionError(
+                f"--group-by {group_by!r}: a sweep's claims group by its points: use variant or one of "
+                f"{', '.join(sweep.fields) or '(no fields)'}"
+            )
+        return points_of_sweep(sweep, cache, progress=progress, warn=warn)
+    if group_by not in ("variant", "point"):
+        raise RunSelectionError(f"--group-by {group_by!r}: a folder of point folders groups by folder: use variant")
+    return points_of_folder(runs)
