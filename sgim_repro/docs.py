@@ -13,13 +13,23 @@ import dataclasses
 from .analysis.claims import ClaimsConfig
 from .config import describe
 from .env.check import CheckConfig
+from .env.contract import ContractConfig
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
 from .learner.config import LearnerConfig
 
-CONFIGS = (RunConfig, LearnerConfig, TabletopConfig, WorldConfig, ReachConfig, ClaimsConfig, CheckConfig)
+CONFIGS = (
+    RunConfig,
+    LearnerConfig,
+    TabletopConfig,
+    WorldConfig,
+    ReachConfig,
+    ClaimsConfig,
+    CheckConfig,
+    ContractConfig,
+)
 
 
 def _type_name(tp) -> str:

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
 from sgim_repro.config import to_dict
-from sgim_repro.env.check import ContractConfig, check_contract, check_env
+from sgim_repro.env.contract import ContractConfig, check_contract, check_env
 from sgim_repro.env.reach import ReachConfig
 from sgim_repro.env.tabletop import TabletopConfig
 from sgim_repro.experiment import RunConfig

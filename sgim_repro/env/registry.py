@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import config_hash, to_dict
+from ..config import config_hash, from_dict, to_dict
 from ..seeding import generator
 from .base import Environment, OutcomeSpace, Teacher, space_by_name
 
@@ -121,18 +121,39 @@ def check_environment(env: Any, spec: str) -> Environment:
     return env
 
 
+def build_env(spec: str, options: Mapping[str, Any] | None = None) -> Any:
+    """The environment named by ``spec``, not yet checked against the protocol.
+
+    ``tabletop`` and ``reach``: ``options`` are the fields of :class:`TabletopConfig` / ``ReachConfig``
+    (as :func:`~sgim_repro.config.to_dict` gives them). An import path: the factory's keyword arguments.
+
+    Raises:
+        EnvError: the factory cannot be found or raises.
+        ConfigError: a bad built-in config.
+    """
+    options = dict(options or {})
+    if spec == "tabletop":
+        from .tabletop import TabletopArm, TabletopConfig
+
+        return TabletopArm(from_dict(TabletopConfig, options, source="tabletop"))
+    if spec == "reach":
+        from .reach import ReachConfig, ReachingArm
+
+        return ReachingArm(from_dict(ReachConfig, options, source="reach"))
+    factory = load_factory(spec)
+    try:
+        return factory(**options)
+    except Exception as exc:  # user code: any error is named
+        raise EnvError(f"environment {spec!r}: the factory raised {type(exc).__name__}: {exc}") from exc
+
+
 def make_env(spec: str, options: Mapping[str, Any] | None = None) -> Environment:
-    """Import ``spec``'s factory, call it with ``options`` and check what it returns.
+    """:func:`build_env`, then :func:`check_environment` on what it returns.
 
     Raises:
         EnvError: see :func:`load_factory` and :func:`check_environment`; also a factory that raises.
     """
-    factory = load_factory(spec)
-    try:
-        env = factory(**dict(options or {}))
-    except Exception as exc:  # user code: any error is named (--debug shows its traceback)
-        raise EnvError(f"environment {spec!r}: the factory raised {type(exc).__name__}: {exc}") from exc
-    return check_environment(env, spec)
+    return check_environment(build_env(spec, options), spec)
 
 
 def env_config(env: Any) -> dict | None:
