@@ -118,6 +118,15 @@ def figure_command(
     ] = None,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
+    algorithms: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--algorithms",
+            "-a",
+            help="The algorithms to draw (repeat, or commas: sgim-d,sagg-riac,sgim-acts). Default: the paper's nine "
+            "(stored runs of another world: the algorithms present); figures 4 and 5 draw sgim-acts.",
+        ),
+    ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite the figure's existing files in --out.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
@@ -132,6 +141,7 @@ def figure_command(
       sgim-repro figure 4 --runs runs/
       sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
       sgim-repro figure 3 --runs window.toml --group-by learner.window   # an ablation sweep
+      sgim-repro figure 3 --runs runs-d -a sgim-d,sagg-riac,sgim-acts     # SGIM-D beside two of the nine
     """
     from sgim_repro.analysis.selection import select_runs
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
@@ -143,6 +153,14 @@ def figure_command(
     if group_by is not None and numbers != ["3"]:
         fail("--group-by is for figure 3")
     refuse_overwrite(_figure_files(out, numbers), force)
+    if algorithms:
+        wanted = tuple(dict.fromkeys(a.strip() for item in algorithms for a in item.split(",") if a.strip()))
+        if any(n in ("4", "5") for n in numbers) and "sgim-acts" not in wanted:
+            fail("figures 4 and 5 draw sgim-acts: add it to --algorithms")
+    elif "3" in numbers:
+        wanted = None  # the library's default: the paper's nine, or what another world's runs hold
+    else:
+        wanted = needed_algorithms(numbers)
     sel = _select(
         select_runs,
         quiet,
@@ -150,7 +168,7 @@ def figure_command(
         dataset=dataset,
         protocol=protocol,
         seeds=seeds,
-        algorithms=needed_algorithms(numbers),
+        algorithms=wanted,
         group_by=group_by,
         cache=cache,
         executor=executor,

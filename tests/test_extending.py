@@ -304,3 +304,25 @@ def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypat
     assert any("module source archived" in c for c in res.causes) and any(
         "version archived '1.0'" in c for c in res.causes
     )
+
+
+def test_figure_3_draws_sgim_d_when_asked_and_another_world_as_it_is(tmp_path, world):
+    from typer.testing import CliRunner
+
+    from sgim_repro.analysis import select_runs
+    from sgim_repro.cli.app import app
+    from sgim_repro.runner import run_to_dir
+
+    for algo in ("sgim-d", "sagg-riac"):
+        run_to_dir(RunConfig(algorithm=algo, movements=60, eval_every=30), 0, tmp_path / "runs", world=world)
+    r = CliRunner().invoke(
+        app, ["figure", "3", "--runs", str(tmp_path / "runs"), "-a", "sgim-d,sagg-riac", "--out", str(tmp_path / "f")]
+    )
+    assert r.exit_code == 0, r.output
+    csv = (tmp_path / "f" / "fig3.csv").read_text().splitlines()
+    assert {line.split(",")[0] for line in csv[1:]} == {"sgim-d", "sagg-riac"}
+    r = CliRunner().invoke(app, ["figure", "3", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "g")])
+    assert r.exit_code == 2 and "missing algorithm" in r.output  # a tabletop figure 3 means the paper's nine
+    for algo in ("sagg-riac", "random"):
+        run_to_dir(RunConfig(algorithm=algo, env=SPEC, movements=60, eval_every=30), 0, tmp_path / "toy")
+    assert {r.algorithm for r in select_runs(runs=tmp_path / "toy").records} == {"sagg-riac", "random"}

@@ -138,7 +138,8 @@ def select_runs(
         dataset: a published dataset: registry name, ``NAME@VERSION``, a folder or a ``.tar``.
         protocol: fresh runs (neither ``runs`` nor ``dataset``): ``quick``, ``paper`` or ``tiny``.
         seeds: fresh runs: ``"0-9"``, ``"0,3,5"`` or a sequence of ints; default the protocol's.
-        algorithms: the algorithms needed (default all nine); other runs are left out.
+        algorithms: the algorithms needed (default the paper's nine; for stored runs of another world than
+            the tabletop arm, every algorithm present); other runs are left out.
         group_by: a config field the runs may differ in (e.g. ``learner.window`` over a sweep);
             ``groups`` then maps each run to its value.
         cache: the run cache folder (default ``$XDG_CACHE_HOME/sgim-repro/runs``).
@@ -157,6 +158,7 @@ def select_runs(
     """
     if dataset is not None and runs is not None:
         raise RunSelectionError("choose one of --dataset and --runs")
+    explicit = algorithms is not None
     wanted = _algorithms(algorithms)
     runs = Path(runs) if runs is not None else None
     cache = Path(cache) if cache is not None else None
@@ -188,6 +190,7 @@ def select_runs(
             if ours:
                 ex.close()
         origin, source = "protocol", f"{len(recs)} runs of the {protocol} protocol (seeds {text})"
+    wanted = _present_if_other_world(recs, explicit, wanted)
     check_selection(recs, wanted, folder, group_by=group_by)
     recs = [r for r in recs if r.algorithm in wanted]
     groups = None
@@ -260,13 +263,25 @@ def select_points(
 
 
 def _algorithms(algorithms: Iterable[str] | None) -> tuple[str, ...]:
+    from ..experiment import ALGORITHM_EXPECT, is_algorithm
+
     if algorithms is None:
         return tuple(ALGORITHMS)
     wanted = tuple(dict.fromkeys([algorithms] if isinstance(algorithms, str) else algorithms))
-    bad = [a for a in wanted if a not in ALGORITHMS]
+    bad = [a for a in wanted if not is_algorithm(a)]
     if bad:
-        raise RunSelectionError(f"unknown algorithm(s) {', '.join(map(repr, bad))}; expected {', '.join(ALGORITHMS)}")
+        raise RunSelectionError(f"unknown algorithm(s) {', '.join(map(repr, bad))}; expected {ALGORITHM_EXPECT}")
     return wanted
+
+
+def _present_if_other_world(recs: Sequence[RunRecord], explicit: bool, wanted: tuple[str, ...]) -> tuple[str, ...]:
+    """Without ``algorithms``, runs of another world than the tabletop arm (whose teachers the paper's nine
+    algorithms need) are drawn as they are: every algorithm present, in the canonical order."""
+    from ..experiment import algorithm_order
+
+    if explicit or not recs or any(r.config.env == "tabletop" for r in recs):
+        return wanted
+    return tuple(algorithm_order({r.algorithm for r in recs}))
 
 
 def _seeds(seeds: str | Sequence[int] | None, protocol: str) -> tuple[list[int], str]:
