@@ -224,15 +224,10 @@ def test_no_import_cycle_among_module_level_imports():
     assert not found, "import cycles (module level): " + " | ".join(_describe(c, graph) for c in found)
 
 
-# Being removed right now by another change of issue 12 item 7 (sweep.py's helpers that runs.py needs move
-# to a module of their own); delete this entry when it is gone (the test below then passes without it).
-KNOWN_CYCLES = {frozenset({"sgim_repro.analysis.runs", "sgim_repro.analysis.sweep"})}
-
-
 def test_no_import_cycle_even_through_imports_inside_functions():
     """A lazy import (inside a function) still ties two modules together; only ``TYPE_CHECKING`` ones don't."""
     graph = import_graph(module_level_only=False)
-    found = [c for c in cycles(graph) if c not in KNOWN_CYCLES]
+    found = cycles(graph)
     assert not found, "import cycles: " + " | ".join(_describe(c, graph) for c in found)
 
 
