@@ -69,10 +69,11 @@ def run_command(
         raise typer.BadParameter(str(exc), param_hint="--seeds") from None
     cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
     refuse_overwrite([out / f"{cfg.algorithm}-s{s}" for cfg in cfgs for s in seed_list], force)
-    writable_folder(out, "--out")
     state: dict = {"done": [], "current": None}
     try:
-        _run_all(cfgs, seed_list, out, force, viewer, quiet, state)
+        worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
+        writable_folder(out, "--out")
+        _run_all(cfgs, seed_list, out, force, viewer, quiet, state, worlds)
     except RunInterrupted as exc:
         fail(exc.message(), exc.exit_code)
     except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
@@ -87,16 +88,30 @@ def run_command(
         serve_until_interrupted(typer.echo)
 
 
-def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, quiet: bool, state: dict) -> None:
+def _worlds(cfgs) -> dict:
+    """The world of every config (by world id), each config checked to run in it (else a one-line error)."""
+    from sgim_repro.config import ConfigError
+    from sgim_repro.experiment import check_runnable, load_world, world_id
+
+    worlds: dict = {}
+    for cfg in cfgs:
+        key = world_id(cfg)
+        if key not in worlds:
+            worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
+        try:
+            check_runnable(cfg, worlds[key])
+        except ConfigError as exc:
+            fail(f"{cfg.algorithm} on {cfg.env}: {exc}")
+    return worlds
+
+
+def _run_all(
+    cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, quiet: bool, state: dict, worlds: dict
+) -> None:
     """Every (config, seed) run in turn, with a progress bar; signals are acted on between episodes.
 
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
     """
-    from sgim_repro.config import ConfigError
-    from sgim_repro.experiment import check_runnable, load_world, world_id
-    from sgim_repro.runner import RunExistsError, run_to_dir
-
-    worlds: dict = {}
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -106,6 +121,9 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
+
+    from sgim_repro.experiment import world_id
+    from sgim_repro.runner import RunExistsError, run_to_dir
 
     with Progress(
         TextColumn("{task.description}"),
@@ -119,12 +137,6 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, qu
     ) as bar:
         for cfg in cfgs:
             key = world_id(cfg)
-            if key not in worlds:
-                worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
-            try:
-                check_runnable(cfg, worlds[key])  # before any run directory exists
-            except ConfigError as exc:
-                fail(f"{cfg.algorithm} on {cfg.env}: {exc}")
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
                 extra = _viewer_sink(viewer, cfg, s, out, worlds[key])
