@@ -50,6 +50,7 @@ def run(
     """
     from sgim_repro.analysis.runs import RunSelectionError, fresh_jobs
     from sgim_repro.analysis.sweep import status
+    from sgim_repro.storage import staging_folder
 
     sweep = _load(sweep_file)
     done, total, _ = status(sweep, cache)
@@ -79,11 +80,14 @@ def run(
             recs = fresh_jobs([(c, s) for c, s, _ in sweep.jobs], cache_dir=cache)
         for r, label in zip(recs, sweep.labels, strict=True):
             dest = out / label / f"{r.algorithm}-s{r.seed}"
-            if not dest.exists():
-                tmp = dest.with_name(f".{dest.name}.tmp")
-                shutil.rmtree(tmp, ignore_errors=True)
-                shutil.copytree(r.archive.path.parent, tmp)
-                tmp.rename(dest)
+            if not dest.exists():  # an existing copy is kept: the same key means the same run
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                tmp = staging_folder(dest)
+                try:
+                    shutil.copytree(r.archive.path.parent, tmp, dirs_exist_ok=True)
+                    tmp.rename(dest)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
         typer.echo(f"runs copied to {out}")
 
 

@@ -23,7 +23,6 @@ import os
 import re
 import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from functools import cache
@@ -32,9 +31,9 @@ from pathlib import Path
 from ..archive.reader import MAGIC, Archive, ArchiveError, read_archive
 from ..archive.verify import config_of
 from ..config import ConfigError, config_hash, get_value
-from ..env.world import user_cache_dir
 from ..experiment import ALGORITHMS, RunConfig, load_world, world_id
 from ..runner import ARCHIVE, MANIFEST
+from ..storage import staging_folder, user_cache_dir
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
 PROTOCOLS: dict[str, dict] = {
@@ -191,7 +190,7 @@ def store_run(root: Path, key: str, cfg: RunConfig, seed: int, rb, world_data_ha
     root.mkdir(parents=True, exist_ok=True)
     if not (root / CACHE_TAG).exists():
         (root / CACHE_TAG).write_text(_TAG_TEXT)
-    tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}."))
+    tmp = staging_folder(final)  # then renamed into place: the first writer wins, an entry is never replaced
     try:
         (tmp / ARCHIVE).write_bytes(rb.archive)
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
