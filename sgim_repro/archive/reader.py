@@ -16,6 +16,10 @@ a damaged summary and cannot hang on one. What it makes of a file (docs/reliabil
   topic or schema that is not one of ours) raises :class:`ArchiveError` naming the file when read; a
   message that does not match its topic's JSON Schema (missing or extra fields, wrong types or shapes)
   raises it where the message is decoded (:meth:`Archive.events`, :meth:`Archive.check`, the tables).
+
+The walk is :mod:`~sgim_repro.archive.walk`'s: each chunk decompressed once and its messages split in bulk
+(kept as offsets into the decompressed chunks, not as a Python object per message); whatever it does not
+vouch for is walked again with ``mcap``'s stream reader (the reference walk, below), whose verdict stands.
 """
 
 from __future__ import annotations
@@ -33,11 +37,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.exceptions import EndOfFile
 from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from ..events import TOPICS, Event, RunFinished, RunStarted, json_schema
+from .walk import Fallback, walk
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "sgim-repro"
@@ -47,13 +53,63 @@ class ArchiveError(ValueError):
     """An archive that cannot be read: missing, not MCAP, corrupt, or not an sgim-repro record."""
 
 
+@dataclass(frozen=True)
+class _Messages:
+    """An archive's messages in event order (sorted by sequence, ties in file order), without a Python object
+    per message: message ``i`` is ``bufs[buf[i]][start[i]:end[i]]`` on topic ``names[topic[i]]``."""
+
+    bufs: tuple[bytes, ...] = ()
+    buf: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    start: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    end: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    seq: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    topic: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    names: tuple[str, ...] = ()
+    index: dict[str, np.ndarray] = field(default_factory=dict)  # topic -> its events' positions, in order
+
+    @classmethod
+    def build(cls, segments: list[tuple], names: list[str]) -> _Messages:
+        """From runs ``(data, topic code, sequence, start, end)`` in file order."""
+        if not segments:
+            return cls()
+        ids: dict[int, int] = {}
+        bufs: list[bytes] = []
+        for seg in segments:
+            if id(seg[0]) not in ids:
+                ids[id(seg[0])] = len(bufs)
+                bufs.append(seg[0])
+        buf = np.concatenate([np.full(len(seg[1]), ids[id(seg[0])], np.int64) for seg in segments])
+        topic, seq, start, end = (np.concatenate([seg[k] for seg in segments]) for k in range(1, 5))
+        if len(seq) > 1 and (seq[1:] < seq[:-1]).any():
+            o = np.argsort(seq, kind="stable")
+            buf, topic, seq, start, end = buf[o], topic[o], seq[o], start[o], end[o]
+        codes, first = np.unique(topic, return_index=True)
+        index = {names[c]: np.flatnonzero(topic == c) for c in codes[np.argsort(first)].tolist()}
+        return cls(tuple(bufs), buf, start, end, seq, topic, tuple(names), index)
+
+    def datas(self, topic: str) -> list[bytes]:
+        """Every message of ``topic``, as bytes."""
+        ix = self.index.get(topic)
+        if ix is None:
+            return []
+        bufs = self.bufs
+        return [
+            bufs[b][s:e]
+            for b, s, e in zip(self.buf[ix].tolist(), self.start[ix].tolist(), self.end[ix].tolist(), strict=True)
+        ]
+
+    def data(self, topic: str, i: int) -> bytes:
+        j = self.index[topic][i]
+        return self.bufs[self.buf[j]][self.start[j] : self.end[j]]
+
+
 @dataclass
 class Archive:
     """What an archive holds.
 
     Attributes:
         path: the file.
-        raw: per topic, the messages' JSON bytes in event order.
+        raw: per topic, the messages' JSON bytes in event order (a list built on first use).
         metadata: MCAP metadata records by name.
         complete: the writer finished (footer present, nothing after it) and the run logged its end.
         problem: why it is incomplete, in words (None when complete).
@@ -61,12 +117,38 @@ class Archive:
     """
 
     path: Path
-    raw: dict[str, list[bytes]] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     complete: bool = False
     problem: str | None = None
     n_events: int = 0
-    _order: list[tuple[int, str, int]] = field(default_factory=list, repr=False)
+    _msgs: _Messages = field(default_factory=_Messages, repr=False)
+    _raw: dict[str, list[bytes]] | None = field(default=None, repr=False)
+
+    @property
+    def raw(self) -> dict[str, list[bytes]]:
+        """Per topic (those with messages, in the order they first occur), the messages' bytes in event order."""
+        if self._raw is None:
+            self._raw = {t: self._msgs.datas(t) for t in self._msgs.index}
+        return self._raw
+
+    @property
+    def _order(self) -> list[tuple[int, str, int]]:
+        """Per event, in order: (sequence, topic, its position among the topic's messages)."""
+        m = self._msgs
+        nth = np.zeros(len(m.topic), np.int64)
+        for ix in m.index.values():
+            nth[ix] = np.arange(len(ix))
+        names = m.names
+        return [(q, names[t], i) for q, t, i in zip(m.seq.tolist(), m.topic.tolist(), nth.tolist(), strict=True)]
+
+    def count(self, topic: str) -> int:
+        """Number of messages of ``topic``."""
+        ix = self._msgs.index.get(topic)
+        return 0 if ix is None else len(ix)
+
+    def message_bytes(self, topic: str) -> list[bytes]:
+        """The messages of ``topic`` as bytes (:attr:`raw`'s list if built, else a fresh one, not kept)."""
+        return self._raw.get(topic, []) if self._raw is not None else self._msgs.datas(topic)
 
     def events(self) -> list[Event]:
         """All events, typed, in the order they were emitted.
@@ -83,19 +165,19 @@ class Archive:
             ArchiveError: the first message that does not match, or a run with several start or end events.
         """
         for topic in (RunStarted.TOPIC, RunFinished.TOPIC):
-            if len(self.raw.get(topic, [])) > 1:
-                raise ArchiveError(f"{self.path}: {len(self.raw[topic])} {topic} events (a run has one)")
+            if self.count(topic) > 1:
+                raise ArchiveError(f"{self.path}: {self.count(topic)} {topic} events (a run has one)")
         for topic, msgs in self.raw.items():
             for i in range(len(msgs)):
                 self.message(topic, i)
 
     def started(self) -> RunStarted | None:
         """The run's start event (config, seed, hashes), if present."""
-        return self.decode(RunStarted.TOPIC, 0) if self.raw.get(RunStarted.TOPIC) else None  # type: ignore[return-value]
+        return self.decode(RunStarted.TOPIC, 0) if self.count(RunStarted.TOPIC) else None  # type: ignore[return-value]
 
     def counts(self) -> dict[str, int]:
         """Number of events per topic."""
-        return {t: len(v) for t, v in sorted(self.raw.items())}
+        return {t: len(v) for t, v in sorted(self._msgs.index.items())}
 
     def message(self, topic: str, i: int) -> dict[str, Any]:
         """Message ``i`` of ``topic`` as a dict, checked against the topic's schema.
@@ -103,7 +185,7 @@ class Archive:
         Raises:
             ArchiveError: not JSON, not an object, missing or extra fields, or a value of the wrong type.
         """
-        raw = self.raw[topic][i]
+        raw = self._raw[topic][i] if self._raw is not None else self._msgs.data(topic, i)
         try:
             obj = json.loads(raw)
         except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
@@ -115,7 +197,7 @@ class Archive:
 
     def messages(self, topic: str) -> list[dict[str, Any]]:
         """Every message of ``topic`` as a checked dict (see :meth:`message`)."""
-        return [self.message(topic, i) for i in range(len(self.raw.get(topic, [])))]
+        return [self.message(topic, i) for i in range(self.count(topic))]
 
     def decode(self, topic: str, i: int) -> Event:
         """Message ``i`` of ``topic`` as a typed event (checked, see :meth:`message`)."""
@@ -196,6 +278,7 @@ def _short(v: Any, n: int = 60) -> str:
 
 
 _SCHEMA_FIELDS: dict[str, tuple[dict, list]] = {}
+_SAME_SCHEMA: dict[tuple[str, bytes], bool] = {}  # (topic, schema bytes) -> its fields are ours
 
 
 def _foreign_channel(ch: Channel, sch: Schema | None) -> str | None:
@@ -212,11 +295,16 @@ def _foreign_channel(ch: Channel, sch: Schema | None) -> str | None:
     if ch.topic not in _SCHEMA_FIELDS:
         ours = json_schema(cls)
         _SCHEMA_FIELDS[ch.topic] = (ours["properties"], ours["required"])
-    try:
-        theirs = json.loads(sch.data)
-        same = (theirs["properties"], theirs["required"]) == _SCHEMA_FIELDS[ch.topic]
-    except (ValueError, TypeError, KeyError, RecursionError):
-        same = False
+    key = (ch.topic, bytes(sch.data))
+    if key not in _SAME_SCHEMA:
+        try:
+            theirs = json.loads(sch.data)
+            _SAME_SCHEMA[key] = (theirs["properties"], theirs["required"]) == _SCHEMA_FIELDS[ch.topic]
+        except (ValueError, TypeError, KeyError, RecursionError):
+            _SAME_SCHEMA[key] = False
+        if len(_SAME_SCHEMA) > 256:  # another tool's schemas are not kept without bound
+            _SAME_SCHEMA.pop(next(iter(_SAME_SCHEMA)))
+    same = _SAME_SCHEMA[key]
     if sch.name != f"sgim_repro.{cls.__name__}" or not same:
         return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema"
     return None
@@ -247,13 +335,26 @@ def _corrupt(p: Path, why: str) -> ArchiveError:
 def read_archive_bytes(blob: bytes, p: Path) -> Archive:
     """:func:`read_archive` of bytes in memory (``p`` names them in messages), e.g. a run sent by a worker."""
     p = Path(p)
-    arc = Archive(p)
     if blob[: len(MAGIC)] != MAGIC:
         if MAGIC.startswith(blob):  # empty, or cut inside the opening magic: an empty prefix
+            arc = Archive(p)
             arc.problem = f"{p} is incomplete: the file was cut after {len(blob)} bytes, before any record; no events"
             return arc
         raise ArchiveError(f"{p} is not an MCAP archive (it does not start with the MCAP magic bytes)")
-    w = _Walk(p, arc)
+    w = _Walk(p, Archive(p))
+    try:
+        w.truncated = walk(blob, w)
+    except Fallback:
+        w = _reference_walk(blob, p)
+    else:
+        if w.truncated and len(blob) > 2 * len(MAGIC) and blob[-len(MAGIC) :] == MAGIC:
+            raise _corrupt(p, "its records end early although the file ends with the MCAP magic")
+    return _finish(blob, p, w)
+
+
+def _reference_walk(blob: bytes, p: Path) -> _Walk:
+    """The walk with mcap's stream reader, record by record: the reference :func:`walk` falls back on."""
+    w = _Walk(p, Archive(p))
     with io.BytesIO(blob) as f:
         try:
             for rec in StreamReader(f, validate_crcs=True).records:
@@ -267,23 +368,25 @@ def read_archive_bytes(blob: bytes, p: Path) -> Archive:
         except Exception as exc:  # noqa: BLE001 - CRC, zstd, record errors: a damaged record may fail anywhere
             if w.footer is None:
                 raise _corrupt(p, f"{type(exc).__name__}: {exc}") from None
+    return w
+
+
+def _finish(blob: bytes, p: Path, w: _Walk) -> Archive:
+    """The archive a walk has seen, once the footer, the closing magic and its provenance check out."""
+    arc = w.arc
     tail = b""
     if w.footer is not None:
         _check_footer(p, blob, w.footer, w.footer_end, w.data_end)
         tail = blob[w.footer_end :]
         if tail[: len(MAGIC)] != MAGIC and not MAGIC.startswith(tail):
             raise _corrupt(p, "the closing MCAP magic after its footer is damaged")
-    if not w.header and (w.entries or w.channels or w.footer is not None):
+    if not w.header and (w.n_messages or w.channels or w.footer is not None):
         w.not_ours("it has no header record")
     if w.foreign:  # only now: a damaged file is corrupt (above), an intact one is not ours
         raise ArchiveError(w.foreign)
-    w.entries.sort(key=lambda e: e[0])
-    for seq, topic, data in w.entries:
-        lst = arc.raw.setdefault(topic, [])
-        arc._order.append((seq, topic, len(lst)))
-        lst.append(data)
-    arc.n_events = len(w.entries)
-    finished = bool(arc.raw.get(RunFinished.TOPIC))
+    arc._msgs = _Messages.build(w.segments(), w.names)
+    arc.n_events = len(arc._msgs.seq)
+    finished = arc.count(RunFinished.TOPIC) > 0
     arc.complete = w.footer is not None and tail == MAGIC and finished
     if not arc.complete:
         arc.problem = f"{p} is incomplete: {_why(arc, w.footer is not None, w.truncated, tail)}; {_extent(arc)}"
@@ -299,21 +402,63 @@ class _Walk:
         self.channels: dict[int, str] = {}
         self.schemas: dict[int, Schema] = {}
         self.foreign_ids: set[int] = set()
-        self.entries: list[tuple[int, str, bytes]] = []
+        self.names: list[str] = []  # topic code -> topic
+        self._codes: dict[str, int] = {}
+        self._runs: list[tuple] = []  # (data, topic code, sequence, start, end), in file order
+        self._one: list[tuple[int, int, bytes]] = []  # (sequence, topic code, data) of Message records
+        self._lut: np.ndarray | None = None  # channel id -> topic code, -2 foreign, -1 unknown
+        self.n_messages = 0
         self.footer: Footer | None = None
         self.footer_end = self.data_end = 0
         self.header = self.truncated = False
         self.foreign: str | None = None
+
+    def _code(self, topic: str) -> int:
+        if topic not in self._codes:
+            self._codes[topic] = len(self.names)
+            self.names.append(topic)
+        return self._codes[topic]
+
+    def segments(self) -> list[tuple]:
+        """The messages taken, as runs (those of Message records joined into one)."""
+        if not self._one:
+            return self._runs
+        data = b"".join(d for _, _, d in self._one)
+        ends = np.cumsum([len(d) for _, _, d in self._one], dtype=np.int64)
+        seq, code = (np.array([m[k] for m in self._one], np.int64) for k in (0, 1))
+        return [*self._runs, (data, code, seq, ends - [len(d) for _, _, d in self._one], ends)]
+
+    def take_run(self, data: bytes, chan: np.ndarray, seq: np.ndarray, start: np.ndarray, end: np.ndarray) -> None:
+        """Consecutive messages of a chunk, as :meth:`take` would take them one by one."""
+        if self._lut is None:
+            lut = np.full(max([0, *self.channels, *self.foreign_ids]) + 2, -1, np.int64)  # the last: any other id
+            lut[list(self.foreign_ids)] = -2
+            for cid, topic in self.channels.items():
+                lut[cid] = self._code(topic)
+            self._lut = lut
+        code = self._lut[np.minimum(chan, len(self._lut) - 1)]
+        unknown = code == -1
+        if unknown.any():
+            cid = int(chan[np.argmax(unknown)])
+            self.not_ours(f"a message on channel {cid}, which has no channel record", corrupt=True)
+        keep = code >= 0
+        if not keep.all():
+            code, seq, start, end = code[keep], seq[keep], start[keep], end[keep]
+        if len(code):
+            self._runs.append((data, code, seq, start, end))
+            self.n_messages += len(code)
 
     def take(self, rec: Any, pos: int) -> None:
         """One record; ``pos`` is the offset just after it (after its chunk, for a chunk's records)."""
         if isinstance(rec, Message):
             topic = self.channels.get(rec.channel_id)
             if topic is not None:
-                self.entries.append((rec.sequence, topic, rec.data))
+                self._one.append((rec.sequence, self._code(topic), rec.data))
+                self.n_messages += 1
             elif rec.channel_id not in self.foreign_ids:
                 self.not_ours(f"a message on channel {rec.channel_id}, which has no channel record", corrupt=True)
         elif isinstance(rec, Channel):
+            self._lut = None
             why = _foreign_channel(rec, self.schemas.get(rec.schema_id))
             if why:
                 self.not_ours(why)
@@ -360,8 +505,8 @@ def _why(arc: Archive, footer: bool, truncated: bool, tail: bytes) -> str:
 
 
 def _extent(arc: Archive) -> str:
-    moves = arc.raw.get("movement", [])
-    last = arc.message("movement", len(moves) - 1)["index"] if moves else -1
+    moves = arc.count("movement")
+    last = arc.message("movement", moves - 1)["index"] if moves else -1
     return f"it reads back up to movement {last + 1} ({arc.n_events} events)"
 
 

@@ -1,0 +1,267 @@
+"""The fast record walk of an MCAP archive: each chunk decompressed once, its messages split in bulk.
+
+:func:`walk` visits the same records, in the same order, as ``mcap``'s ``StreamReader(validate_crcs=True)``
+(the reader's reference walk) and hands them to the same target, but it parses only the few top-level records
+in Python: a chunk's message records are located from the message index records that follow it (their
+offsets sorted, then checked in numpy to tile the chunk exactly, record by record) and handed over as arrays
+(:meth:`take_run`). A chunk without a usable index is split record by record, still without a Python object
+per message.
+
+It vouches only for what it has checked. Anything else (a CRC, decompression or parse failure, a record
+whose length disagrees with its content, a record that runs past the end of the file other than a cut chunk
+or message index, an index that does not tile its chunk with the gaps between them parsed, lz4 chunks, a
+record over mcap's 4 GiB limit) raises :class:`Fallback` before the target is trusted, and the caller
+walks the file again with ``mcap``'s stream reader, whose verdict (an error, a prefix) is then the answer.
+So the fast walk may be wrong only by being slower: never in what it reads.
+
+The target's interface: ``take(record, pos)`` for every record but messages (``pos``: the offset just after
+the record, after its chunk for a chunk's records), and ``take_run(data, channel, sequence, start, end)`` for a
+run of consecutive messages of one chunk (``data``: the decompressed chunk; the other four are int64 arrays,
+``data[start[i]:end[i]]`` message ``i``'s bytes).
+"""
+
+from __future__ import annotations
+
+import io
+import itertools
+import struct
+import zlib
+from typing import Any
+
+import numpy as np
+import zstandard
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+#: mcap's StreamReader refuses records longer than this (its default ``record_size_limit``)
+LIMIT = 4 * 2**30
+_MSG_HEAD = 9 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log time, publish time
+_PARSERS = {
+    Opcode.HEADER: Header.read,
+    Opcode.FOOTER: Footer.read,
+    Opcode.SCHEMA: Schema.read,
+    Opcode.CHANNEL: Channel.read,
+    Opcode.METADATA: Metadata.read,
+    Opcode.DATA_END: DataEnd.read,
+    Opcode.ATTACHMENT: Attachment.read,
+    Opcode.ATTACHMENT_INDEX: AttachmentIndex.read,
+    Opcode.CHUNK_INDEX: ChunkIndex.read,
+    Opcode.METADATA_INDEX: MetadataIndex.read,
+    Opcode.STATISTICS: Statistics.read,
+    Opcode.SUMMARY_OFFSET: SummaryOffset.read,
+}
+_EMPTY = np.zeros(0, np.int64)
+
+
+class Fallback(Exception):
+    """Something the fast walk does not vouch for: read the file with mcap's stream reader instead."""
+
+
+def walk(blob: bytes, target: Any) -> bool:
+    """Walk the records of ``blob`` (which starts with the MCAP magic) into ``target``, up to its footer.
+
+    Returns:
+        True if the file is cut before its footer (the stream reader's ``EndOfFile``), False at the footer.
+
+    Raises:
+        Fallback: see the module docstring; ``target`` is then to be discarded.
+    """
+    n = len(blob)
+    f = io.BytesIO(blob)
+    pos = 8
+    while True:
+        if n - pos < 9:
+            return True
+        op = blob[pos]
+        length = int.from_bytes(blob[pos + 1 : pos + 9], "little")
+        if length > LIMIT:
+            raise Fallback
+        body, end = pos + 9, pos + 9 + length
+        if end > n:
+            if op == Opcode.MESSAGE_INDEX or (op == Opcode.CHUNK and _cut_chunk(blob, body, length)):
+                return True
+            raise Fallback
+        if op == Opcode.CHUNK:
+            data = _chunk_data(blob, body, length)
+            _split(data, target, _index_offsets(blob, end), end)
+        elif op == Opcode.MESSAGE_INDEX:
+            if length < 6 or int.from_bytes(blob[body + 2 : body + 6], "little") != length - 6 or (length - 6) % 16:
+                raise Fallback
+        elif op == Opcode.MESSAGE:
+            if length < _MSG_HEAD - 9:
+                raise Fallback
+            ch, seq = struct.unpack_from("<HI", blob, body)
+            target.take_run(blob, *(np.array([v], np.int64) for v in (ch, seq, body + 22, end)))
+        elif op in _PARSERS:
+            f.seek(body)
+            stream = ReadDataStream(f)
+            try:
+                rec = _PARSERS[op](stream)
+            except Exception:  # noqa: BLE001 - whatever the stream reader would make of it, it decides
+                raise Fallback from None
+            if stream.count != length:
+                raise Fallback
+            if op == Opcode.DATA_END and rec.data_section_crc and rec.data_section_crc != zlib.crc32(blob[:pos]):
+                raise Fallback
+            target.take(rec, end)
+            if op == Opcode.FOOTER:
+                return False
+        # any other opcode: skipped, as the stream reader skips it
+        pos = end
+
+
+def _cut_chunk(blob: bytes, body: int, length: int) -> bool:
+    """A chunk record cut in its compressed data, its header whole and consistent: the stream reader reads
+    it short and then fails on the missing rest (``EndOfFile``)."""
+    n = len(blob)
+    if n - body < 32:
+        return False
+    clen = int.from_bytes(blob[body + 28 : body + 32], "little")
+    if n - body < 40 + clen:
+        return False
+    try:
+        str(blob[body + 32 : body + 32 + clen], "utf-8")
+    except UnicodeDecodeError:
+        return False
+    dlen = int.from_bytes(blob[body + 32 + clen : body + 40 + clen], "little")
+    return 40 + clen + dlen == length and dlen > 0
+
+
+def _chunk_data(blob: bytes, body: int, length: int) -> bytes:
+    """A whole chunk record's decompressed records, their CRC checked."""
+    if length < 40:
+        raise Fallback
+    size, crc, clen = struct.unpack_from("<QII", blob, body + 16)
+    if 40 + clen > length:
+        raise Fallback
+    try:
+        compression = str(blob[body + 32 : body + 32 + clen], "utf-8")
+    except UnicodeDecodeError:
+        raise Fallback from None
+    dlen = int.from_bytes(blob[body + 32 + clen : body + 40 + clen], "little")
+    if 40 + clen + dlen != length:
+        raise Fallback
+    raw = memoryview(blob)[body + 40 + clen : body + length]
+    if compression == "zstd":
+        try:
+            data = zstandard.decompress(raw, size)
+        except Exception:  # noqa: BLE001 - zstd errors: the stream reader reports them
+            raise Fallback from None
+    elif compression == "":
+        data = bytes(raw)
+    else:
+        raise Fallback
+    if crc and zlib.crc32(data) != crc:
+        raise Fallback
+    return data
+
+
+def _index_offsets(blob: bytes, pos: int) -> np.ndarray | None:
+    """The message offsets listed by the message index records right after a chunk (None if there are none,
+    or one is not whole)."""
+    parts = []
+    n = len(blob)
+    while n - pos >= 15 and blob[pos] == Opcode.MESSAGE_INDEX:
+        length = int.from_bytes(blob[pos + 1 : pos + 9], "little")
+        size = int.from_bytes(blob[pos + 11 : pos + 15], "little")
+        if length != size + 6 or size % 16 or pos + 9 + length > n:
+            return None
+        parts.append(np.frombuffer(blob, "<u8", size // 8, pos + 15)[1::2])
+        pos += 9 + length
+    if not parts:
+        return None
+    offs = np.concatenate(parts)
+    if len(offs) and offs.max() > 1 << 62:
+        return None
+    return np.sort(offs.astype(np.int64))
+
+
+def _split(data: bytes, target: Any, offs: np.ndarray | None, pos: int) -> None:
+    """Hand a chunk's records to ``target`` in order: messages located by ``offs`` (checked to tile the chunk,
+    the gaps between them parsed record by record), or every record parsed in turn."""
+    n = len(data)
+    if offs is None or not len(offs) or offs[-1] + _MSG_HEAD > n or offs[0] < 0:
+        _records(data, 0, n, target, pos)
+        return
+    u = np.frombuffer(data, np.uint8)
+    head = u[offs[:, None] + np.arange(_MSG_HEAD - 16)]  # opcode .. sequence (log and publish times unused)
+    length = np.ascontiguousarray(head[:, 1:9]).view("<u8").ravel()
+    if (head[:, 0] != Opcode.MESSAGE).any() or (length < _MSG_HEAD - 9).any() or (length > n).any():
+        _records(data, 0, n, target, pos)
+        return
+    ends = offs + 9 + length.astype(np.int64)
+    if ends[-1] > n or (ends[:-1] > offs[1:]).any():
+        _records(data, 0, n, target, pos)
+        return
+    chan = np.ascontiguousarray(head[:, 9:11]).view("<u2").ravel().astype(np.int64)
+    seq = np.ascontiguousarray(head[:, 11:15]).view("<u4").ravel().astype(np.int64)
+    starts = offs + _MSG_HEAD
+    # runs of messages between gaps (other records, or messages the index does not list)
+    gap = np.flatnonzero(ends[:-1] != offs[1:]) + 1
+    bounds = [0, *gap.tolist(), len(offs)]
+    lo = 0
+    for a, b in itertools.pairwise(bounds):
+        if lo < offs[a]:
+            _records(data, lo, int(offs[a]), target, pos)
+        target.take_run(data, chan[a:b], seq[a:b], starts[a:b], ends[a:b])
+        lo = int(ends[b - 1])
+    if lo < n:
+        _records(data, lo, n, target, pos)
+
+
+def _records(data: bytes, lo: int, hi: int, target: Any, pos: int) -> None:
+    """Records of a chunk from ``lo`` to exactly ``hi``, one by one, as mcap's ``breakup_chunk`` reads them
+    (messages gathered into runs)."""
+    f = io.BytesIO(data)
+    run: list[tuple[int, int, int, int]] = []
+    while lo < hi:
+        if hi - lo < 9:
+            raise Fallback
+        op = data[lo]
+        length = int.from_bytes(data[lo + 1 : lo + 9], "little")
+        body, end = lo + 9, lo + 9 + length
+        if end > hi:
+            raise Fallback
+        if op == Opcode.MESSAGE:
+            if length < _MSG_HEAD - 9:
+                raise Fallback
+            ch, seq = struct.unpack_from("<HI", data, body)
+            run.append((ch, seq, body + 22, end))
+        elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
+            _flush(data, run, target)
+            f.seek(body)
+            stream = ReadDataStream(f)
+            try:
+                rec = _PARSERS[op](stream)
+            except Exception:  # noqa: BLE001 - see walk
+                raise Fallback from None
+            if stream.count != length:
+                raise Fallback
+            target.take(rec, pos)
+        # other records inside a chunk are skipped, as breakup_chunk skips them
+        lo = end
+    _flush(data, run, target)
+
+
+def _flush(data: bytes, run: list[tuple[int, int, int, int]], target: Any) -> None:
+    if run:
+        cols = np.array(run, np.int64).reshape(-1, 4).T
+        target.take_run(data, *cols)
+        run.clear()
+
+
+__all__ = ["LIMIT", "Fallback", "walk"]
