@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 from typing import Annotated
@@ -10,7 +9,7 @@ from typing import Annotated
 import typer
 
 from .common import fail
-from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress, executor_from
+from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress
 
 app = typer.Typer(help="Sweeps: ablation grids, resumable, on local processes or a Dask cluster.", no_args_is_help=True)
 SweepArg = Annotated[
@@ -48,9 +47,9 @@ def run(
       sgim-repro sweep run window.toml --jobs 2
       sgim-repro sweep run window.toml --executor dask --scheduler tcp://10.0.0.5:8786
     """
-    from sgim_repro.analysis.runs import RunSelectionError, fresh_jobs
+    from sgim_repro.analysis.runs import RunSelectionError
+    from sgim_repro.analysis.selection import copy_runs, run_sweep
     from sgim_repro.analysis.sweep import status
-    from sgim_repro.storage import staging_folder
 
     sweep = _load(sweep_file)
     done, total, _ = status(sweep, cache)
@@ -58,36 +57,23 @@ def run(
         f"{sweep.name}: {len(sweep.points)} points, {len(sweep.algorithms)} algorithms, {len(sweep.seeds)} seeds: {total} runs, {done} already done"
     )
     t0 = time.perf_counter()
-    recs = []
-    if done < total:
-        ex = executor_from(executor, jobs, scheduler)
-        try:
-            with _progress(quiet) as bar:
-                task = bar.add_task("runs", total=total)
-                recs = fresh_jobs(
-                    [(c, s) for c, s, _ in sweep.jobs],
-                    executor=ex,
-                    cache_dir=cache,
-                    progress=lambda d, n: bar.update(task, completed=d, total=n),
-                )
-        except RunSelectionError as exc:
-            fail(str(exc))
-        finally:
-            ex.close()
-    typer.echo(f"{total - done} runs made in {time.perf_counter() - t0:.0f} s; {total} of {total} done")
+    try:
+        with _progress(quiet or done == total) as bar:
+            task = bar.add_task("runs", total=total)
+            res = run_sweep(
+                sweep,
+                cache=cache,
+                executor=executor,
+                jobs=jobs,
+                scheduler=scheduler,
+                progress=lambda d, n: bar.update(task, completed=d, total=n),
+                records=out is not None,
+            )
+    except RunSelectionError as exc:
+        fail(str(exc))
+    typer.echo(f"{res.made} runs made in {time.perf_counter() - t0:.0f} s; {res.total} of {res.total} done")
     if out is not None:
-        if not recs:
-            recs = fresh_jobs([(c, s) for c, s, _ in sweep.jobs], cache_dir=cache)
-        for r, label in zip(recs, sweep.labels, strict=True):
-            dest = out / label / f"{r.algorithm}-s{r.seed}"
-            if not dest.exists():  # an existing copy is kept: the same key means the same run
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                tmp = staging_folder(dest)
-                try:
-                    shutil.copytree(r.archive.path.parent, tmp, dirs_exist_ok=True)
-                    tmp.rename(dest)
-                finally:
-                    shutil.rmtree(tmp, ignore_errors=True)
+        copy_runs(res, out)
         typer.echo(f"runs copied to {out}")
 
 

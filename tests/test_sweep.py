@@ -257,3 +257,18 @@ def test_bad_variants_are_refused(tmp_path, extra, needle):
     f.write_text(STUDY + extra)
     with pytest.raises(SweepError, match=re.escape(needle)):
         load_sweep(f)
+
+
+def test_run_sweep_is_the_library_behind_sweep_run(sweep_file, tmp_path):
+    from sgim_repro.analysis import copy_runs, run_sweep
+    from sgim_repro.analysis.sweep import load_sweep
+
+    sweep = load_sweep(sweep_file)
+    seen = []
+    first = run_sweep(sweep, cache=tmp_path / "c", jobs=1, progress=lambda d, n: seen.append((d, n)))
+    assert first.made == first.total == len(sweep.jobs) and seen[-1] == (first.total, first.total)
+    again = run_sweep(sweep, cache=tmp_path / "c", executor="no-such-executor", records=False)
+    assert (again.made, again.records) == (0, ())  # finished: no executor is made, nothing read back
+    written = copy_runs(run_sweep(sweep, cache=tmp_path / "c"), tmp_path / "out")
+    assert len(written) == first.total and all((d / "events.mcap").is_file() for d in written)
+    assert copy_runs(run_sweep(sweep, cache=tmp_path / "c"), tmp_path / "out") == []  # copies are kept

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .runs import PROTOCOLS, RunRecord, RunSelectionError
-    from .selection import PointSelection, Selection, select_points, select_runs
+    from .selection import PointSelection, Selection, SweepRun, copy_runs, run_sweep, select_points, select_runs
     from .sweep import SweepError
 
 _EXPORTS = {
@@ -29,6 +29,9 @@ _EXPORTS = {
     "Selection": "selection",
     "select_points": "selection",
     "select_runs": "selection",
+    "SweepRun": "selection",
+    "run_sweep": "selection",
+    "copy_runs": "selection",
 }
 __all__ = [
     "PROTOCOLS",
@@ -37,6 +40,9 @@ __all__ = [
     "RunSelectionError",
     "Selection",
     "SweepError",
+    "SweepRun",
+    "copy_runs",
+    "run_sweep",
     "select_points",
     "select_runs",
 ]

@@ -34,6 +34,7 @@ from .runs import (
     RunRecord,
     RunSelectionError,
     check_selection,
+    fresh_jobs,
     fresh_runs,
     group_value,
     protocol_config,
@@ -301,6 +302,85 @@ def _seeds(seeds: str | Sequence[int] | None, protocol: str) -> tuple[list[int],
         raise RunSelectionError(f"seeds must be non-negative integers, got {seeds!r}")
     out = sorted(set(vals))
     return out, seed_text(set(out))
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        made: runs made now (the others were in the cache).
+        total: runs of the sweep.
+        records: every run of the sweep, in the sweep's job order (``sweep.jobs``), from the cache.
+        labels: the grid point of each record (``sweep.labels``).
+    """
+
+    made: int
+    total: int
+    records: tuple[RunRecord, ...]
+    labels: tuple[str, ...]
+
+
+def run_sweep(
+    sweep,
+    *,
+    cache: str | Path | None = None,
+    executor: str | Executor = "local",
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    progress: ProgressFn | None = None,
+    warn: WarnFn | None = None,
+    records: bool = True,
+) -> SweepRun:
+    """Make every run of ``sweep`` (a :class:`~sgim_repro.analysis.sweep.Sweep`) not in the cache yet.
+
+    The executor (as :func:`select_runs`) is made only when a run is missing; rerunning a finished sweep
+    starts no run. ``records=False``: a finished sweep's runs are not read back (``records`` is empty).
+
+    Raises:
+        RunSelectionError: an executor that cannot start, or a worker that returns a bad run.
+    """
+    from .sweep import status
+
+    cache = Path(cache) if cache is not None else None
+    done, total, _ = status(sweep, cache)
+    pairs = [(c, s) for c, s, _ in sweep.jobs]
+    if done < total:
+        ex, ours = _executor(executor, jobs, scheduler)
+        try:
+            recs = fresh_jobs(pairs, executor=ex, cache_dir=cache, progress=progress, warn=warn)
+        finally:
+            if ours:
+                ex.close()
+    else:
+        recs = fresh_jobs(pairs, cache_dir=cache, warn=warn) if records else []
+    return SweepRun(total - done, total, tuple(recs), tuple(sweep.labels) if recs else ())
+
+
+def copy_runs(result: SweepRun, out: str | Path) -> list[Path]:
+    """Copy a sweep's runs to ``out/<grid point>/<algorithm>-s<seed>/``; an existing copy is kept (the same
+    cache key is the same run). Each copy is staged beside its destination and renamed into place.
+
+    Returns the run folders written now.
+    """
+    import shutil
+
+    from ..storage import staging_folder
+
+    written = []
+    for r, label in zip(result.records, result.labels, strict=True):
+        dest = Path(out) / label / f"{r.algorithm}-s{r.seed}"
+        if dest.exists():
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        tmp = staging_folder(dest)
+        try:
+            shutil.copytree(r.archive.path.parent, tmp, dirs_exist_ok=True)
+            tmp.rename(dest)
+            written.append(dest)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return written
 
 
 def _executor(executor: str | Executor, jobs: int | None, scheduler: str | None) -> tuple[Executor, bool]:
