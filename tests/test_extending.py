@@ -304,6 +304,8 @@ def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypat
     assert any("module source archived" in c for c in res.causes) and any(
         "version archived '1.0'" in c for c in res.causes
     )
+    # the world data hash names the module's code, so the run cache (keyed by it) never serves a stale run
+    assert load_world(RunConfig(env="toy_env_for_verify:make")).data_hash != arc.started().world_data_hash
 
 
 def test_figure_3_draws_sgim_d_when_asked_and_another_world_as_it_is(tmp_path, world):

@@ -299,11 +299,15 @@ def factory_world(spec: str, options: Mapping[str, Any], wcfg: Any):
         source = "random policies"
     prov = provenance(spec, options, env)
     key = config_hash({"env": spec, "options": prov["options"], "env_config": prov["config"], "world": to_dict(wcfg)})
+    # The data hash also names the code that makes the world (the module's source and version): sgim-repro's
+    # own code hash does not cover it, and the run cache keys runs by this hash.
     data = config_hash(
         {
             "benchmark": {k: [list(p) for p in v] for k, v in bench.items()},
             "benchmark_source": source,
             "teachers": [getattr(t, "name", f"teacher-{i}") for i, t in enumerate(teachers, 1)],
+            "module_sha256": prov["module_sha256"],
+            "version": prov["version"],
         }
     )
     return World(env, teachers, bench, data, key, wcfg)
