@@ -1,4 +1,4 @@
-"""``sgim-repro view``: a run's archive in the Rerun viewer."""
+"""``sgim-repro view``: runs' archives in the Rerun viewer."""
 
 from __future__ import annotations
 
@@ -12,51 +12,124 @@ from .common import fail, refuse_overwrite
 
 
 def view_command(
-    run: Annotated[Path, typer.Argument(help="A run directory (holding events.mcap) or an .mcap archive.")],
+    runs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Run directories (holding events.mcap) or .mcap archives; several are compared.", show_default=False
+        ),
+    ],
     save: Annotated[
         Path | None, typer.Option("--save", help="Write the recording to this .rrd file instead of opening a viewer.")
     ] = None,
-    serve: Annotated[bool, typer.Option("--serve", help="Serve the web viewer on loopback (until Ctrl-C).")] = False,
+    serve: Annotated[
+        bool, typer.Option("--serve", help="Serve the web viewer (loopback unless --bind) until Ctrl-C or SIGTERM.")
+    ] = False,
+    port: Annotated[
+        int, typer.Option("--port", min=0, max=65535, help="--serve: the gRPC port recordings go to (0: any free one).")
+    ] = 9876,
+    web_port: Annotated[
+        int,
+        typer.Option(
+            "--web-port", min=0, max=65535, help="--serve: the port of the web viewer page (0: any free one)."
+        ),
+    ] = 9090,
+    bind: Annotated[
+        str, typer.Option("--bind", help="--serve: the address to listen on; 0.0.0.0 exposes the runs to the network.")
+    ] = "127.0.0.1",
+    connect: Annotated[
+        str | None,
+        typer.Option(
+            "--connect",
+            help="Send to a viewer or server already running: rerun+http://HOST:PORT/proxy, HOST:PORT or PORT.",
+        ),
+    ] = None,
     trace: Annotated[
-        str, typer.Option(help="Movements redrawn with arm and ball path: first (of each episode), all, none.")
+        str,
+        typer.Option(help="Movements redrawn with arm and ball path on the table: first (of each episode), all, none."),
     ] = "first",
+    animate: Annotated[
+        str,
+        typer.Option(
+            help="Episodes played on the 'animation' timeline: auto (the first of each strategy from mid-run), "
+            "none, or numbers such as 3,40,120."
+        ),
+    ] = "auto",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --save file.")] = False,
 ) -> None:
-    """Turn a run's archive into a Rerun recording with the default blueprint, and open it.
+    """Turn runs' archives into a Rerun recording with the default blueprint, and open it.
 
-    The .rrd is a view regenerated from the archive (Rerun files promise no compatibility across
-    versions); the archive stays the record. Without a display, use --save or --serve.
+    One run: its table, curves over the whole run, interest heat map, regions, choices and chosen episodes
+    animated (choose the 'animation' timeline). Several runs: one recording, a tab comparing their curves,
+    tables and choices side by side, and a tab per run. The .rrd is a view regenerated from the archives
+    (Rerun files promise no compatibility across versions); the same archives give the same recording.
+    Without a display, use --save, --serve or --connect.
 
     Examples:
       sgim-repro view runs/sgim-acts-s0 --save sgim-acts-s0.rrd
-      sgim-repro view runs/sgim-acts-s0 --serve
+      sgim-repro view runs/sgim-acts-s0 --serve --port 9876 --web-port 9090
+      sgim-repro view runs/sgim-acts-s0 runs/sagg-riac-s0 --serve
+      sgim-repro view runs/sgim-acts-s0 --connect 9876
     """
     from sgim_repro.archive.reader import ArchiveError
+    from sgim_repro.viewers.animation import parse_episodes
     from sgim_repro.viewers.replay import replay
+    from sgim_repro.viewers.serve import ServeError
 
     if trace not in ("first", "all", "none"):
         fail(f"--trace must be first, all or none, got {trace!r}")
-    if save is not None and serve:
-        fail("choose one of --save and --serve")
+    try:
+        parse_episodes(animate)
+    except ValueError as exc:
+        fail(f"--animate: {exc}")
+    chosen = [
+        name
+        for name, on in (("--save", save is not None), ("--serve", serve), ("--connect", connect is not None))
+        if on
+    ]
+    if len(chosen) > 1:
+        fail(f"choose one of --save, --serve and --connect (got {' and '.join(chosen)})")
     if save is not None and save.is_dir():
         fail(f"--save {save} is a folder; give the .rrd file to write")
     if save is not None and not save.parent.is_dir():
         what = "is not a folder" if save.parent.exists() else "does not exist"
         fail(f"--save {save}: its folder {save.parent} {what}")
     refuse_overwrite([save] if save is not None else [], force)
-    mode = "save" if save is not None else "serve" if serve else "spawn"
+    mode = "save" if save is not None else "serve" if serve else "connect" if connect is not None else "spawn"
     if mode == "spawn" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        fail("no display for the native viewer: use --save FILE.rrd or --serve")
-    if save is not None and save.exists():
-        save.unlink()
-    try:
-        n = replay(run, mode, save, trace=trace)
-    except ArchiveError as exc:
-        fail(str(exc))
-    if mode == "save":
-        typer.echo(f"wrote {save} ({n} events)")
-    elif mode == "serve":
-        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
+        fail("no display for the native viewer: use --save FILE.rrd, --serve or --connect")
+    for r in runs:
+        if not r.exists():
+            fail(f"{r} does not exist (give a run directory or its events.mcap)")
 
-        typer.echo(f"replayed {n} events")
-        serve_until_interrupted(typer.echo)
+    server = url = None
+    try:
+        if mode == "serve":
+            from sgim_repro.viewers.serve import start_server
+
+            server = start_server(bind, port, web_port)
+        elif mode == "connect":
+            from sgim_repro.viewers.serve import check_reachable, connect_url
+
+            url = connect_url(connect)
+            check_reachable(url)
+        if save is not None and save.exists():
+            save.unlink()
+        n = replay(runs, mode, save, trace=trace, animate=animate, server=server, connect=url)
+    except (ArchiveError, ServeError) as exc:
+        if server is not None:
+            server.stop()
+        fail(str(exc))
+    except BaseException:
+        if server is not None:
+            server.stop()
+        raise
+    what = f"{len(runs)} runs" if len(runs) > 1 else "1 run"
+    if mode == "save":
+        typer.echo(f"wrote {save} ({what}, {n} events)")
+    elif mode == "connect":
+        typer.echo(f"sent {what} ({n} events) to {url}")
+    elif mode == "serve":
+        from sgim_repro.viewers.serve import serve_until_interrupted
+
+        typer.echo(f"replayed {what} ({n} events)")
+        serve_until_interrupted(typer.echo, server)

@@ -1,13 +1,24 @@
-"""Turn any archive into a Rerun recording: the ``.rrd`` is a regenerable view, never the record."""
+"""Turn archives into a Rerun recording: the ``.rrd`` is a regenerable view, never the record.
+
+One archive gives a recording of that run (entity paths without a prefix); several give one recording
+with each run under ``runs/<label>/`` and a blueprint that compares them (:func:`.blueprint.compare_layout`).
+The same archives always give the same recording: ``rerun rrd compare`` finds two saves equal.
+"""
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Sequence
 from pathlib import Path
 
 from sgim_repro.archive.reader import read_archive
 from sgim_repro.archive.verify import archive_path, config_of
 
-from .rerun_sink import RerunSink, recording
+from .blueprint import RunView
+from .rerun_sink import RerunSink, arm_bounds, recording, table_bounds
+
+#: movements between two sends when replaying: few, large chunks load faster in a viewer than many small ones
+REPLAY_FLUSH = 20_000
 
 
 def recording_id(algorithm: str, seed: int, config_hash: str) -> str:
@@ -15,24 +26,82 @@ def recording_id(algorithm: str, seed: int, config_hash: str) -> str:
     return f"{algorithm}-s{seed}-{config_hash}"
 
 
-def replay(run: str | Path, mode: str, path: Path | None = None, *, trace: str = "first") -> int:
-    """Feed the archive of ``run`` to a :class:`RerunSink`; return the number of events replayed.
+def labels(names: Sequence[str]) -> list[str]:
+    """Unique labels: a repeated name gets ``-2``, ``-3``, ... (entity paths must tell runs apart)."""
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}-{seen[n]}")
+    return out
+
+
+def replay(
+    run: str | Path | Sequence[str | Path],
+    mode: str,
+    path: Path | None = None,
+    *,
+    trace: str = "first",
+    animate: str = "auto",
+    server=None,
+    connect: str | None = None,
+) -> int:
+    """Feed the archive of each run to a :class:`RerunSink`; return the number of events replayed.
 
     Args:
-        run: run directory or archive.
-        mode: ``save``, ``spawn`` or ``serve`` (see :func:`recording`).
+        run: a run directory or archive, or several (one recording comparing them).
+        mode: ``save``, ``spawn``, ``serve`` or ``connect`` (see :func:`~.rerun_sink.recording`).
         path: the .rrd file for ``save``.
         trace: movements drawn with arm and ball path: ``first`` of each episode, ``all``, ``none``.
+        animate: episodes animated on the ``animation`` timeline: ``auto``, ``none`` or ``3,40,...``.
+        server: the :class:`~.serve.Server` for ``serve``; connect: the URL for ``connect``.
+
+    Raises:
+        ArchiveError: an archive is missing, damaged or not a run's.
     """
     from sgim_repro.experiment import load_world
 
-    arc = read_archive(archive_path(run))
-    cfg, seed = config_of(arc)
-    world = load_world(cfg)
-    st = arc.started()
-    sink = RerunSink(recording(recording_id(st.algorithm, seed, st.config_hash), mode, path), world, trace=trace)
-    events = arc.events()
-    for e in events:
-        sink.emit(e)
-    sink.close()
-    return len(events)
+    runs = [run] if isinstance(run, (str, Path)) else list(run)
+    archives = [read_archive(archive_path(r)) for r in runs]  # every archive is checked before any output
+    starts = [a.started() for a in archives]
+    seeds = [config_of(a)[1] for a in archives]
+    ids = [recording_id(st.algorithm, seed, st.config_hash) for st, seed in zip(starts, seeds, strict=True)]
+    worlds: dict[str, object] = {}
+    for arc, st in zip(archives, starts, strict=True):
+        if st.world_key not in worlds:
+            worlds[st.world_key] = load_world(config_of(arc)[0])
+    envs = [worlds[st.world_key].env for st in starts]
+    bounds = [(table_bounds(e), arm_bounds(e), tuple(s.name for s in e.spaces)) for e in envs]
+    if len(runs) == 1:
+        views = [RunView(f"{starts[0].algorithm}-s{seeds[0]}", "", starts[0].algorithm, *bounds[0])]
+        rid = ids[0]
+    else:
+        names = labels([f"{st.algorithm}-s{seed}" for st, seed in zip(starts, seeds, strict=True)])
+        views = [RunView(n, f"runs/{n}/", st.algorithm, *b) for n, st, b in zip(names, starts, bounds, strict=True)]
+        rid = "compare-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:12]
+    rec = recording(rid, mode, path, runs=views, server=server, connect=connect)
+    total = 0
+    try:
+        for arc, view in zip(archives, views, strict=True):
+            key = arc.started().world_key
+            sink = RerunSink(
+                rec,
+                worlds[key],
+                trace=trace,
+                animate=animate,
+                run=view,
+                close_recording=False,
+                flush_every=REPLAY_FLUSH,
+            )
+            events = arc.events()
+            try:
+                for e in events:
+                    sink.emit(e)
+            finally:
+                sink.close()
+            total += len(events)
+    finally:
+        if mode == "connect":
+            rec.flush(timeout_sec=30.0)
+        rec.disconnect()
+    return total

@@ -1,19 +1,14 @@
 """The Rerun view of a run: a sink that turns events into a Rerun recording (STYLE principles 6-8).
 
-Entity paths (defined here once):
+Entity paths and the layout are defined in :mod:`.blueprint`; colours in :mod:`.palette`. Events are read
+by field name only. Every temporal row is buffered and sent with the columnar API at each evaluation
+(and at the end), so a live viewer lags by at most one evaluation period, and the recording is a
+function of the event stream alone: the same archive gives the same recording (movements re-executed in
+the trace worker are waited for at each flush; no row is ever timed by the wall clock). Static content
+is sent once, with the columnar API too.
 
-* ``world/...``: the top-down scene in metres: subspace outlines, benchmark points and teachers'
-  demonstrations (static), the goal of each episode, the demonstration received, the arm and ball path
-  of re-executed movements (by default the first movement of each episode), reached outcomes coloured by
-  strategy (refreshed at every evaluation).
-* ``lanes/strategy``, ``lanes/teacher``, ``lanes/outcome_type``: ``StateChange`` lanes of the choices.
-* ``regions/<type>``: the region tree as boxes in normalised outcome coordinates.
-* ``error/<type>``, ``competence/<strategy>``, ``interest/<type>/region-<id>/<strategy>``: time series,
-  sent with the columnar API when the run ends.
-* ``log``: splits and the run's start and end.
-
-One timeline, ``movement`` (a sequence: movements executed so far). The recording is a view: it can be
-regenerated from the archive at any time (``sgim-repro view``), and is never the record.
+The recording is a view: it can be regenerated from the archive at any time (``sgim-repro view``), and
+is never the record.
 """
 
 from __future__ import annotations
@@ -24,70 +19,123 @@ from collections import defaultdict
 import numpy as np
 import rerun as rr
 
-from sgim_repro.events import (
-    Decision,
-    Demonstration,
-    EpisodeCompetence,
-    Evaluation,
-    Event,
-    InterestUpdate,
-    Movement,
-    RegionSplit,
-    RunFinished,
-    RunStarted,
+from . import blueprint as bp
+from .animation import Animator, Segment, motion_of, parse_episodes, teacher_body_env
+from .blueprint import ANIMATION, APP_ID, TIMELINE, RunView, default_blueprint
+from .interest import InterestTable, Leaf, heat_map
+from .palette import (
+    BLACK,
+    GREY,
+    KIND_HEX,
+    STRATEGY_HEX,
+    TEACHER_HEX,
+    Palette,
+    rgb,
 )
 
-TIMELINE = "movement"
-APP_ID = "sgim_repro"
+__all__ = ["APP_ID", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
-PALETTE = [
-    (31, 119, 180),
-    (214, 39, 40),
-    (44, 160, 44),
-    (255, 127, 14),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-    (127, 127, 127),
-    (188, 189, 34),
-    (23, 190, 207),
-]
+#: the event types' names, so that events are recognised by name (they may move between modules)
+_KINDS = (
+    "RunStarted",
+    "Decision",
+    "Demonstration",
+    "Movement",
+    "EpisodeCompetence",
+    "InterestUpdate",
+    "RegionSplit",
+    "Evaluation",
+    "RunFinished",
+)
+# Radii: negative values are screen points (rerun's convention), so that points stay visible at any zoom.
+
+#: the learner's arm in the animation (the teacher's body has the teacher's colour)
+LEARNER = (64, 64, 64)
+#: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
+LABEL_MIN_SIZE = 0.07
 
 
-def strategy_colour(names: tuple[str, ...], name: str) -> tuple[int, int, int]:
-    """A fixed colour per strategy (by its position in the run's strategy list)."""
-    return PALETTE[names.index(name) % len(PALETTE)] if name in names else (0, 0, 0)
+def _u8(colours) -> np.ndarray:
+    return np.asarray(colours, dtype=np.uint8).reshape(-1, 3)
 
 
-def default_blueprint():
-    """The layout shipped with the package: scene | error and interest | lanes and log."""
-    import rerun.blueprint as rrb
+class _Rows:
+    """Rows of one entity, one archetype and one timeline, to be sent with the columnar API.
 
-    whole_run = rrb.VisibleTimeRange(
-        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
-    )
+    Each row holds any number of instances (points, strips, boxes): ``add(t, **components)`` with one
+    list per component, all of the same length (0 clears the entity from ``t`` on).
+    """
 
-    def series(origin: str, name: str):
-        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole_run])
+    def __init__(self, archetype, timeline: str = TIMELINE, duration: bool = False) -> None:
+        self.archetype, self.timeline, self.duration = archetype, timeline, duration
+        self.times: list = []
+        self.lengths: list[int] = []
+        self.values: dict[str, list] = defaultdict(list)
 
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial2DView(origin="/world", name="table (m)"),
-                rrb.Spatial2DView(origin="/regions", name="regions (normalised outcome space; one box per subspace)"),
-            ),
-            rrb.Vertical(
-                series("/error", "benchmark error"),
-                series("/competence", "competence"),
-                series("/interest", "interest"),
-            ),
-            rrb.Vertical(
-                rrb.StateTimelineView(origin="/lanes", name="choices"), rrb.TextLogView(origin="/log", name="log")
-            ),
-            column_shares=[2, 2, 1],
-        ),
-        collapse_panels=True,
-    )
+    def add(self, t, **components) -> None:
+        n = {len(v) for v in components.values()}
+        if len(n) != 1:
+            raise ValueError(f"components of one row differ in length: { {k: len(v) for k, v in components.items()} }")
+        self.times.append(t)
+        self.lengths.append(n.pop())
+        for k, v in components.items():
+            self.values[k].extend(v)
+
+    def send(self, rec: rr.RecordingStream, path: str) -> None:
+        if not self.times:
+            return
+        kw = (
+            {"duration": np.asarray(self.times, dtype=np.float64)}
+            if self.duration
+            else {"sequence": np.asarray(self.times, dtype=np.int64)}
+        )
+        cols = self.archetype.columns(**dict(self.values)).partition(self.lengths)
+        rec.send_columns(path, indexes=[rr.TimeColumn(self.timeline, **kw)], columns=cols)
+        self.times, self.lengths, self.values = [], [], defaultdict(list)
+
+
+def outline(space, polar: bool) -> np.ndarray:
+    """The border of an outcome subspace on the table, display coordinates, shape (k, 2): an annulus sector
+    for polar (angle, distance) subspaces, a rectangle of the first two dimensions otherwise."""
+    if polar:
+        a0, r0 = space.low
+        a1, r1 = space.high
+        th = np.linspace(a0, a1, 64)
+        pts = np.concatenate(
+            [np.c_[r1 * np.cos(th), r1 * np.sin(th)], np.c_[r0 * np.cos(th[::-1]), r0 * np.sin(th[::-1])]]
+        )
+        pts = np.vstack([pts, pts[:1]])
+    else:
+        lo, hi = (*space.low, 0.0)[:2], (*space.high, 0.0)[:2]
+        (x0, y0), (x1, y1) = lo, hi
+        pts = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]], dtype=np.float64)
+    return RerunSink.display(pts)
+
+
+def table_bounds(env, margin: float = 0.05) -> tuple[float, float, float, float]:
+    """(x min, x max, y min, y max) of every subspace and the arm's base, display coordinates, plus a margin."""
+    polar = getattr(env, "name", "") == "tabletop"
+    pts = np.vstack([outline(s, polar) for s in env.spaces] + [np.zeros((1, 2))])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = margin * float(max(hi - lo))
+    return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
+
+
+def arm_bounds(env, margin: float = 0.3) -> tuple[float, float, float, float]:
+    """Bounds of the animation pane: the smallest subspace (the arm's reach: placing) and the arm's base,
+    plus a margin; a throw's ball leaves it, the arm's motion and the release stay readable."""
+    polar = getattr(env, "name", "") == "tabletop"
+    outlines = [outline(s, polar) for s in env.spaces]
+    small = min(outlines, key=lambda o: float(np.ptp(o, axis=0).max()))
+    pts = np.vstack([small, np.zeros((1, 2))])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = margin * float(max(hi - lo))
+    return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
+
+
+def _static(rec: rr.RecordingStream, path: str, columns) -> None:
+    """One static row (``columns`` of one instance batch)."""
+    rec.send_columns(path, indexes=[], columns=columns)
 
 
 class RerunSink:
@@ -96,23 +144,40 @@ class RerunSink:
     Args:
         rec: an explicit recording stream (never the global one).
         world: the run's world (for drawing, and to re-execute movements for their paths).
-        trace: which movements to re-execute and draw with the arm and ball path: ``"first"`` (the first
-            of each episode), ``"all"`` or ``"none"``.
-        trace_in_worker: re-execute in a separate process (the second core of a 2-core machine), so
+        trace: movements re-executed and drawn with the arm and ball path on the table: ``"first"`` (the
+            first of each episode), ``"all"`` or ``"none"``.
+        trace_in_worker: re-execute them in a separate process (the second core of a 2-core machine), so
             that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores.
-
-    Per-episode rows (choice lanes, goals, demonstrations) are buffered and sent with the columnar API
-    at every evaluation and at the end, so a live viewer lags by at most one evaluation period.
+        animate: episodes animated on the ``animation`` timeline: ``"auto"``, ``"none"`` or numbers
+            (``"3,40"``); see :class:`~.animation.Animator`.
+        run: the run's label and entity-path prefix (several runs in one recording); default: no prefix.
+        close_recording: :meth:`close` ends the recording (False when several sinks share it).
+        flush_every: movements between two sends (at an evaluation); 0: at every evaluation (a live
+            view lags by one evaluation period at most). Replaying an archive sends larger, fewer chunks.
     """
 
     def __init__(
-        self, rec: rr.RecordingStream, world, *, trace: str = "first", trace_in_worker: bool | None = None
+        self,
+        rec: rr.RecordingStream,
+        world,
+        *,
+        trace: str = "first",
+        trace_in_worker: bool | None = None,
+        animate: str = "auto",
+        run: RunView | None = None,
+        close_recording: bool = True,
+        flush_every: int = 0,
     ) -> None:
         if trace not in ("first", "all", "none"):
             raise ValueError(f"trace must be first, all or none, got {trace!r}")
-        self.rec, self.world, self.trace = rec, world, trace
         import os
 
+        self.rec, self.world, self.trace = rec, world, trace
+        self.run = run or RunView("run")
+        self.close_recording = close_recording
+        self.flush_every = flush_every
+        self._flushed_at = 0
+        self._episodes = parse_episodes(animate)
         if trace_in_worker is None:
             trace_in_worker = (os.cpu_count() or 1) > 1 and trace != "none"
         self._worker = None
@@ -120,332 +185,488 @@ class RerunSink:
             from .trace_worker import TraceWorker
 
             self._worker = TraceWorker(world.env)
-        self._colour_of: dict[int, tuple[int, int, int]] = {}
-        self._traces: list[tuple] = []
-        self._rows: dict[str, list] = defaultdict(list)
         self.env = world.env
         self.polar = getattr(self.env, "name", "") == "tabletop"
+        self._anim_bounds = arm_bounds(self.env)
+        self.kinds = tuple(s.name for s in self.env.spaces)
+        self.strategy_colour = Palette(STRATEGY_HEX)
+        self.kind_colour = Palette(KIND_HEX)
         self.strategies: tuple[str, ...] = ()
-        self._episode_strategy = ""
-        self._first_of_episode = False
-        self._xy: list[tuple[float, float]] = []
-        self._colours: list[tuple[int, int, int]] = []
-        self._shown = 0
+        self.interest = InterestTable(self.kinds, [s.dim for s in self.env.spaces], ())
+        self.animator = Animator("none")
+        self._teacher_envs: dict[int, object] = {}
+        self._rows: dict[tuple[str, str], _Rows] = {}
         self._series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
-        self._leaves: dict[int, tuple[str, tuple[float, ...], tuple[float, ...]]] = {}
+        self._series_style: list[tuple[str, tuple[int, int, int], float, str]] = []
+        self._styled: set[str] = set()
+        self._colour_of: dict[int, tuple[int, int, int]] = {}
+        self._pending: dict[int, tuple[float, ...]] = {}  # submitted to the worker, not answered yet
+        self._traces: list[tuple] = []
+        self._strategy = ""
+        self._first_of_episode = False
+        self._movements = 0
+        self._interest_dirty: int | None = None
+        self._last_best: dict[str, float] = {}
         self._closed = False
 
     # ----- helpers -------------------------------------------------------------------------------
+    def path(self, rel: str) -> str:
+        """The entity path of ``rel`` in this run's prefix."""
+        return self.run.prefix + rel
+
     def xy(self, value) -> tuple[float, float]:
-        """A value of the outcome space as a point on the table (metres)."""
+        """A value of the outcome space as a point on the table, in display coordinates (metres; y is
+        negated because Rerun's 2D views point y down)."""
+        v = (*value, 0.0, 0.0)
         if self.polar:
-            a, d = value
-            return d * math.cos(a), d * math.sin(a)
-        return float(value[0]), float(value[1])
+            a, d = v[0], v[1]
+            return d * math.cos(a), -d * math.sin(a)
+        return float(v[0]), -float(v[1])
 
-    def _time(self, movement: int) -> None:
-        self.rec.set_time(TIMELINE, sequence=movement)
+    @staticmethod
+    def display(points: np.ndarray) -> np.ndarray:
+        """Metres (k, 2) on the table to display coordinates (y negated)."""
+        out = np.array(points, dtype=np.float64, copy=True).reshape(-1, 2)
+        out[:, 1] = -out[:, 1]
+        return out
 
-    def _point(self, t: int, path: str, v: float) -> None:
-        ts, vs = self._series[path]
+    def _rows_of(self, rel: str, archetype, timeline: str = TIMELINE, key: str = "") -> _Rows:
+        """The row buffer of one entity (and archetype: ``key`` tells two buffers of one entity apart)."""
+        k = (self.path(rel), key)
+        if k not in self._rows:
+            self._rows[k] = _Rows(archetype, timeline, duration=timeline == ANIMATION)
+        return self._rows[k]
+
+    def _point(self, t: int, rel: str, v: float, colour, width: float = 1.5, name: str | None = None) -> None:
+        key = self.path(rel)
+        if key not in self._styled:
+            self._styled.add(key)
+            self._series_style.append((key, colour, width, name or rel.rsplit("/", 1)[-1]))
+        ts, vs = self._series[key]
         ts.append(t)
-        vs.append(v)
+        vs.append(float(v))
 
     # ----- static content ------------------------------------------------------------------------
-    def _static(self, ev: RunStarted) -> None:
+    def _start(self, ev) -> None:
         rec = self.rec
         self.strategies = tuple(ev.strategies)
+        for s in self.strategies:
+            self.strategy_colour(s)
+        self.interest = InterestTable(self.kinds, [s.dim for s in self.env.spaces], self.strategies)
+        budget = int((ev.config or {}).get("movements", 0) or 0) if isinstance(ev.config, dict) else 0
+        self.animator = Animator(self._episodes, budget)
         for s in self.env.spaces:
-            if self.polar:
-                a0, r0 = s.low
-                a1, r1 = s.high
-                th = np.linspace(a0, a1, 64)
-                outline = np.concatenate(
-                    [np.c_[r1 * np.cos(th), r1 * np.sin(th)], np.c_[r0 * np.cos(th[::-1]), r0 * np.sin(th[::-1])]]
-                )
-                outline = np.vstack([outline, outline[:1]])
-            else:
-                (x0, y0), (x1, y1) = s.low, s.high
-                outline = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-            rec.log(
-                f"world/subspace/{s.name}",
-                rr.LineStrips2D([outline], colors=[(150, 150, 150)], radii=0.005),
-                static=True,
-            )
-            rec.log(
-                f"regions/{s.name}",
-                rr.Boxes2D(mins=[[1.2 * self._kind_index(s.name), 0]], sizes=[[1, 1]], labels=[f"{s.name} 0"]),
-                static=False,
+            _static(
+                rec,
+                self.path(f"{bp.WORLD}/subspace/{s.name}"),
+                rr.LineStrips2D.columns(strips=[self._outline(s)], colors=_u8([GREY]), radii=[-1.0]).partition([1]),
             )
         for kind, pts in self.world.benchmark.items():
-            rec.log(
-                f"world/benchmark/{kind}",
-                rr.Points2D([self.xy(p) for p in pts], colors=[(0, 0, 0)], radii=0.02),
-                static=True,
+            _static(
+                rec,
+                self.path(f"{bp.WORLD}/benchmark/{kind}"),
+                rr.Points2D.columns(
+                    positions=[self.xy(p) for p in pts], colors=_u8([BLACK] * len(pts)), radii=[-2.5] * len(pts)
+                ).partition([len(pts)]),
             )
         for n, t in enumerate(self.world.teachers, start=1):
-            rec.log(
-                f"world/teachers/{t.name}",
-                rr.Points2D(
-                    [self.xy(d.outcome) for d in t.demos], colors=[PALETTE[(n + 5) % len(PALETTE)]], radii=0.025
-                ),
-                static=True,
+            demos = list(getattr(t, "demos", ()))
+            colour = rgb(TEACHER_HEX.get(n, "#7f7f7f"))
+            _static(
+                rec,
+                self.path(f"{bp.WORLD}/teachers/{getattr(t, 'name', f'teacher-{n}')}"),
+                rr.Points2D.columns(
+                    positions=[self.xy(d.outcome) for d in demos],
+                    colors=_u8([colour] * len(demos)),
+                    radii=[-2.5] * len(demos),
+                ).partition([len(demos)]),
             )
-        rec.log(
-            "lanes/strategy",
-            rr.StateConfiguration(
+        _static(
+            rec,
+            self.path(f"{bp.LANES}/strategy"),
+            rr.StateConfiguration.columns(
                 values=list(self.strategies),
                 labels=list(self.strategies),
-                colors=[strategy_colour(self.strategies, s) for s in self.strategies],
-            ),
-            static=True,
+                colors=_u8([self.strategy_colour(s) for s in self.strategies]),
+            ).partition([len(self.strategies)]),
         )
-        rec.log(
-            "log", rr.TextLog(f"{ev.algorithm} seed {ev.seed}: config {ev.config_hash}, world {ev.world_data_hash}")
+        # the regions pane's subspace titles
+        _static(
+            rec,
+            self.path(f"{bp.REGIONS}/titles"),
+            rr.Points2D.columns(
+                positions=[(1.2 * i + 0.5, -0.08) for i in range(len(self.kinds))],
+                labels=list(self.kinds),
+                colors=_u8([self.kind_colour(k) for k in self.kinds]),
+                radii=[0.0] * len(self.kinds),
+            ).partition([len(self.kinds)]),
         )
-        for i, s in enumerate(self.env.spaces):
-            self._leaves[i] = (s.name, (0.0,) * s.dim, (1.0,) * s.dim)
+        self._text(0, f"{ev.algorithm} seed {ev.seed}: config {ev.config_hash}, world {ev.world_data_hash}")
+        self._regions(0)
+
+    def _outline(self, s) -> np.ndarray:
+        return outline(s, self.polar)
+
+    def _text(self, t: int, text: str) -> None:
+        self._rows_of(bp.LOG, rr.TextLog).add(t, text=[text])
 
     # ----- the sink protocol ----------------------------------------------------------------------
-    def emit(self, event: Event) -> None:
-        """Log one event."""
-        rec = self.rec
-        if isinstance(event, RunStarted):
-            self._time(0)
-            self._static(event)
-        elif isinstance(event, Decision):
-            self._episode_strategy = event.strategy
-            self._first_of_episode = True
-            t = event.movement
-            self._rows["lanes/strategy"].append((t, event.strategy))
-            self._rows["lanes/teacher"].append((t, f"teacher-{event.teacher}" if event.teacher else "none"))
-            self._rows["lanes/outcome_type"].append((t, event.kind))
-            colour = strategy_colour(self.strategies, event.strategy)
-            self._rows["world/goal"].append((t, self.xy(event.goal), colour))
-        elif isinstance(event, Demonstration):
-            colour = PALETTE[(event.teacher + 5) % len(PALETTE)]
-            self._rows["world/demonstration"].append((event.movement, self.xy(event.outcome), colour))
-        elif isinstance(event, Movement):
-            self._xy.append(self.xy(event.value))
-            self._colours.append(strategy_colour(self.strategies, self._episode_strategy))
-            if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
-                self._draw_movement(event)
-            self._first_of_episode = False
-        elif isinstance(event, EpisodeCompetence):
-            self._point(event.movement, f"competence/{event.strategy}", event.competence)
-        elif isinstance(event, InterestUpdate):
-            kind = self._leaves.get(event.region, ("?",))[0]
-            self._point(len(self._xy), f"interest/{kind}/region-{event.region}/{event.strategy}", event.interest)
-        elif isinstance(event, RegionSplit):
-            self._time(len(self._xy))
-            self._leaves.pop(event.parent, None)
-            self._leaves[event.left] = (event.kind, event.left_low, event.left_high)
-            self._leaves[event.right] = (event.kind, event.right_low, event.right_high)
-            self._log_regions(event.kind)
-            rec.log(
-                "log", rr.TextLog(f"split region {event.parent} ({event.kind}) at dim {event.dim} = {event.value:.3f}")
+    def emit(self, event) -> None:
+        """Log one event (recognised by its class name; fields read by name)."""
+        kind = type(event).__name__
+        if kind not in _KINDS:
+            return
+        getattr(self, "_on_" + kind)(event)
+
+    def _on_RunStarted(self, ev) -> None:
+        self._start(ev)
+
+    def _on_Decision(self, ev) -> None:
+        self._snapshot_interest()
+        self._strategy = ev.strategy
+        self._first_of_episode = True
+        t = ev.movement
+        colour = self.strategy_colour(ev.strategy)
+        self._rows_of(f"{bp.LANES}/strategy", rr.StateChange).add(t, state=[ev.strategy])
+        teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
+        self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
+        self._rows_of(f"{bp.LANES}/outcome_type", rr.StateChange).add(t, state=[ev.kind])
+        self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=_u8([colour]), radii=[-6.0])
+        self.animator.decision(ev.episode, ev.movement, ev.strategy, self.xy(ev.goal))
+
+    def _on_Demonstration(self, ev) -> None:
+        colour = rgb(TEACHER_HEX.get(ev.teacher, "#7f7f7f"))
+        self._rows_of(bp.DEMONSTRATION, rr.Points2D).add(
+            ev.movement, positions=[self.xy(ev.outcome)], colors=_u8([colour]), radii=[-6.0]
+        )
+        self.animator.demonstration(ev.teacher, ev.policy, self.xy(ev.outcome))
+
+    def _on_Movement(self, ev) -> None:
+        colour = self.strategy_colour(self._strategy)
+        self._movements = ev.index + 1
+        self._rows_of(bp.OUTCOMES, rr.Points2D).add(
+            ev.index, positions=[self.xy(ev.value)], colors=_u8([colour]), radii=[-1.5]
+        )
+        if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
+            self._draw_movement(ev, colour)
+        if self.animator.wants():
+            self._animate(ev)
+        self._first_of_episode = False
+
+    def _on_EpisodeCompetence(self, ev) -> None:
+        self._point(ev.movement, f"{bp.COMPETENCE}/{ev.strategy}", ev.competence, self.strategy_colour(ev.strategy))
+
+    def _on_InterestUpdate(self, ev) -> None:
+        t = self._movements
+        kind = self.interest.kind_of(ev.region)
+        self._point(
+            t,
+            f"{bp.INTEREST_PAIRS}/{kind}/region-{ev.region}/{ev.strategy}",
+            ev.interest,
+            self.strategy_colour(ev.strategy),
+            name=f"{kind} {ev.region} {ev.strategy}",
+        )
+        self.interest.update(ev.region, ev.strategy, ev.interest)
+        self._interest_dirty = t
+
+    def _on_RegionSplit(self, ev) -> None:
+        t = self._movements
+        self.interest.split(
+            ev.parent,
+            ev.kind,
+            Leaf(ev.left, ev.kind, tuple(ev.left_low), tuple(ev.left_high)),
+            Leaf(ev.right, ev.kind, tuple(ev.right_low), tuple(ev.right_high)),
+        )
+        self._interest_dirty = t
+        self._text(
+            t, f"split region {ev.parent} ({ev.kind}) at dim {ev.dim} = {ev.value:.3f} into {ev.left} and {ev.right}"
+        )
+
+    def _on_Evaluation(self, ev) -> None:
+        for kind, err in sorted(ev.errors.items()):
+            self._point(ev.movement, f"{bp.ERROR}/{kind}", err, self.kind_colour(kind))
+        self._point(ev.movement, f"{bp.ERROR}/mean", ev.mean_error, self.kind_colour("mean"), width=3.0)
+        if ev.movement - self._flushed_at >= self.flush_every:
+            self._flushed_at = ev.movement
+            self._flush()
+
+    def _on_RunFinished(self, ev) -> None:
+        self._text(ev.movements, f"finished: {ev.movements} movements, final error {ev.final_mean_error:.4f}")
+
+    # ----- interest: the heat map, the regions pane, the best interest of each strategy --------------
+    def _snapshot_interest(self) -> None:
+        """Log the interest picture as it is after the last change (once per episode at most)."""
+        t, self._interest_dirty = self._interest_dirty, None
+        if t is None:
+            return
+        table = self.interest
+        for s, v in sorted(table.best_by_strategy().items()):
+            if self._last_best.get(s) != v:
+                self._last_best[s] = v
+                self._point(t, f"{bp.INTEREST_BY_STRATEGY}/{s}", v, self.strategy_colour(s), width=2.0)
+        hm = heat_map(table, self.strategy_colour)
+        h, w = hm.image.shape[:2]
+        self._rows_of(f"{bp.INTEREST_MAP}/cells", rr.Image).add(
+            t,
+            buffer=[hm.image.tobytes()],
+            format=[rr.components.ImageFormat(width=w, height=h, color_model="RGB", channel_datatype="U8")],
+        )
+        self._rows_of(f"{bp.INTEREST_MAP}/cells", rr.Transform3D, key="transform").add(
+            t, scale=[(hm.scale[0], hm.scale[1], 1.0)]
+        )
+        self._rows_of(f"{bp.INTEREST_MAP}/labels", rr.Points2D).add(
+            t,
+            positions=[(x, y) for x, y, _, _ in hm.labels],
+            labels=[text for _, _, text, _ in hm.labels],
+            colors=_u8([c for _, _, _, c in hm.labels]),
+            radii=[0.0] * len(hm.labels),
+        )
+        self._regions(t)
+
+    def _regions(self, t: int) -> None:
+        """The current regions as boxes (colour: their most interesting strategy), subspaces side by side."""
+        by_kind: dict[str, list[Leaf]] = defaultdict(list)
+        for leaf in self.interest.columns():
+            by_kind[leaf.kind].append(leaf)
+        for i, kind in enumerate(self.kinds):
+            leaves = by_kind.get(kind, [])
+            x0 = 1.2 * i
+            mins, sizes, colours, names, centres, shown = [], [], [], [], [], []
+            for leaf in leaves:
+                lo, hi = (*leaf.low, 0.0)[:2], (*leaf.high, 1.0)[:2]  # a 1-D subspace: full height
+                mins.append((x0 + lo[0], 1.0 - hi[1]))
+                size = (hi[0] - lo[0], hi[1] - lo[1])
+                sizes.append(size)
+                best = self.interest.best_strategy(leaf.id)
+                colours.append(self.strategy_colour(best) if best else GREY)
+                names.append(f"{kind} {leaf.id}" + (f": {best}" if best else ""))
+                if min(size) >= LABEL_MIN_SIZE:
+                    centres.append((x0 + lo[0] + size[0] / 2, 1.0 - hi[1] + size[1] / 2))
+                    shown.append(str(leaf.id))
+            self._rows_of(f"{bp.REGIONS}/{kind}/boxes", rr.Boxes2D).add(
+                t,
+                centers=[(m[0] + z[0] / 2, m[1] + z[1] / 2) for m, z in zip(mins, sizes, strict=True)],
+                half_sizes=[(z[0] / 2, z[1] / 2) for z in sizes],
+                colors=_u8(colours) if colours else np.zeros((0, 3), np.uint8),
+                labels=names,
+                show_labels=[False] * len(mins),
+                radii=[-1.0] * len(mins),
             )
-        elif isinstance(event, Evaluation):
-            for kind, err in event.errors.items():
-                self._point(event.movement, f"error/{kind}", err)
-            self._point(event.movement, "error/mean", event.mean_error)
-            self._drain()
-            self._flush_rows()
-            if len(self._xy) > self._shown:
-                # only the outcomes new since the last evaluation: one entity per batch keeps the earlier ones visible
-                self._time(event.movement)
-                batch = slice(self._shown, len(self._xy))
-                rec.log(
-                    f"world/outcomes/m{self._shown:07d}",
-                    rr.Points2D(self._xy[batch], colors=self._colours[batch], radii=0.012),
-                )
-                self._shown = len(self._xy)
-        elif isinstance(event, RunFinished):
-            self._time(event.movements)
-            rec.log(
-                "log", rr.TextLog(f"finished: {event.movements} movements, final error {event.final_mean_error:.4f}")
+            self._rows_of(f"{bp.REGIONS}/{kind}/labels", rr.Points2D).add(
+                t,
+                positions=centres,
+                labels=shown,
+                colors=_u8([(60, 60, 60)] * len(shown)) if shown else np.zeros((0, 3), np.uint8),
+                radii=[0.0] * len(shown),
             )
 
-    def _draw_movement(self, ev: Movement) -> None:
-        colour = strategy_colour(self.strategies, self._episode_strategy)
+    # ----- traced movements: the table's arm, and the animation ------------------------------------
+    def _draw_movement(self, ev, colour) -> None:
         if self._worker is not None:
             self._colour_of[ev.index] = colour
+            self._pending[ev.index] = ev.policy
             try:
                 self._worker.submit(ev.index, ev.policy)
-                self._drain()
                 return
             except OSError as exc:  # the child died: draw in this process from now on
-                self.rec.log("log", rr.TextLog(f"trace worker stopped ({exc}); tracing in process"))
-                self._worker = None
+                self._stop_worker(f"trace worker stopped ({exc}); tracing in process")
                 self._colour_of.pop(ev.index, None)
+                self._pending.pop(ev.index, None)
         from .trace_worker import trace_of
 
         tr = trace_of(self.env, ev.policy, ev.index)
         if tr is not None:
-            self._log_trace(ev.index, colour, *tr)
+            self._traces.append((ev.index, colour, *tr))
 
-    def _log_trace(self, index: int, colour, joints, ball) -> None:
-        self._traces.append((index, colour, joints, ball))
+    def _stop_worker(self, why: str) -> None:
+        self._text(self._movements, why)
+        self._worker = None
 
-    def _drain(self) -> None:
-        """Log the traces the worker has sent back so far."""
-        import queue
+    def _collect(self) -> None:
+        """The traces the worker has answered: all of those submitted (a flush must not depend on timing)."""
+        if self._worker is None:
+            return
+        try:
+            answers = self._worker.collect(wait=True)
+        except OSError as exc:
+            self._stop_worker(f"trace worker stopped ({exc}); tracing in process")
+            from .trace_worker import trace_of
 
-        while self._worker is not None:
-            try:
-                index, joints, ball = self._worker.results.get_nowait()
-            except queue.Empty:
-                return
-            colour = self._colour_of.pop(index)
+            answers = [(i, *(trace_of(self.env, p, i) or (None, None))) for i, p in sorted(self._pending.items())]
+        for index, joints, ball in answers:
+            self._pending.pop(index, None)
+            colour = self._colour_of.pop(index, BLACK)
             if joints is not None:
-                self._log_trace(index, colour, joints, ball)
+                self._traces.append((index, colour, joints, ball))
 
-    def _flush_rows(self) -> None:
-        """Send the buffered per-episode rows with the columnar API."""
-        for path, rows in sorted(self._rows.items()):
-            if not rows:
-                continue
-            times = rr.TimeColumn(TIMELINE, sequence=np.asarray([r[0] for r in rows]))
-            if path.startswith("lanes/"):
-                cols = rr.StateChange.columns(state=[r[1] for r in rows])
-            else:
-                cols = rr.Points2D.columns(
-                    positions=np.asarray([r[1] for r in rows]),
-                    colors=np.asarray([r[2] for r in rows], dtype=np.uint8),
-                    radii=np.full(len(rows), 0.04, dtype=np.float32),
+    def _execute(self, env, policy, index: int):
+        rng = None if env.deterministic else np.random.default_rng(index)
+        try:
+            o = env.execute(np.asarray(policy, dtype=np.float64), rng, trace=True)
+        except (ValueError, TypeError):
+            return None
+        return None if o.trace is None else motion_of(o.trace, self.display)
+
+    def _animate(self, ev) -> None:
+        req = self.animator.teacher_request()
+        if req is not None:
+            teacher, policy = req
+            if teacher not in self._teacher_envs:
+                teachers = list(self.world.teachers)
+                t = teachers[teacher - 1] if 0 < teacher <= len(teachers) else None
+                self._teacher_envs[teacher] = teacher_body_env(self.env, t) if t is not None else None
+            tenv = self._teacher_envs[teacher]
+            self.animator.teacher_motion(self._execute(tenv, policy, ev.index) if tenv is not None else None)
+        motion = self._execute(self.env, ev.policy, ev.index)
+        if motion is None:
+            return
+        self._log_segment(self.animator.add(ev.index, motion))
+
+    def _log_segment(self, seg: Segment) -> None:
+        """Rows of one animated movement on the animation timeline, then a blank after its end."""
+        tc = rgb(TEACHER_HEX.get(seg.teacher_id or 0, "#7f7f7f"))
+        parts = [("learner", seg.learner, LEARNER, f"learner ({seg.strategy})")]
+        if seg.teacher is not None:
+            parts.append(("teacher", seg.teacher, tc, f"teacher {seg.teacher_id}'s body"))
+        for who, mo, colour, label in parts:
+            arm = self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION)
+            for k, tk in enumerate(mo.times):
+                arm.add(
+                    seg.start + float(tk), strips=[mo.joints[k]], colors=_u8([colour]), radii=[0.012], labels=[label]
                 )
-            self.rec.send_columns(path, indexes=[times], columns=cols)
-            rows.clear()
+            ball = self._rows_of(f"{bp.ANIM}/{who}/ball", rr.Points2D, ANIMATION)
+            path = self._rows_of(f"{bp.ANIM}/{who}/ball_path", rr.LineStrips2D, ANIMATION)
+            for k, tk in enumerate(mo.ball_times):
+                ball.add(seg.start + float(tk), positions=[mo.ball[k]], colors=_u8([BLACK]), radii=[0.03])
+                if k:
+                    path.add(seg.start + float(tk), strips=[mo.ball[: k + 1]], colors=_u8([colour]), radii=[0.004])
+            rel = self._rows_of(f"{bp.ANIM}/{who}/release", rr.Points2D, ANIMATION)
+            rel.add(
+                seg.start + float(mo.ball_times[mo.release]) if len(mo.ball_times) else seg.start,
+                positions=[mo.ball[mo.release]],
+                colors=_u8([colour]),
+                radii=[0.025],
+                labels=["release"],
+            )
+        x0, x1, y0, y1 = self._anim_bounds
+        marks = [
+            ("caption", ((x0 + x1) / 2, y0 + 0.06 * (y1 - y0)), seg.caption, (60, 60, 60), 0.0),
+            ("goal", seg.goal, "goal", self.strategy_colour(seg.strategy), 0.04),
+            ("demonstrated", seg.demonstrated, "demonstrated outcome", tc, 0.04),
+        ]
+        for name, pos, text, colour, radius in marks:
+            if pos is not None:
+                self._rows_of(f"{bp.ANIM}/{name}", rr.Points2D, ANIMATION).add(
+                    seg.start, positions=[pos], colors=_u8([colour]), radii=[radius], labels=[text]
+                )
+        # blank every animation entity after the segment, so that nothing of it lingers into the next
+        blank = seg.end + 0.25
+        for who in ("learner", "teacher"):
+            for name, arch in (
+                ("arm", rr.LineStrips2D),
+                ("ball", rr.Points2D),
+                ("ball_path", rr.LineStrips2D),
+                ("release", rr.Points2D),
+            ):
+                rows = self._rows_of(f"{bp.ANIM}/{who}/{name}", arch, ANIMATION)
+                if arch is rr.LineStrips2D:
+                    rows.add(blank, strips=[])
+                else:
+                    rows.add(blank, positions=[])
+        for name in ("caption", "goal", "demonstrated"):
+            self._rows_of(f"{bp.ANIM}/{name}", rr.Points2D, ANIMATION).add(blank, positions=[])
+
+    # ----- sending ---------------------------------------------------------------------------------
+    def _flush(self) -> None:
+        """Send every buffered row with the columnar API (deterministic: waits for the trace worker)."""
+        self._snapshot_interest()
+        self._collect()
         if self._traces:
             self._traces.sort(key=lambda r: r[0])
-            times = rr.TimeColumn(TIMELINE, sequence=np.asarray([r[0] for r in self._traces]))
-            colours = np.asarray([r[1] for r in self._traces], dtype=np.uint8)
-            n = len(self._traces)
-            for path, k, radius in (("world/arm", 2, 0.01), ("world/ball_path", 3, 0.004)):
-                cols = rr.LineStrips2D.columns(
-                    strips=[r[k] for r in self._traces], colors=colours, radii=np.full(n, radius, dtype=np.float32)
-                )
-                self.rec.send_columns(path, indexes=[times], columns=cols)
+            arm = self._rows_of(bp.ARM, rr.LineStrips2D)
+            path = self._rows_of(bp.BALL_PATH, rr.LineStrips2D)
+            for index, colour, joints, ball in self._traces:
+                arm.add(index, strips=[self.display(joints)], colors=_u8([colour]), radii=[-2.5])
+                path.add(index, strips=[self.display(ball)], colors=_u8([colour]), radii=[-1.0])
             self._traces.clear()
-
-    def _kind_index(self, kind: str) -> int:
-        return [s.name for s in self.env.spaces].index(kind)
-
-    def _log_regions(self, kind: str) -> None:
-        """The leaves of one subspace as boxes; subspaces side by side (x offset 1.2 each)."""
-        boxes = [(rid, lo, hi) for rid, (k, lo, hi) in sorted(self._leaves.items()) if k == kind]
-        x0 = 1.2 * self._kind_index(kind)
-        self.rec.log(
-            f"regions/{kind}",
-            rr.Boxes2D(
-                mins=[(lo[0] + x0, *lo[1:]) for _, lo, _ in boxes],
-                sizes=[[h - low for low, h in zip(lo, hi, strict=True)] for _, lo, hi in boxes],
-                labels=[f"{kind} {rid}" for rid, _, _ in boxes],
-            ),
-        )
+        for key, colour, width, name in self._series_style:
+            _static(
+                self.rec, key, rr.SeriesLines.columns(colors=_u8([colour]), widths=[width], names=[name]).partition([1])
+            )
+        self._series_style.clear()
+        for key, (ts, vs) in sorted(self._series.items()):
+            if ts:
+                self.rec.send_columns(
+                    key,
+                    indexes=[rr.TimeColumn(TIMELINE, sequence=np.asarray(ts, dtype=np.int64))],
+                    columns=rr.Scalars.columns(scalars=np.asarray(vs, dtype=np.float64)),
+                )
+                # keep the last point: a later snapshot at the same time may still replace it
+                self._series[key] = ([], [])
+        for (path, _), rows in sorted(self._rows.items()):
+            rows.send(self.rec, path)
 
     def close(self) -> None:
-        """Send the time series (columnar) and end the recording."""
+        """Send what is left and, unless the recording is shared, end it."""
         if self._closed:
             return
         self._closed = True
+        self._flush()
         if self._worker is not None:
             self._worker.close()
-            self._drain()
-        self._flush_rows()
-        for path, (ts, vs) in sorted(self._series.items()):
-            self.rec.send_columns(
-                path,
-                indexes=[rr.TimeColumn(TIMELINE, sequence=np.asarray(ts))],
-                columns=rr.Scalars.columns(scalars=np.asarray(vs)),
-            )
-        self.rec.disconnect()
+            self._worker = None
+        if self.close_recording:
+            self.rec.disconnect()
 
 
-GRPC_PORT = 9876
-WEB_PORT = 9090
-_SERVER = None
-
-
-def start_server(timeout: float = 30.0):
-    """The Rerun gRPC server and web viewer, bound to loopback only (the rerun CLI of the wheel).
-
-    Started once per process; it lives until the process ends. Returns the subprocess.
-    """
-    import shutil
-    import socket
-    import subprocess
-    import sys
-    import time
-    from pathlib import Path
-
-    global _SERVER
-    if _SERVER is not None and _SERVER.poll() is None:
-        return _SERVER
-    exe = Path(sys.executable).parent / "rerun"
-    cmd = str(exe) if exe.exists() else shutil.which("rerun")
-    if cmd is None:
-        raise RuntimeError("the rerun command (from the rerun-sdk wheel) is not on PATH")
-    _SERVER = subprocess.Popen(
-        [cmd, "--serve-web", "--bind", "127.0.0.1", "--port", str(GRPC_PORT), "--web-viewer-port", str(WEB_PORT)],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if _SERVER.poll() is not None:
-            raise RuntimeError(
-                f"the rerun server exited (code {_SERVER.returncode}); is port {GRPC_PORT} or {WEB_PORT} in use?"
-            )
-        with socket.socket() as sock:
-            if sock.connect_ex(("127.0.0.1", GRPC_PORT)) == 0:
-                return _SERVER
-        time.sleep(0.2)
-    _SERVER.terminate()
-    raise RuntimeError(f"the rerun server did not open 127.0.0.1:{GRPC_PORT} within {timeout:.0f} s")
-
-
-def serve_until_interrupted(say) -> None:
-    """Keep the loopback server up until Ctrl-C, then stop it."""
-    import time
-
-    say(
-        f"serving on loopback: open http://127.0.0.1:{WEB_PORT}/?url=rerun%2Bhttp://127.0.0.1:{GRPC_PORT}/proxy (Ctrl-C to stop)"
-    )
-    try:
-        while _SERVER is not None and _SERVER.poll() is None:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if _SERVER is not None and _SERVER.poll() is None:
-            _SERVER.terminate()
-            _SERVER.wait(timeout=10)
-
-
-def recording(recording_id: str, mode: str, path=None) -> rr.RecordingStream:
-    """An explicit recording stream for one run.
+def recording(recording_id: str, mode: str, path=None, *, runs=None, server=None, connect: str | None = None):
+    """An explicit recording stream for one run (or several, see ``runs``), with the default blueprint.
 
     Args:
         recording_id: names the recording (e.g. ``sgim-acts-s0-<config hash>``).
-        mode: ``save`` (to ``path``, an .rrd), ``spawn`` (a native viewer; needs a display) or ``serve``
-            (a Rerun gRPC server and the web viewer, bound to 127.0.0.1, see :func:`start_server`).
+        mode: ``save`` (to ``path``, an .rrd), ``spawn`` (a native viewer; needs a display), ``serve``
+            (to ``server``, a :class:`~.serve.Server`; by default one started on loopback) or ``connect``
+            (to the viewer or server at ``connect``, a ``rerun+http://HOST:PORT/proxy`` URL).
         path: the .rrd file for ``save``.
+        runs: the :class:`~.blueprint.RunView` of each run the recording will hold (default: one, no prefix).
+
+    The stream sends no wall-clock properties (no start time): the same events give the same recording.
     """
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    bp = default_blueprint()
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
+    rec.send_recording_name(recording_id)
+    layout = default_blueprint(runs)
     if mode == "save":
         if path is None:
             raise ValueError("mode 'save' needs a path")
         from pathlib import Path
 
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        rec.save(str(path), default_blueprint=bp)
+        rec.save(str(path), default_blueprint=layout)
     elif mode == "spawn":
-        rec.spawn(default_blueprint=bp)
+        rec.spawn(default_blueprint=layout)
     elif mode == "serve":
-        start_server()
-        rec.connect_grpc(f"rerun+http://127.0.0.1:{GRPC_PORT}/proxy", default_blueprint=bp)
+        from . import serve
+
+        srv = server if server is not None else serve.current() or serve.start_server()
+        rec.connect_grpc(srv.grpc_url, default_blueprint=layout)
+    elif mode == "connect":
+        if connect is None:
+            raise ValueError("mode 'connect' needs a URL")
+        rec.connect_grpc(connect, default_blueprint=layout)
     else:
-        raise ValueError(f"viewer mode must be save, spawn or serve, got {mode!r}")
+        raise ValueError(f"viewer mode must be save, spawn, serve or connect, got {mode!r}")
     return rec
+
+
+def start_server(timeout: float = 30.0):
+    """Start (once per process) the loopback Rerun server on the default ports; see :mod:`.serve`."""
+    from . import serve
+
+    return serve.current() or serve.start_server(timeout=timeout)
+
+
+def serve_until_interrupted(say) -> None:
+    """Keep the server this process started up until Ctrl-C or SIGTERM, then stop it; see :mod:`.serve`."""
+    from . import serve
+
+    serve.serve_until_interrupted(say)

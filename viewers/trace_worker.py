@@ -55,13 +55,39 @@ class TraceWorker:
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
         self.submitted = 0
+        self.answered = 0
 
     def _read(self) -> None:
         while True:
-            msg = _recv(self._proc.stdout)
+            try:
+                msg = _recv(self._proc.stdout)
+            except (OSError, ValueError, EOFError, pickle.UnpicklingError):
+                msg = None
+            self.results.put(msg)  # None: the child is gone
             if msg is None:
                 break
-            self.results.put(msg)
+
+    def collect(self, *, wait: bool, timeout: float = 120.0) -> list[tuple]:
+        """The answers received so far, in arrival order; with ``wait``, block until every submitted movement
+        is answered (so that what a recording holds at each flush does not depend on timing).
+
+        Raises:
+            OSError: the child stopped (or, with ``wait``, did not answer within ``timeout`` seconds).
+        """
+        out = []
+        while self.answered < self.submitted or not wait:
+            try:
+                msg = self.results.get(timeout=timeout) if wait else self.results.get_nowait()
+            except queue.Empty:
+                if not wait:
+                    break
+                raise OSError(f"the trace worker did not answer within {timeout:.0f} s") from None
+            if msg is None:
+                self.results.put(None)  # stays visible to the next call
+                raise OSError("the trace worker stopped")
+            self.answered += 1
+            out.append(msg)
+        return out
 
     def submit(self, index: int, policy) -> None:
         """Ask for the trace of movement ``index``."""
@@ -81,7 +107,10 @@ class TraceWorker:
 def main() -> None:
     """Child side."""
     inp, out = sys.stdin.buffer, sys.stdout.buffer
-    module, name, config = _recv(inp)
+    first = _recv(inp)
+    if first is None:  # the parent went away before asking anything
+        return
+    module, name, config = first
     env = getattr(importlib.import_module(module), name)(config)
     while (req := _recv(inp)) is not None:
         index, policy = req

@@ -1,0 +1,235 @@
+"""Entity paths and the default blueprint of the Rerun view (STYLE principles 7-8).
+
+Entity paths, relative to a run's prefix (``""`` for one run, ``runs/<label>/`` when several are compared):
+
+* ``world/...``: the table seen from above, in metres (y drawn upwards): ``subspace/<type>`` outlines,
+  ``benchmark/<type>`` points and ``teachers/<name>``' demonstrated outcomes (static); ``outcomes``, one
+  row per movement, accumulated up to the time cursor; ``goal`` and ``demonstration`` of the current
+  episode; ``arm`` and ``ball_path`` of the last re-executed movement.
+* ``animation/...``: chosen episodes played in the movement's own time on the ``animation`` timeline
+  (seconds): ``learner/{arm,ball,ball_path,release}``, ``teacher/{arm,ball,ball_path,release}`` (the
+  teacher's body executing its demonstration), ``goal``, ``demonstrated``.
+* ``lanes/{strategy,teacher,outcome_type}``: ``StateChange`` lanes of the choices.
+* ``regions/<type>/boxes``, ``regions/<type>/labels``: the region tree's leaves, normalised.
+* ``error/<type>``, ``error/mean``: benchmark error; ``competence/<strategy>``;
+  ``interest/strategy/<strategy>``: the largest interest of the strategy over the current regions;
+  ``interest/map/...``: the region x strategy heat map; ``interest/pairs/<type>/region-<id>/<strategy>``:
+  every pair's interest (in the recording, not in the default layout: ~190 series for 10k movements).
+* ``log``: splits, the run's start and end.
+
+Timelines: ``movement`` (a sequence: movements executed so far) for everything, ``animation`` for the
+chosen episodes.
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from .palette import WHITE
+
+TIMELINE = "movement"
+ANIMATION = "animation"
+APP_ID = "sgim_repro"
+
+# ----- entity paths (relative to a run's prefix) -------------------------------------------------
+WORLD = "world"
+OUTCOMES = "world/outcomes"
+GOAL = "world/goal"
+DEMONSTRATION = "world/demonstration"
+ARM = "world/arm"
+BALL_PATH = "world/ball_path"
+ANIM = "animation"
+LANES = "lanes"
+REGIONS = "regions"
+ERROR = "error"
+COMPETENCE = "competence"
+INTEREST_BY_STRATEGY = "interest/strategy"
+INTEREST_MAP = "interest/map"
+INTEREST_PAIRS = "interest/pairs"
+LOG = "log"
+
+
+@dataclass(frozen=True)
+class RunView:
+    """One run in a view: its label (``<algorithm>-s<seed>``), entity-path prefix, algorithm, table bounds."""
+
+    label: str
+    prefix: str = ""
+    algorithm: str = ""
+    #: (x min, x max, y min, y max) of the table views, display coordinates; None: rerun's own fit
+    bounds: tuple[float, float, float, float] | None = None
+    #: the same for the animation pane (the arm's reach)
+    arm_bounds: tuple[float, float, float, float] | None = None
+    #: the run's outcome types (one error plot each when runs are compared)
+    kinds: tuple[str, ...] = ()
+
+    def path(self, rel: str) -> str:
+        """The absolute entity path of ``rel`` for this run."""
+        return "/" + self.prefix + rel
+
+
+def _rrb():
+    import rerun.blueprint as rrb
+
+    return rrb
+
+
+def _whole_timeline():
+    """The x axis of a time-series view: the whole recorded timeline, never a window around the cursor."""
+    import rerun as rr
+
+    rrb = _rrb()
+    return rrb.TimeAxis(
+        view_range=rr.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()),
+        link="Independent",
+    )
+
+
+def series_view(origin: str | None, name: str, contents=None, overrides=None):
+    """A time-series view over the whole run, white background, legend at the top right."""
+    import rerun.blueprint.archetypes as rrba
+
+    rrb = _rrb()
+    kw = {"contents": contents} if contents is not None else {}
+    return rrb.TimeSeriesView(
+        origin=origin or "/",
+        name=name,
+        axis_x=_whole_timeline(),
+        background=rrba.PlotBackground(color=WHITE, show_grid=True),
+        plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
+        overrides=overrides,
+        **kw,
+    )
+
+
+def _spatial(origin: str, name: str, *, contents=None, overrides=None, bounds=None):
+    rrb = _rrb()
+    kw = {"contents": contents} if contents is not None else {}
+    if bounds is not None:
+        kw["visual_bounds"] = rrb.VisualBounds2D(x_range=bounds[:2], y_range=bounds[2:])
+    return rrb.Spatial2DView(
+        origin=origin,
+        name=name,
+        background=rrb.Background(kind="SolidColor", color=WHITE),
+        overrides=overrides,
+        **kw,
+    )
+
+
+def table_view(run: RunView, name: str | None = None):
+    """The table from above: outcomes so far (up to the cursor), goal, demonstration, last traced arm."""
+    rrb = _rrb()
+    so_far = rrb.VisibleTimeRanges(
+        timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+    )
+    return _spatial(
+        run.path(WORLD),
+        name or "table (m): outcomes so far by strategy, goal, arm",
+        overrides={run.path(OUTCOMES): so_far},
+        bounds=run.bounds,
+    )
+
+
+def animation_view(run: RunView, name: str | None = None):
+    """Chosen episodes in motion: choose the ``animation`` timeline and scrub."""
+    return _spatial(
+        "/" + run.prefix.rstrip("/"),
+        name or "animation (choose the timeline 'animation')",
+        contents=[run.path(ANIM) + "/**", run.path(WORLD) + "/subspace/**"],
+        bounds=run.arm_bounds,
+    )
+
+
+def interest_map_view(run: RunView):
+    return _spatial(run.path(INTEREST_MAP), "interest at the cursor: strategy x region")
+
+
+def regions_view(run: RunView):
+    return _spatial(run.path(REGIONS), "regions (normalised), coloured by best strategy")
+
+
+def run_layout(run: RunView):
+    """The layout of one run: scene and animation | curves | interest, regions, choices and log."""
+    rrb = _rrb()
+    return rrb.Horizontal(
+        rrb.Vertical(table_view(run), animation_view(run), row_shares=[3, 2]),
+        rrb.Vertical(
+            series_view(run.path(ERROR), "benchmark error (fraction of the diagonal)"),
+            series_view(run.path(COMPETENCE), "competence by strategy"),
+            series_view(run.path(INTEREST_BY_STRATEGY), "interest by strategy (max over regions)"),
+        ),
+        rrb.Vertical(
+            interest_map_view(run),
+            regions_view(run),
+            rrb.StateTimelineView(origin=run.path(LANES), name="choices", time_view=_whole_timeline()),
+            rrb.TextLogView(origin=run.path(LOG), name="log"),
+            row_shares=[3, 3, 2, 1],
+        ),
+        column_shares=[4, 4, 3],
+        name=run.label,
+    )
+
+
+def compare_layout(runs: Sequence[RunView]):
+    """Several runs: their benchmark errors (mean and per outcome type) in one plot each, one colour per run
+    (its algorithm's, as in the paper's figures), their tables and choices side by side."""
+    import rerun as rr
+
+    from .palette import run_colours
+
+    rrb = _rrb()
+    colours = run_colours([r.algorithm for r in runs])
+    kinds = sorted({k for r in runs for k in r.kinds})
+
+    def overlay(rel: str, title: str):
+        style = {
+            r.path(rel): rr.SeriesLines(colors=[c], names=[r.label], widths=[2.5])
+            for r, c in zip(runs, colours, strict=True)
+        }
+        return series_view(None, title, contents=[r.path(rel) for r in runs], overrides=style)
+
+    return rrb.Vertical(
+        rrb.Horizontal(
+            overlay(f"{ERROR}/mean", "benchmark error, mean over outcome types"),
+            *(overlay(f"{ERROR}/{k}", f"benchmark error, {k}") for k in kinds),
+        ),
+        rrb.Horizontal(*(table_view(r, f"{r.label}: table (m)") for r in runs)),
+        rrb.Horizontal(
+            *(
+                rrb.StateTimelineView(origin=r.path(LANES), name=f"{r.label}: choices", time_view=_whole_timeline())
+                for r in runs
+            )
+        ),
+        row_shares=[3, 4, 2],
+        name="compare",
+    )
+
+
+def default_blueprint(runs: Sequence[RunView] | None = None):
+    """The layout shipped with the package: one run's layout, or for several a comparison tab first and
+    one tab per run. View and container ids are derived from their place in the layout, so the same runs
+    always give the same blueprint."""
+    rrb = _rrb()
+    runs = list(runs) if runs else [RunView("run")]
+    root = (
+        run_layout(runs[0]) if len(runs) == 1 else rrb.Tabs(compare_layout(runs), *map(run_layout, runs), active_tab=0)
+    )
+    _stable_ids(root, "sgim-repro")
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        auto_views=False,
+        auto_layout=False,
+    )
+
+
+def _stable_ids(part, path: str) -> None:
+    """Replace the random ids rerun gives views and containers by ids derived from their place."""
+    part.id = uuid.uuid5(uuid.NAMESPACE_URL, path)
+    if isinstance(part, _rrb().Container):
+        for i, child in enumerate(part.contents):
+            _stable_ids(child, f"{path}/{i}")

@@ -1,0 +1,318 @@
+"""Screenshots of the served web viewer, taken with a headless Chromium (the pictures in docs/viewer.md).
+
+    python -P -m sgim_repro.viewers.screenshots [--out docs/screenshots] [--runs RUN_A RUN_B] [--movements 10000]
+
+Each picture is of ``sgim-repro view ... --serve`` as a user gets it (the command is started as a
+subprocess on free loopback ports and stopped with SIGTERM afterwards), opened in Chromium at 1600 x 1000:
+
+* ``whole-run.png``: one run, the default layout, the time cursor at the end: the whole learning curve;
+* ``interest.png``: the interest heat map and the regions pane of the same page, at twice the resolution;
+* ``animation.png``: the ``animation`` timeline chosen and the cursor put mid-movement in a mimicry
+  episode (teacher 3's mirrored body beside the learner's attempt);
+* ``compare.png``: two runs (SGIM-ACTS and SAGG-RIAC, same seed) in the comparison tab.
+
+Needs Playwright (``pip install playwright``) and a Chromium it may drive: the system one
+(``apt-get install -y chromium``; Playwright's own download is not needed) or ``--browser PATH``.
+Without them it prints why it is skipping and exits 0. The viewer draws with WebGL in software
+(SwiftShader), so each page takes a while: a page is taken once two pictures 4 s apart are identical.
+Without ``--runs`` it makes the two runs first (``sgim-repro run``, into ``--work``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+VIEWPORT = {"width": 1600, "height": 1000}
+BROWSER_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
+#: where the timeline selector and the play button of the collapsed time panel are (1600 x 1000 page)
+TIMELINE_MENU = (184, 986)
+PLAY_BUTTON = (27, 986)
+#: the interest heat map and regions panes in the default layout (left, top, right, bottom)
+INTEREST_PANES = (1165, 36, 1600, 660)
+
+
+class Skip(Exception):
+    """What is missing to take screenshots."""
+
+
+def find_browser(explicit: str | None) -> str:
+    """A Chromium executable: ``explicit``, $SGIM_REPRO_CHROMIUM, or chromium on PATH."""
+    for cand in (explicit, os.environ.get("SGIM_REPRO_CHROMIUM"), "chromium", "chromium-browser", "google-chrome"):
+        if cand and (path := shutil.which(cand) or (cand if Path(cand).is_file() else None)):
+            return path
+    raise Skip("no Chromium found (install Debian's with `apt-get install -y chromium`, or pass --browser PATH)")
+
+
+def cli(*args: str) -> list[str]:
+    """The sgim-repro CLI of this interpreter (-P: never the checkout's folder shadowing the package)."""
+    return [sys.executable, "-P", "-c", "from sgim_repro.cli.app import main; main()", *args]
+
+
+class Served:
+    """``sgim-repro view ... --serve`` on free loopback ports, as a context manager; ``url`` is the page."""
+
+    def __init__(self, *args: str, timeout: float = 300.0) -> None:
+        self.args, self.timeout = args, timeout
+
+    def __enter__(self) -> Served:
+        self.proc = subprocess.Popen(
+            cli("view", *self.args, "--serve", "--port", "0", "--web-port", "0"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        deadline = time.monotonic() + self.timeout
+        self.lines: list[str] = []
+        while time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"sgim-repro view exited: {''.join(self.lines)[-500:]}")
+            self.lines.append(line)
+            if m := re.search(r"open (http://\S+)", line):
+                self.url = m.group(1)
+                return self
+        raise RuntimeError("sgim-repro view did not start serving in time")
+
+    def __exit__(self, *exc) -> None:
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        if "stopped the rerun server" not in out:
+            print(f"warning: the view did not report stopping its server: {out[-300:]}", file=sys.stderr)
+
+
+def settle(page, *, least: float = 12.0, most: float = 300.0, every: float = 4.0) -> bytes:
+    """Wait until the page stops changing (two pictures ``every`` s apart identical); return the last one."""
+    time.sleep(least)
+    last = page.screenshot()
+    deadline = time.monotonic() + most
+    while time.monotonic() < deadline:
+        time.sleep(every)
+        now = page.screenshot()
+        if now == last:
+            return now
+        last = now
+    return last
+
+
+def click(page, x: float, y: float) -> None:
+    """A click egui notices (it misses a press and release in the same frame)."""
+    page.mouse.move(x, y)
+    time.sleep(0.3)
+    page.mouse.down()
+    time.sleep(0.15)
+    page.mouse.up()
+    time.sleep(0.8)
+
+
+def open_menu(page, x: float, y: float, tries: int = 4) -> None:
+    """Click the control at (x, y) until the popup above it shows (a first click may only focus the canvas)."""
+    box = {"x": x - 40, "y": y - 90, "width": 240, "height": 70}
+    before = page.screenshot(clip=box)
+    for _ in range(tries):
+        click(page, x, y)
+        if page.screenshot(clip=box) != before:
+            return
+        time.sleep(1.0)
+    raise RuntimeError("the timeline menu did not open")
+
+
+def choose(page, item: tuple[float, float], changed: dict, tries: int = 4) -> None:
+    """Click a menu ``item`` until the ``changed`` clip of the page differs from before."""
+    before = page.screenshot(clip=changed)
+    for _ in range(tries):
+        click(page, *item)
+        time.sleep(1.0)
+        if page.screenshot(clip=changed) != before:
+            return
+    raise RuntimeError("the menu item did not take")
+
+
+def playing(page) -> bool:
+    """Whether the play button is lit (blue): the time cursor moves."""
+    import io
+
+    from PIL import Image
+
+    im = Image.open(io.BytesIO(page.screenshot(clip={"x": 12, "y": PLAY_BUTTON[1] - 4, "width": 30, "height": 8})))
+    r, _, b = im.convert("RGB").getpixel((6, 4))
+    return b > 180 and r < 100
+
+
+def pause(page, tries: int = 4) -> None:
+    """Stop the time cursor (the play button toggles)."""
+    for _ in range(tries):
+        if not playing(page):
+            return
+        click(page, *PLAY_BUTTON)
+        time.sleep(0.5)
+    raise RuntimeError("could not pause the viewer")
+
+
+def crop(png: bytes, box: tuple[int, int, int, int], out: Path) -> None:
+    """Save the ``box`` part of a page picture."""
+    import io
+
+    from PIL import Image
+
+    Image.open(io.BytesIO(png)).crop(box).save(out, optimize=True)
+
+
+def time_bar(png: bytes, y: int = TIMELINE_MENU[1]) -> tuple[int, int]:
+    """The x extent of the time bar of the collapsed time panel: the long dark run of pixels on row ``y``."""
+    import io
+
+    from PIL import Image
+
+    im = Image.open(io.BytesIO(png)).convert("L")
+    row = [im.getpixel((x, y)) for x in range(im.width)]
+    best, start = (0, 0), None
+    for x, v in enumerate([*row, 255]):
+        if v < 110 and start is None:
+            start = x
+        elif v >= 110 and start is not None:
+            if x - start > best[1] - best[0]:
+                best = (start, x)
+            start = None
+    if best[1] - best[0] < 200:
+        raise RuntimeError("the time bar was not found on the page")
+    return best
+
+
+def mimicry_episode(run: Path) -> tuple[int, float, float]:
+    """(episode, seconds into its first animated movement, the end of the animation): the first mimicry episode of teacher 3 from
+    mid-run (else any teacher's, else any), and 40% of the way to the release, when the arm is in motion."""
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.verify import archive_path
+    from sgim_repro.viewers.animation import Animator
+
+    arc = read_archive(archive_path(run))
+    events = arc.events()
+    budget = next(e for e in events if type(e).__name__ == "RunFinished").movements
+    decisions = [e for e in events if type(e).__name__ == "Decision" and e.movement >= budget // 2]
+    for want in ("mimicry-3", "mimicry", ""):
+        chosen = [d for d in decisions if d.strategy.startswith(want)]
+        if chosen:
+            break
+    episode = chosen[0].episode
+    # lay the episode out as the viewer does, to know when its arm moves
+    from sgim_repro.viewers.blueprint import RunView  # noqa: F401 - the same package as the sink
+    from sgim_repro.viewers.rerun_sink import RerunSink
+
+    class _NoRecording:
+        def send_columns(self, *a, **k) -> None:
+            pass
+
+        def disconnect(self) -> None:
+            pass
+
+    from sgim_repro.archive.verify import config_of
+    from sgim_repro.experiment import load_world
+
+    sink = RerunSink(_NoRecording(), load_world(config_of(arc)[0]), trace="none", animate=str(episode))
+    for e in events:
+        sink.emit(e)
+    sink.close()
+    assert isinstance(sink.animator, Animator) and sink.animator.segments
+    seg = sink.animator.segments[0]
+    release = float(seg.learner.ball_times[seg.learner.release]) if len(seg.learner.ball_times) else seg.end
+    return episode, 0.4 * release, sink.animator.segments[-1].end
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("docs/screenshots"))
+    ap.add_argument("--runs", type=Path, nargs=2, metavar=("SGIM_ACTS", "SAGG_RIAC"), help="two run directories")
+    ap.add_argument("--movements", type=int, default=10_000, help="budget of the runs made without --runs")
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "sgim-repro-screenshots")
+    ap.add_argument("--browser", help="a Chromium executable (default: chromium on PATH)")
+    args = ap.parse_args()
+    try:
+        browser = find_browser(args.browser)
+        try:
+            from playwright.sync_api import sync_playwright
+        except ImportError:
+            raise Skip("Playwright is not installed (pip install playwright; it drives the system Chromium)") from None
+        try:
+            import PIL  # noqa: F401 - matplotlib brings Pillow
+        except ImportError:
+            raise Skip("Pillow is not installed (pip install pillow)") from None
+    except Skip as why:
+        print(f"skipped: {why}", file=sys.stderr)
+        return 0
+
+    if args.runs:
+        run_a, run_b = args.runs
+    else:
+        run_a, run_b = args.work / "sgim-acts-s0", args.work / "sagg-riac-s0"
+        if not (run_a.is_dir() and run_b.is_dir()):
+            print(f"making the runs in {args.work} ...", file=sys.stderr)
+            subprocess.run(
+                cli(
+                    "run",
+                    "-a",
+                    "sgim-acts",
+                    "-a",
+                    "sagg-riac",
+                    "--movements",
+                    str(args.movements),
+                    "--out",
+                    str(args.work),
+                    "-q",
+                    "--force",
+                ),
+                check=True,
+            )
+    args.out.mkdir(parents=True, exist_ok=True)
+    episode, into, seg_end = mimicry_episode(run_a)
+
+    with sync_playwright() as pw:
+        chrome = pw.chromium.launch(executable_path=browser, args=BROWSER_ARGS)
+        try:
+            with Served(str(run_a)) as srv:
+                page = chrome.new_page(viewport=VIEWPORT)
+                page.goto(srv.url)
+                whole = settle(page)
+                (args.out / "whole-run.png").write_bytes(whole)
+                page.close()
+            crop(whole, INTEREST_PANES, args.out / "interest.png")
+            with Served(str(run_a), "--animate", str(episode), "--trace", "none") as srv:
+                page = chrome.new_page(viewport=VIEWPORT)
+                page.goto(srv.url)
+                settle(page)
+                open_menu(page, *TIMELINE_MENU)
+                selector = {"x": TIMELINE_MENU[0] - 40, "y": TIMELINE_MENU[1] - 12, "width": 100, "height": 24}
+                choose(page, (TIMELINE_MENU[0] + 11, TIMELINE_MENU[1] - 52), selector)  # "animation": first in the menu
+                pause(page)
+                x0, x1 = time_bar(page.screenshot())
+                click(page, x0 + (x1 - x0) * into / seg_end, TIMELINE_MENU[1])
+                pause(page)
+                page.mouse.move(800, 500)
+                (args.out / "animation.png").write_bytes(settle(page, least=3.0))
+                page.close()
+            with Served(str(run_a), str(run_b)) as srv:
+                page = chrome.new_page(viewport=VIEWPORT)
+                page.goto(srv.url)
+                (args.out / "compare.png").write_bytes(settle(page))
+                page.close()
+        finally:
+            chrome.close()
+    for name in ("whole-run", "interest", "animation", "compare"):
+        print(args.out / f"{name}.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
