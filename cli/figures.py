@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -28,7 +28,9 @@ RunsOpt = Annotated[
         help="Use stored runs: a folder of run directories, or a sweep file (SWEEP.toml) whose runs are cached.",
     ),
 ]
-ExecutorOpt = Annotated[str, typer.Option("--executor", help="Where fresh runs execute: local (processes) or dask.")]
+ExecutorOpt = Annotated[
+    Literal["local", "dask"], typer.Option("--executor", help="Where fresh runs execute: local (processes) or dask.")
+]
 SchedulerOpt = Annotated[
     str | None, typer.Option("--scheduler", help="Dask scheduler address (default: a local cluster on loopback).")
 ]
@@ -36,7 +38,7 @@ SeedsOpt = Annotated[
     str | None, typer.Option("--seeds", help="Fresh runs for these seeds (0-9 or 0,3,5); default: the protocol's.")
 ]
 ProtocolOpt = Annotated[
-    str,
+    Literal["quick", "paper", "tiny"],
     typer.Option(
         "--protocol",
         help="Fresh runs: quick (8 seeds x 2,000 movements, for looking), paper (46 x 10,000: decides the claims) or "

@@ -386,6 +386,37 @@ def apply_values(cfg: Any, values: Mapping[str, Any]) -> Any:
     return _set_paths(cfg, [(field_path(cfg, name), value) for name, value in values.items()])
 
 
+def differences(cfg: Any, base: Any) -> dict[str, Any]:
+    """The dotted fields where ``cfg`` differs from ``base`` (same class), with ``cfg``'s plain values."""
+
+    def flat(d: dict, prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            if isinstance(v, dict) and k not in ("env_options",):
+                out |= flat(v, f"{prefix}{k}.")
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    a, b = flat(to_dict(cfg)), flat(to_dict(base))
+    return {k: v for k, v in a.items() if b.get(k, dataclasses.MISSING) != v}
+
+
+def override_text(name: str, value: Any) -> str:
+    """A ``--set`` argument that sets ``name`` to ``value`` (TOML literal syntax, quoted for a shell)."""
+    import tomli_w
+
+    if isinstance(value, list) and all(isinstance(x, list) and len(x) == 2 for x in value) and value:
+        value = {str(k): v for k, v in value}  # pairs: a TOML table
+    text = tomli_w.dumps({"v": value}).strip()
+    literal = (
+        text.split("=", 1)[1].strip()
+        if not text.startswith("[v]")
+        else "{" + ", ".join(line.strip() for line in text.splitlines()[1:]) + "}"
+    )
+    return f"--set '{name}={literal}'" if any(c in literal for c in " \"'[{") else f"--set {name}={literal}"
+
+
 def get_value(cfg: Any, name: str) -> Any:
     """The value of a (dotted or bare unique) field."""
     v = cfg

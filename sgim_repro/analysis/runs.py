@@ -421,7 +421,7 @@ def check_selection(
     """
     import dataclasses
 
-    where = f" --out {folder}" if folder else ""
+    where = _settings(runs) + (f" --out {folder}" if folder else "")
     by_alg: dict[str, set[int]] = {}
     for r in runs:
         by_alg.setdefault(r.algorithm, set()).add(r.seed)
@@ -463,6 +463,26 @@ def check_selection(
             + (f" and {group_by}" if group_by else "")
             + "): use one protocol per folder, or --group-by the field that differs"
         )
+
+
+def _settings(runs: list[RunRecord]) -> str:
+    """The options that make a run like the first of ``runs`` (apart from its algorithm and seed), for a
+    suggested command: ``--movements``, ``--env`` and ``--set`` for every field that differs from the default."""
+    import dataclasses
+
+    from ..config import differences, override_text
+
+    if not runs:
+        return ""
+    cfg = runs[0].config
+    diff = differences(cfg, dataclasses.replace(RunConfig(), algorithm=cfg.algorithm))
+    parts = []
+    if "movements" in diff:
+        parts.append(f"--movements {diff.pop('movements')}")
+    if "env" in diff:
+        parts.append(f"--env {diff.pop('env')}")
+    parts += [override_text(k, v) for k, v in diff.items()]
+    return "".join(f" {p}" for p in parts)
 
 
 def group_value(cfg: RunConfig, field: str) -> str:

@@ -193,7 +193,10 @@ def select_runs(
         origin, source = "protocol", f"{len(recs)} runs of the {protocol} protocol (seeds {text})"
     wanted = _present_if_other_world(recs, explicit, wanted)
     check_selection(recs, wanted, folder, group_by=group_by)
+    n_all = len(recs)
     recs = [r for r in recs if r.algorithm in wanted]
+    if len(recs) < n_all:  # say how many are drawn: "10 of 14 stored runs in runs/ (sgim-acts)"
+        source = source.replace(f"{n_all} ", f"{len(recs)} of {n_all} ", 1) + f" ({', '.join(wanted)})"
     groups = None
     if group_by is not None:
         from ..archive.tables import run_ids
