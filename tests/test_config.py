@@ -72,3 +72,26 @@ def test_constrained_fields_change_together():
     assert (cfg.learner.p1, cfg.movements) == (0.6, 5)
     with pytest.raises(ConfigError, match="p1 \\+ p2 \\+ p3"):
         apply_overrides(RunConfig(), ["learner.p1=0.5"])
+
+
+def test_suggested_overrides_rebuild_the_config():
+    """The --set arguments an error suggests (config.differences + override_text) make the same config."""
+    import dataclasses
+    import shlex
+
+    from sgim_repro.config import apply_overrides, config_hash, differences, override_text
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.learner.config import LearnerConfig
+
+    cfg = RunConfig(
+        algorithm="sagg-riac",
+        movements=300,
+        env="toy_env:make",
+        env_options={"l1": 0.7, "name": "a b"},
+        learner=LearnerConfig(window=10, strategy_cost=(("autonomous", 2.0),), mimicry_request="near"),
+    )
+    base = dataclasses.replace(RunConfig(), algorithm="sagg-riac")
+    words = shlex.split(" ".join(override_text(k, v) for k, v in differences(cfg, base).items()))
+    sets = [w for w in words if w != "--set"]
+    assert config_hash(apply_overrides(base, sets)) == config_hash(cfg)
+    assert differences(base, base) == {}
