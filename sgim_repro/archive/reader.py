@@ -87,11 +87,12 @@ class _Messages:
         index = {names[c]: np.flatnonzero(topic == c) for c in codes[np.argsort(first)].tolist()}
         return cls(tuple(bufs), buf, start, end, seq, topic, tuple(names), index)
 
-    def datas(self, topic: str) -> list[bytes]:
-        """Every message of ``topic``, as bytes."""
+    def datas(self, topic: str, lo: int = 0, hi: int | None = None) -> list[bytes]:
+        """Messages ``lo`` to ``hi`` (default: every one) of ``topic``, as bytes."""
         ix = self.index.get(topic)
         if ix is None:
             return []
+        ix = ix[lo:hi]
         bufs = self.bufs
         return [
             bufs[b][s:e]
@@ -146,9 +147,15 @@ class Archive:
         ix = self._msgs.index.get(topic)
         return 0 if ix is None else len(ix)
 
-    def message_bytes(self, topic: str) -> list[bytes]:
-        """The messages of ``topic`` as bytes (:attr:`raw`'s list if built, else a fresh one, not kept)."""
-        return self._raw.get(topic, []) if self._raw is not None else self._msgs.datas(topic)
+    def message_bytes(self, topic: str, lo: int = 0, hi: int | None = None) -> list[bytes]:
+        """Messages ``lo`` to ``hi`` (default: every one) of ``topic`` as bytes (from :attr:`raw` if it is built,
+        else a fresh list, not kept)."""
+        return self._raw.get(topic, [])[lo:hi] if self._raw is not None else self._msgs.datas(topic, lo, hi)
+
+    def message_sizes(self, topic: str) -> np.ndarray:
+        """The size in bytes of each message of ``topic`` (int64), in order."""
+        ix = self._msgs.index.get(topic)
+        return np.zeros(0, np.int64) if ix is None else self._msgs.end[ix] - self._msgs.start[ix]
 
     def events(self) -> list[Event]:
         """All events, typed, in the order they were emitted.

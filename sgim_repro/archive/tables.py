@@ -3,18 +3,22 @@
 Every table has a ``run`` column (``<algorithm>-s<seed>``). Vector fields (policies, goals, outcome
 values) are ``List(Float64)``; ``teacher`` is null for non-social strategies. The ``evaluations`` table
 is long: one row per (evaluation, outcome type), plus the type ``"mean"`` for the mean over types.
-Decoding goes through ``polars.read_ndjson`` with an explicit schema (never inferred), and is checked: a
-message that does not decode to its schema (a foreign or damaged record: missing fields, wrong types or
-shapes) raises :class:`~sgim_repro.archive.reader.ArchiveError` naming the archive, never a wrong table.
+
+Built from columns: each table's messages are decoded in batches of about :data:`BATCH` bytes, many runs'
+messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
+inferred), and the ``run`` column is attached at the end; only the runs and evaluations tables (a row per run,
+a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
+reads them lazily keeps one archive in memory besides the tables. A message that does not decode to its
+schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
+:class:`~sgim_repro.archive.reader.ArchiveError` naming the archive, never a wrong table.
 """
 
 from __future__ import annotations
 
-import io
-import types
-import typing
 from collections.abc import Iterable
+from pathlib import Path
 
+import numpy as np
 import polars as pl
 
 from ..events import (
@@ -26,7 +30,14 @@ from ..events import (
     Movement,
     RegionSplit,
 )
-from .reader import Archive, ArchiveError
+from .columns import checked_ndjson, decode_canonical, event_schema
+from .reader import Archive
+
+#: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
+#: tables is keyed by it, with the archives' sha256).
+TABLE_VERSION = 2
+#: Message bytes decoded per call (bounds the memory the decoding needs beside the tables).
+BATCH = 8 << 20
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
@@ -63,31 +74,6 @@ EVALUATIONS_SCHEMA = {
 }
 
 
-def _dtype(tp: typing.Any) -> pl.DataType:
-    origin = typing.get_origin(tp)
-    if tp is int:
-        return pl.Int64()
-    if tp is float:
-        return pl.Float64()
-    if tp is str:
-        return pl.String()
-    if tp is bool:
-        return pl.Boolean()
-    if origin is tuple:
-        return pl.List(_dtype(typing.get_args(tp)[0]))
-    if origin in (typing.Union, types.UnionType):
-        return _dtype(next(a for a in typing.get_args(tp) if a is not type(None)))
-    raise TypeError(f"no polars type for {tp!r}")
-
-
-def event_schema(cls: type[Event]) -> dict[str, pl.DataType]:
-    """The polars schema of an event type's messages (field order kept)."""
-    import dataclasses
-
-    hints = typing.get_type_hints(cls)
-    return {f.name: _dtype(hints[f.name]) for f in dataclasses.fields(cls)}
-
-
 def schemas() -> dict[str, dict[str, pl.DataType]]:
     """Every table's schema, ``run`` column first."""
     out = {"runs": dict(RUNS_SCHEMA)}
@@ -95,36 +81,6 @@ def schemas() -> dict[str, dict[str, pl.DataType]]:
         out[name] = {"run": pl.String(), **event_schema(cls)}
     out["evaluations"] = dict(EVALUATIONS_SCHEMA)
     return out
-
-
-def _event_frame(arc: Archive, cls: type[Event]) -> pl.DataFrame:
-    """The messages of one event type as a DataFrame, checked: one row per message, no null where the
-    schema has none (a missing field), strings where it has strings (polars would cast a number)."""
-    schema = event_schema(cls)
-    msgs = arc.raw.get(cls.TOPIC, [])
-    if not msgs:
-        return pl.DataFrame(schema=schema)
-    blob = b"\n".join(msgs)
-    try:
-        df = pl.read_ndjson(io.BytesIO(blob), schema=schema)
-    except pl.exceptions.PolarsError as exc:
-        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
-        raise ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {why}") from None
-    nullable = {
-        n for n, tp in typing.get_type_hints(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
-    }
-    bad = [] if df.height == len(msgs) else [f"{len(msgs)} messages but {df.height} rows"]
-    for name, dtype in schema.items():
-        col = df[name]
-        if name not in nullable and col.null_count():
-            bad.append(f"{name} missing or null in {col.null_count()} message(s)")
-        elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
-            bad.append(f"{name} holds a non-number")
-        elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
-            bad.append(f"{name} is not a string in every message")
-    if bad:
-        raise ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {'; '.join(bad)}")
-    return df
 
 
 def run_id(arc: Archive) -> str:
@@ -145,49 +101,106 @@ def run_ids(archives: list[Archive]) -> list[str]:
     return out
 
 
+def _names(bases: list[str], hashes: list[str | None]) -> list[str]:
+    dup = {b for b in bases if bases.count(b) > 1}
+    return [f"{b}-{h}" if b in dup and h else b for b, h in zip(bases, hashes, strict=True)]
+
+
+class _Builder:
+    """The tables of archives taken one by one: event tables decoded in batches, the run column last."""
+
+    def __init__(self, want: set[str]) -> None:
+        self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
+        self.pending: dict[str, list[tuple[int, Path, list[bytes]]]] = {n: [] for n in self.events}
+        self.size = dict.fromkeys(self.events, 0)
+        self.parts: dict[str, list[tuple[pl.DataFrame, np.ndarray]]] = {n: [] for n in self.events}
+        self.bases: list[str] = []
+        self.hashes: list[str | None] = []
+        self.runs: list[dict] = []
+        self.evals: list[tuple] = []
+
+    def add(self, arc: Archive) -> None:
+        k = len(self.bases)
+        st = arc.started()
+        self.bases.append(f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name)
+        self.hashes.append(st.config_hash if st else None)
+        for name, cls in self.events.items():
+            cum = np.cumsum(arc.message_sizes(cls.TOPIC))
+            lo = 0
+            while lo < len(cum):  # slices of about BATCH bytes (the messages' bytes, not the archive, are kept)
+                done = int(cum[lo - 1]) if lo else 0
+                hi = max(lo + 1, int(np.searchsorted(cum, done + BATCH - self.size[name])))
+                self.pending[name].append((k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)))
+                self.size[name] += int(cum[hi - 1]) - done
+                if self.size[name] >= BATCH:
+                    self._flush(name)
+                lo = hi
+        for e in arc.messages("evaluation"):
+            for kind, err in sorted(e["errors"].items()):
+                self.evals.append((k, e["movement"], e["episode"], kind, err))
+            self.evals.append((k, e["movement"], e["episode"], "mean", e["mean_error"]))
+        fin = arc.message("run_finished", 0) if arc.count("run_finished") else None
+        self.runs.append(
+            {
+                **{f: getattr(st, f) if st else None for f in RUN_FIELDS},
+                "complete": arc.complete,
+                "movements": fin["movements"] if fin else arc.count("movement"),
+                "episodes": fin["episodes"] if fin else arc.count("episode"),
+                "final_mean_error": fin["final_mean_error"] if fin else None,
+            }
+        )
+
+    def _flush(self, name: str) -> None:
+        cls, batch = self.events[name], self.pending[name]
+        if not batch:
+            return
+        lists = [ms for _, _, ms in batch]
+        df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls)
+        if df is None:  # the general decoder, archive by archive: an error names the first that fails
+            df = pl.concat([checked_ndjson(ms, cls, where) for _, where, ms in batch])
+        codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for ms in lists])
+        self.parts[name].append((df, codes))
+        self.pending[name], self.size[name] = [], 0
+
+    def finish(self) -> dict[str, pl.DataFrame]:
+        sch = schemas()
+        for name in self.events:
+            self._flush(name)
+        run = pl.Series("run", _names(self.bases, self.hashes), pl.String)
+        out = {
+            "runs": pl.DataFrame([{"run": r, **row} for r, row in zip(run, self.runs, strict=True)], schema=sch["runs"])
+        }
+        for name in self.events:
+            parts = self.parts[name]
+            if not parts:
+                out[name] = pl.DataFrame(schema=sch[name])
+                continue
+            df = pl.concat([p for p, _ in parts]) if len(parts) > 1 else parts[0][0]
+            out[name] = df.insert_column(0, run.gather(np.concatenate([c for _, c in parts])))
+        ev = pl.DataFrame(
+            self.evals, schema={"@arc": pl.Int64, **dict(list(sch["evaluations"].items())[1:])}, orient="row"
+        )
+        out["evaluations"] = ev.select(run.gather(ev["@arc"]), pl.exclude("@arc"))
+        return {n: out[n] for n in TABLE_NAMES if n in out}
+
+
 def tables(archives: Iterable[Archive], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
     """The eight tables of a set of archives (each concatenated over runs, in the given order).
 
-    ``only``: build just these tables (``runs`` and ``evaluations`` are always built).
+    ``only``: build just these tables (``runs`` and ``evaluations`` are always built). ``archives`` is read
+    once, in order, one archive at a time (a generator that reads each lazily keeps one in memory).
 
     Raises:
         ValueError: an unknown table name in ``only``.
+        ArchiveError: a message that does not match its schema (the first archive, in order, whose
+            messages of a table fail).
     """
-    sch = schemas()
     want = set(TABLE_NAMES if only is None else (*only, "runs", "evaluations"))
     if want - set(TABLE_NAMES):
         raise ValueError(
             f"unknown table(s) {', '.join(sorted(want - set(TABLE_NAMES)))}; expected {', '.join(TABLE_NAMES)}"
         )
-    parts: dict[str, list[pl.DataFrame]] = {n: [] for n in TABLE_NAMES if n in want}
-    archives = list(archives)
-    for arc, rid in zip(archives, run_ids(archives), strict=True):
-        for name, cls in EVENT_TABLES.items():
-            if name not in want:
-                continue
-            df = _event_frame(arc, cls)
-            parts[name].append(df.select(pl.lit(rid, pl.String).alias("run"), pl.all()))
-        rows = []
-        for e in arc.messages("evaluation"):
-            for kind, err in sorted(e["errors"].items()):
-                rows.append((rid, e["movement"], e["episode"], kind, err))
-            rows.append((rid, e["movement"], e["episode"], "mean", e["mean_error"]))
-        parts["evaluations"].append(pl.DataFrame(rows, schema=sch["evaluations"], orient="row"))
-        st = arc.started()
-        fin = arc.message("run_finished", 0) if arc.raw.get("run_finished") else None
-        parts["runs"].append(
-            pl.DataFrame(
-                [
-                    {
-                        "run": rid,
-                        **{k: getattr(st, k) if st else None for k in RUN_FIELDS},
-                        "complete": arc.complete,
-                        "movements": fin["movements"] if fin else len(arc.raw.get("movement", [])),
-                        "episodes": fin["episodes"] if fin else len(arc.raw.get("episode", [])),
-                        "final_mean_error": fin["final_mean_error"] if fin else None,
-                    }
-                ],
-                schema=sch["runs"],
-            )
-        )
-    return {n: pl.concat(v) if v else pl.DataFrame(schema=sch[n]) for n, v in parts.items()}
+    b = _Builder(want)
+    for arc in archives:
+        b.add(arc)
+    return b.finish()

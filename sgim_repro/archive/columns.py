@@ -1,0 +1,178 @@
+"""An event type's JSON messages decoded into polars columns in one call, checked against its schema.
+
+Two decoders give the same frame. The fast one reads the writer's canonical form (sorted keys, no spaces, plain
+ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every message must match, in full, a
+regular expression built from the event's fields (JSON's grammar for integers, numbers, arrays of numbers,
+booleans, null where the field may be null), so each value lies between two fixed delimiters; values are then
+sliced out and cast by polars (integers and floats parsed exactly, as a JSON parser does). Any message it does
+not vouch for, or a cast that fails (an integer beyond 64 bits), sends the whole batch to the general decoder:
+``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
+(missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
+archive, never a wrong table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import re
+import types
+import typing
+from functools import cache
+from pathlib import Path
+
+import polars as pl
+
+from ..events import Event
+from .reader import ArchiveError
+
+_INT = r"-?(?:0|[1-9][0-9]*)"
+_NUM = rf"{_INT}(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
+_TOKENS = {
+    "int": _INT,
+    "float": _NUM,
+    "str": r'"[ !#-\[\]-~]*"',  # printable ASCII but the quote and the backslash: no escapes
+    "bool": "(?:true|false)",
+    "int?": rf"(?:{_INT}|null)",
+    "vec": rf"\[(?:{_NUM}(?:,{_NUM})*)?\]",
+}
+
+
+def _dtype(tp: typing.Any) -> pl.DataType:
+    origin = typing.get_origin(tp)
+    if tp is int:
+        return pl.Int64()
+    if tp is float:
+        return pl.Float64()
+    if tp is str:
+        return pl.String()
+    if tp is bool:
+        return pl.Boolean()
+    if origin is tuple:
+        return pl.List(_dtype(typing.get_args(tp)[0]))
+    if origin in (typing.Union, types.UnionType):
+        return _dtype(next(a for a in typing.get_args(tp) if a is not type(None)))
+    raise TypeError(f"no polars type for {tp!r}")
+
+
+def event_schema(cls: type[Event]) -> dict[str, pl.DataType]:
+    """The polars schema of an event type's messages (field order kept)."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: _dtype(hints[f.name]) for f in dataclasses.fields(cls)}
+
+
+def _kind(tp: typing.Any) -> str | None:
+    """The canonical token kind of a field type, or None (no fast decoding for it)."""
+    if tp in (int, float, str, bool):
+        return tp.__name__
+    if typing.get_origin(tp) is tuple and typing.get_args(tp)[0] is float:
+        return "vec"
+    if typing.get_origin(tp) in (typing.Union, types.UnionType) and set(typing.get_args(tp)) == {int, type(None)}:
+        return "int?"
+    return None
+
+
+@cache
+def _canonical_form(cls: type[Event]) -> tuple[str, tuple[tuple[str, str, str], ...]] | None:
+    """The full-message pattern of ``cls``'s canonical messages and, per field in key order: name, kind, and
+    the delimiter before its value; None if a field has no canonical token."""
+    hints = typing.get_type_hints(cls)
+    fields = []
+    for i, name in enumerate(sorted(f.name for f in dataclasses.fields(cls))):
+        kind = _kind(hints[name])
+        if kind is None or not re.fullmatch(r"[a-z_][a-z0-9_]*", name):
+            return None
+        fields.append((name, kind, ("{" if i == 0 else ",") + f'"{name}":'))
+    pattern = "^" + "".join(re.escape(d) + _TOKENS[k] for _, k, d in fields) + r"\}$"
+    return pattern, tuple(fields)
+
+
+def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr:
+    """A value column from its text (a string's without its quotes; ``empty``: some array is ``[]``)."""
+    if kind in ("int", "float"):
+        return text.cast(dtype)
+    if kind == "bool":
+        return text == "true"
+    if kind == "int?":
+        return pl.when(text != "null").then(text).cast(dtype)
+    if kind == "vec" and empty:
+        return pl.when(text != "").then(text).str.split(",").cast(dtype).fill_null(pl.lit([], dtype))
+    if kind == "vec":
+        return text.str.split(",").cast(dtype)
+    return text
+
+
+def decode_canonical(msgs: list[bytes], cls: type[Event]) -> pl.DataFrame | None:
+    """The canonical decoder: the frame, or None if a message is not in canonical form."""
+    form = _canonical_form(cls)
+    if form is None:
+        return None
+    pattern, fields = form
+    schema = event_schema(cls)
+    m = pl.col("m")
+    texts = []  # each value's text: between its delimiter and the next (a string's and an array's inside)
+    for i, (name, kind, d) in enumerate(fields):
+        inner = kind in ("str", "vec")
+        start = m.str.find(d, literal=True) + len(d) + inner
+        stop = m.str.find(fields[i + 1][2], literal=True) if i + 1 < len(fields) else m.str.len_bytes() - 1
+        texts.append(m.str.slice(start, stop - inner - start).alias(name))
+    try:
+        lines = pl.Series("m", msgs, dtype=pl.Binary).cast(pl.String)  # fails on invalid UTF-8
+        got = pl.LazyFrame({"m": lines}).select(m.str.contains(pattern).all().alias("@ok"), *texts).collect()
+        if not got["@ok"][0]:
+            return None
+        vecs = [name for name, kind, _ in fields if kind == "vec"]
+        empty = dict(zip(vecs, got.select((pl.col(v) == "").any() for v in vecs).row(0), strict=True)) if vecs else {}
+        cols = [_value(k, pl.col(n), schema[n], empty.get(n, False)) for n, k, _ in fields]
+        return got.lazy().select(cols).select(list(schema)).collect()
+    except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
+        return None
+
+
+def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataFrame:
+    """The general decoder: ``polars.read_ndjson`` with the event's schema, then checked: one row per message,
+    no null where the schema has none (a missing field), strings where it has strings (polars would cast a
+    number).
+
+    Raises:
+        ArchiveError: a message that does not match, naming ``where``.
+    """
+    schema = event_schema(cls)
+    if not msgs:
+        return pl.DataFrame(schema=schema)
+    blob = b"\n".join(msgs)
+    try:
+        df = pl.read_ndjson(io.BytesIO(blob), schema=schema)
+    except pl.exceptions.PolarsError as exc:
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ArchiveError(f"{where}: its {cls.TOPIC} messages do not match their schema: {why}") from None
+    nullable = {
+        n for n, tp in typing.get_type_hints(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
+    }
+    bad = [] if df.height == len(msgs) else [f"{len(msgs)} messages but {df.height} rows"]
+    for name, dtype in schema.items():
+        col = df[name]
+        if name not in nullable and col.null_count():
+            bad.append(f"{name} missing or null in {col.null_count()} message(s)")
+        elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
+            bad.append(f"{name} holds a non-number")
+        elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
+            bad.append(f"{name} is not a string in every message")
+    if bad:
+        raise ArchiveError(f"{where}: its {cls.TOPIC} messages do not match their schema: {'; '.join(bad)}")
+    return df
+
+
+def decode(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataFrame:
+    """``cls``'s messages as a frame with :func:`event_schema`'s columns, one row per message, in order.
+
+    Raises:
+        ArchiveError: a message that does not match the event's schema, naming ``where``.
+    """
+    if not msgs:
+        return pl.DataFrame(schema=event_schema(cls))
+    df = decode_canonical(msgs, cls)
+    return df if df is not None else checked_ndjson(msgs, cls, where)
+
+
+__all__ = ["checked_ndjson", "decode", "decode_canonical", "event_schema"]
