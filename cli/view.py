@@ -54,6 +54,10 @@ def view_command(
             "none, or numbers such as 3,40,120."
         ),
     ] = "auto",
+    timeline: Annotated[
+        str,
+        typer.Option(help="The timeline the viewer opens on: movement, or animation (paused at its start)."),
+    ] = "movement",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --save file.")] = False,
 ) -> None:
     """Turn runs' archives into a Rerun recording with the default blueprint, and open it.
@@ -68,6 +72,7 @@ def view_command(
       sgim-repro view runs/sgim-acts-s0 --save sgim-acts-s0.rrd
       sgim-repro view runs/sgim-acts-s0 --serve --port 9876 --web-port 9090
       sgim-repro view runs/sgim-acts-s0 runs/sagg-riac-s0 --serve
+      sgim-repro view runs/sgim-acts-s0 --animate 508 --timeline animation --serve
       sgim-repro view runs/sgim-acts-s0 --connect 9876
     """
     from sgim_repro.archive.reader import ArchiveError
@@ -77,6 +82,8 @@ def view_command(
 
     if trace not in ("first", "all", "none"):
         fail(f"--trace must be first, all or none, got {trace!r}")
+    if timeline not in ("movement", "animation"):
+        fail(f"--timeline must be movement or animation, got {timeline!r}")
     try:
         parse_episodes(animate)
     except ValueError as exc:
@@ -114,7 +121,7 @@ def view_command(
             check_reachable(url)
         if save is not None and save.exists():
             save.unlink()
-        n = replay(runs, mode, save, trace=trace, animate=animate, server=server, connect=url)
+        n = replay(runs, mode, save, trace=trace, animate=animate, server=server, connect=url, timeline=timeline)
     except (ArchiveError, ServeError) as exc:
         if server is not None:
             server.stop()

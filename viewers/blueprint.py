@@ -207,10 +207,13 @@ def compare_layout(runs: Sequence[RunView]):
     )
 
 
-def default_blueprint(runs: Sequence[RunView] | None = None):
+def default_blueprint(runs: Sequence[RunView] | None = None, timeline: str = TIMELINE):
     """The layout shipped with the package: one run's layout, or for several a comparison tab first and
     one tab per run. View and container ids are derived from their place in the layout, so the same runs
-    always give the same blueprint."""
+    always give the same blueprint. ``timeline``: the one the time panel starts on (``movement`` or
+    ``animation``; the animation starts paused at its beginning)."""
+    if timeline not in (TIMELINE, ANIMATION):
+        raise ValueError(f"timeline must be {TIMELINE} or {ANIMATION}, got {timeline!r}")
     rrb = _rrb()
     runs = list(runs) if runs else [RunView("run")]
     root = (
@@ -221,7 +224,7 @@ def default_blueprint(runs: Sequence[RunView] | None = None):
         root,
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        rrb.TimePanel(timeline=timeline, state="collapsed", play_state="paused" if timeline == ANIMATION else None),
         auto_views=False,
         auto_layout=False,
     )

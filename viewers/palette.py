@@ -25,6 +25,7 @@ STRATEGY_HEX: dict[str, str] = {
     "emulation-1": "#ff9896",
     "emulation-2": "#aec7e8",
     "emulation-3": "#98df8a",
+    "sgim-d": "#8c564b",
 }
 #: The colours of ``paper_figures.style.ALGORITHM_STYLE``.
 ALGORITHM_HEX: dict[str, str] = {
@@ -37,6 +38,7 @@ ALGORITHM_HEX: dict[str, str] = {
     "emulation-2": "#aec7e8",
     "emulation-3": "#98df8a",
     "sgim-acts": "#9467bd",
+    "sgim-d": "#8c564b",
 }
 #: ``paper_figures.style.KIND_COLOUR``, plus the mean of the outcome types (black, drawn thicker).
 KIND_HEX: dict[str, str] = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#8c564b", "mean": "#000000"}

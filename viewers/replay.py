@@ -45,6 +45,7 @@ def replay(
     animate: str = "auto",
     server=None,
     connect: str | None = None,
+    timeline: str = "movement",
 ) -> int:
     """Feed the archive of each run to a :class:`RerunSink`; return the number of events replayed.
 
@@ -55,6 +56,7 @@ def replay(
         trace: movements drawn with arm and ball path: ``first`` of each episode, ``all``, ``none``.
         animate: episodes animated on the ``animation`` timeline: ``auto``, ``none`` or ``3,40,...``.
         server: the :class:`~.serve.Server` for ``serve``; connect: the URL for ``connect``.
+        timeline: the timeline the viewer starts on: ``movement`` or ``animation``.
 
     Raises:
         ArchiveError: an archive is missing, damaged or not a run's.
@@ -79,7 +81,7 @@ def replay(
         names = labels([f"{st.algorithm}-s{seed}" for st, seed in zip(starts, seeds, strict=True)])
         views = [RunView(n, f"runs/{n}/", st.algorithm, *b) for n, st, b in zip(names, starts, bounds, strict=True)]
         rid = "compare-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:12]
-    rec = recording(rid, mode, path, runs=views, server=server, connect=connect)
+    rec = recording(rid, mode, path, runs=views, server=server, connect=connect, timeline=timeline)
     total = 0
     try:
         for arc, view in zip(archives, views, strict=True):

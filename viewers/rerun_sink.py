@@ -266,7 +266,7 @@ class RerunSink:
                 rec,
                 self.path(f"{bp.WORLD}/benchmark/{kind}"),
                 rr.Points2D.columns(
-                    positions=[self.xy(p) for p in pts], colors=_u8([BLACK] * len(pts)), radii=[-2.5] * len(pts)
+                    positions=[self.xy(p) for p in pts], colors=_u8([BLACK] * len(pts)), radii=[-2.0] * len(pts)
                 ).partition([len(pts)]),
             )
         for n, t in enumerate(self.world.teachers, start=1):
@@ -278,7 +278,7 @@ class RerunSink:
                 rr.Points2D.columns(
                     positions=[self.xy(d.outcome) for d in demos],
                     colors=_u8([colour] * len(demos)),
-                    radii=[-2.5] * len(demos),
+                    radii=[-2.0] * len(demos),
                 ).partition([len(demos)]),
             )
         _static(
@@ -331,13 +331,13 @@ class RerunSink:
         teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
         self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
         self._rows_of(f"{bp.LANES}/outcome_type", rr.StateChange).add(t, state=[ev.kind])
-        self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=_u8([colour]), radii=[-6.0])
+        self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=_u8([colour]), radii=[-5.0])
         self.animator.decision(ev.episode, ev.movement, ev.strategy, self.xy(ev.goal))
 
     def _on_Demonstration(self, ev) -> None:
         colour = rgb(TEACHER_HEX.get(ev.teacher, "#7f7f7f"))
         self._rows_of(bp.DEMONSTRATION, rr.Points2D).add(
-            ev.movement, positions=[self.xy(ev.outcome)], colors=_u8([colour]), radii=[-6.0]
+            ev.movement, positions=[self.xy(ev.outcome)], colors=_u8([colour]), radii=[-5.0]
         )
         self.animator.demonstration(ev.teacher, ev.policy, self.xy(ev.outcome))
 
@@ -345,7 +345,7 @@ class RerunSink:
         colour = self.strategy_colour(self._strategy)
         self._movements = ev.index + 1
         self._rows_of(bp.OUTCOMES, rr.Points2D).add(
-            ev.index, positions=[self.xy(ev.value)], colors=_u8([colour]), radii=[-1.5]
+            ev.index, positions=[self.xy(ev.value)], colors=_u8([colour]), radii=[-1.0]
         )
         if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
             self._draw_movement(ev, colour)
@@ -619,7 +619,16 @@ class RerunSink:
             self.rec.disconnect()
 
 
-def recording(recording_id: str, mode: str, path=None, *, runs=None, server=None, connect: str | None = None):
+def recording(
+    recording_id: str,
+    mode: str,
+    path=None,
+    *,
+    runs=None,
+    server=None,
+    connect: str | None = None,
+    timeline: str = TIMELINE,
+):
     """An explicit recording stream for one run (or several, see ``runs``), with the default blueprint.
 
     Args:
@@ -629,12 +638,13 @@ def recording(recording_id: str, mode: str, path=None, *, runs=None, server=None
             (to the viewer or server at ``connect``, a ``rerun+http://HOST:PORT/proxy`` URL).
         path: the .rrd file for ``save``.
         runs: the :class:`~.blueprint.RunView` of each run the recording will hold (default: one, no prefix).
+        timeline: the timeline the viewer starts on (``movement`` or ``animation``).
 
     The stream sends no wall-clock properties (no start time): the same events give the same recording.
     """
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
     rec.send_recording_name(recording_id)
-    layout = default_blueprint(runs)
+    layout = default_blueprint(runs, timeline)
     if mode == "save":
         if path is None:
             raise ValueError("mode 'save' needs a path")

@@ -33,9 +33,11 @@ from pathlib import Path
 
 VIEWPORT = {"width": 1600, "height": 1000}
 BROWSER_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"]
-#: where the timeline selector and the play button of the collapsed time panel are (1600 x 1000 page)
-TIMELINE_MENU = (184, 986)
-PLAY_BUTTON = (27, 986)
+#: the row of the collapsed time panel (1600 x 1000 page), and its play button
+TIME_ROW = 986
+PLAY_BUTTON = (27, TIME_ROW)
+#: where the mouse waits while a picture is taken (the empty middle of the top bar: no tooltip)
+RESTING = (1150, 15)
 #: the interest heat map and regions panes in the default layout (left, top, right, bottom)
 INTEREST_PANES = (1165, 36, 1600, 660)
 
@@ -117,29 +119,6 @@ def click(page, x: float, y: float) -> None:
     time.sleep(0.8)
 
 
-def open_menu(page, x: float, y: float, tries: int = 4) -> None:
-    """Click the control at (x, y) until the popup above it shows (a first click may only focus the canvas)."""
-    box = {"x": x - 40, "y": y - 90, "width": 240, "height": 70}
-    before = page.screenshot(clip=box)
-    for _ in range(tries):
-        click(page, x, y)
-        if page.screenshot(clip=box) != before:
-            return
-        time.sleep(1.0)
-    raise RuntimeError("the timeline menu did not open")
-
-
-def choose(page, item: tuple[float, float], changed: dict, tries: int = 4) -> None:
-    """Click a menu ``item`` until the ``changed`` clip of the page differs from before."""
-    before = page.screenshot(clip=changed)
-    for _ in range(tries):
-        click(page, *item)
-        time.sleep(1.0)
-        if page.screenshot(clip=changed) != before:
-            return
-    raise RuntimeError("the menu item did not take")
-
-
 def playing(page) -> bool:
     """Whether the play button is lit (blue): the time cursor moves."""
     import io
@@ -170,7 +149,7 @@ def crop(png: bytes, box: tuple[int, int, int, int], out: Path) -> None:
     Image.open(io.BytesIO(png)).crop(box).save(out, optimize=True)
 
 
-def time_bar(png: bytes, y: int = TIMELINE_MENU[1]) -> tuple[int, int]:
+def time_bar(png: bytes, y: int = TIME_ROW) -> tuple[int, int]:
     """The x extent of the time bar of the collapsed time panel: the long dark run of pixels on row ``y``."""
     import io
 
@@ -288,18 +267,15 @@ def main() -> int:
                 (args.out / "whole-run.png").write_bytes(whole)
                 page.close()
             crop(whole, INTEREST_PANES, args.out / "interest.png")
-            with Served(str(run_a), "--animate", str(episode), "--trace", "none") as srv:
+            with Served(str(run_a), "--animate", str(episode), "--trace", "none", "--timeline", "animation") as srv:
                 page = chrome.new_page(viewport=VIEWPORT)
                 page.goto(srv.url)
                 settle(page)
-                open_menu(page, *TIMELINE_MENU)
-                selector = {"x": TIMELINE_MENU[0] - 40, "y": TIMELINE_MENU[1] - 12, "width": 100, "height": 24}
-                choose(page, (TIMELINE_MENU[0] + 11, TIMELINE_MENU[1] - 52), selector)  # "animation": first in the menu
                 pause(page)
                 x0, x1 = time_bar(page.screenshot())
-                click(page, x0 + (x1 - x0) * into / seg_end, TIMELINE_MENU[1])
+                click(page, x0 + (x1 - x0) * into / seg_end, TIME_ROW)
                 pause(page)
-                page.mouse.move(800, 500)
+                page.mouse.move(*RESTING)
                 (args.out / "animation.png").write_bytes(settle(page, least=3.0))
                 page.close()
             with Served(str(run_a), str(run_b)) as srv:

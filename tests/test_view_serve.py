@@ -1,0 +1,156 @@
+"""Serving that cannot go wrong: a busy port is one line and a non-zero exit, the server started is the one
+answering, Ctrl-C and SIGTERM leave no process of ours listening, --connect checks its address.
+
+The CLI is started as a subprocess with ``python -P`` (the checkout's source folder must not shadow the
+installed ``sgim_repro.cli``); never a native viewer (no display here), never the default ports.
+"""
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from sgim_repro.cli.app import app
+from sgim_repro.experiment import RunConfig
+from sgim_repro.runner import run_to_dir
+from sgim_repro.viewers import serve
+
+CLI = [sys.executable, "-P", "-c", "from sgim_repro.cli.app import main; main()"]
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="checks listeners through /proc")
+
+
+@pytest.fixture(scope="module")
+def run_dir(world, tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    run_to_dir(RunConfig(movements=300), 0, out, world=world)
+    return out / "sgim-acts-s0"
+
+
+@pytest.fixture
+def env(tmp_path):
+    e = dict(os.environ)
+    e["XDG_CACHE_HOME"] = str(tmp_path / "cache")
+    return e
+
+
+def listen_on_free_port() -> socket.socket:
+    """A socket listening on a free loopback port: another program holding it."""
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    s.listen()
+    return s
+
+
+def answers(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+@pytest.mark.parametrize("which", ["--port", "--web-port"])
+def test_a_busy_port_is_one_line_and_a_non_zero_exit(run_dir, env, which):
+    holder = listen_on_free_port()
+    port = holder.getsockname()[1]
+    other = "--web-port" if which == "--port" else "--port"
+    try:
+        res = subprocess.run(
+            [*CLI, "view", str(run_dir), "--serve", which, str(port), other, "0"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
+    finally:
+        holder.close()
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("error: port ") and f"{port}" in lines[0] and "in use" in lines[0]
+    assert "Traceback" not in res.stderr and "serving" not in res.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_after_a_signal_no_process_of_ours_listens(run_dir, env, sig):
+    proc = subprocess.Popen(
+        [*CLI, "view", str(run_dir), "--serve", "--port", "0", "--web-port", "0", "--animate", "none"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        line = ""
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and "serving" not in line:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, proc.stderr.read()
+        m = re.search(r"http://127\.0\.0\.1:(\d+)/\?url=rerun%2Bhttp%3A%2F%2F127\.0\.0\.1%3A(\d+)%2Fproxy", line)
+        assert m, line
+        web, grpc = int(m.group(1)), int(m.group(2))
+        assert answers(web) and answers(grpc)
+        owners = serve.listening_pids(grpc) | serve.listening_pids(web)
+        assert len(owners) == 1
+        (server_pid,) = owners
+        assert server_pid != proc.pid
+        with open(f"/proc/{server_pid}/stat") as f:
+            assert int(f.read().rsplit(")", 1)[1].split()[1]) == proc.pid  # the server is our child
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert "stopped the rerun server" in out
+    assert not answers(web) and not answers(grpc)
+    assert serve.listening_pids(web) == set() and serve.listening_pids(grpc) == set()
+    status = Path(f"/proc/{server_pid}/status")
+    assert not status.exists() or "zombie" in status.read_text()  # the server process is gone
+
+
+def test_start_server_checks_and_stops(tmp_path):
+    srv = serve.start_server(port=0, web_port=0)
+    try:
+        assert srv.alive() and srv.bind == "127.0.0.1"
+        assert serve.listening_pids(srv.grpc_port) == {srv.proc.pid}
+        assert srv.web_url.startswith(f"http://127.0.0.1:{srv.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A")
+        with pytest.raises(serve.ServeError, match=f"port {srv.grpc_port} .*in use"):
+            serve.start_server(port=srv.grpc_port, web_port=0)  # our own server holds it: refused, not reused
+    finally:
+        srv.stop()
+    assert not srv.alive() and not answers(srv.grpc_port) and serve.current() is None
+
+
+def test_connect_sends_to_a_running_server_and_checks_the_address(run_dir):
+    runner = CliRunner()
+    holder = listen_on_free_port()
+    free = holder.getsockname()[1]
+    holder.close()  # now nothing listens there
+    res = runner.invoke(app, ["view", str(run_dir), "--connect", str(free)])
+    assert res.exit_code == 2 and "nothing answers" in res.output and len(res.output.strip().splitlines()) == 1
+    res = runner.invoke(app, ["view", str(run_dir), "--connect", "http://example.org/x"])
+    assert res.exit_code == 2 and "expected rerun+http://HOST:PORT/proxy" in res.output
+    srv = serve.start_server(port=0, web_port=0)
+    try:
+        res = runner.invoke(app, ["view", str(run_dir), "--connect", srv.grpc_url, "--animate", "none"])
+        assert res.exit_code == 0, res.output
+        assert f"to {srv.grpc_url}" in res.output
+    finally:
+        srv.stop()
+
+
+def test_serve_options_are_checked(run_dir):
+    runner = CliRunner()
+    res = runner.invoke(app, ["view", str(run_dir), "--serve", "--port", "70000"])
+    assert res.exit_code == 2
+    res = runner.invoke(app, ["view", str(run_dir), "--serve", "--connect", "9876"])
+    assert res.exit_code == 2 and "choose one of --save, --serve and --connect" in res.output
+    res = runner.invoke(app, ["view", str(run_dir), "--serve", "--port", "5000", "--web-port", "5000"])
+    assert res.exit_code == 2 and "must differ" in res.output
