@@ -1,0 +1,379 @@
+"""The chunk-level reader, the tables built from columns, and the tables' Parquet cache (issue 14, items 1-2).
+
+* The fast walk reads what mcap's stream reader reads: the same archive or the same error, on whole files and
+  on files cut, flipped and appended to at random offsets.
+* The tables equal those of the previous table builder (kept below, verbatim, as the reference) over the
+  previous reader's archives: a tabletop sgim-acts run, a reach run, a truncated archive, a sweep (two runs
+  with the same algorithm and seed), a part of the shipped quick dataset; also with tiny decoding batches.
+* The canonical decoder equals ``read_ndjson`` where it applies and hands over where it does not.
+* A dataset's second load reads its cached tables; another archive or another table-code version misses the
+  cache; a truncated or garbage cached file is rebuilt with a warning, never an error.
+"""
+
+from __future__ import annotations
+
+import io
+import random
+import types
+import typing
+from pathlib import Path
+
+import polars as pl
+import pytest
+
+from sgim_repro.archive import columns
+from sgim_repro.archive import reader as R
+from sgim_repro.archive import tables as T
+from sgim_repro.archive.writer import McapSink
+from sgim_repro.datasets import build, load
+from sgim_repro.datasets import format as dsformat
+from sgim_repro.datasets.format import TableCacheWarning
+from sgim_repro.events import Decision, Movement
+from sgim_repro.experiment import RunConfig, load_world, run
+from sgim_repro.runner import run_to_dir
+
+
+# ----- the previous reader and table builder, as references ------------------------------------------------------
+def reference_read(blob: bytes, p: Path) -> R.Archive:
+    """read_archive_bytes with mcap's stream reader walking every record (the previous reader)."""
+    if blob[: len(R.MAGIC)] != R.MAGIC:
+        return R.read_archive_bytes(blob, p)  # decided before any walk
+    return R._finish(blob, p, R._reference_walk(blob, p))
+
+
+def _old_event_frame(arc, cls):
+    schema = columns.event_schema(cls)
+    msgs = arc.raw.get(cls.TOPIC, [])
+    if not msgs:
+        return pl.DataFrame(schema=schema)
+    blob = b"\n".join(msgs)
+    try:
+        df = pl.read_ndjson(io.BytesIO(blob), schema=schema)
+    except pl.exceptions.PolarsError as exc:
+        why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise R.ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {why}") from None
+    nullable = {
+        n for n, tp in typing.get_type_hints(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
+    }
+    bad = [] if df.height == len(msgs) else [f"{len(msgs)} messages but {df.height} rows"]
+    for name, dtype in schema.items():
+        col = df[name]
+        if name not in nullable and col.null_count():
+            bad.append(f"{name} missing or null in {col.null_count()} message(s)")
+        elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
+            bad.append(f"{name} holds a non-number")
+        elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
+            bad.append(f"{name} is not a string in every message")
+    if bad:
+        raise R.ArchiveError(f"{arc.path}: its {cls.TOPIC} messages do not match their schema: {'; '.join(bad)}")
+    return df
+
+
+def old_tables(archives):
+    """The table builder before issue 14 (one read_ndjson per archive and table, Python rows elsewhere)."""
+    sch = T.schemas()
+    parts = {n: [] for n in T.TABLE_NAMES}
+    archives = list(archives)
+    for arc, rid in zip(archives, T.run_ids(archives), strict=True):
+        for name, cls in T.EVENT_TABLES.items():
+            df = _old_event_frame(arc, cls)
+            parts[name].append(df.select(pl.lit(rid, pl.String).alias("run"), pl.all()))
+        rows = []
+        for e in arc.messages("evaluation"):
+            for kind, err in sorted(e["errors"].items()):
+                rows.append((rid, e["movement"], e["episode"], kind, err))
+            rows.append((rid, e["movement"], e["episode"], "mean", e["mean_error"]))
+        parts["evaluations"].append(pl.DataFrame(rows, schema=sch["evaluations"], orient="row"))
+        st = arc.started()
+        fin = arc.message("run_finished", 0) if arc.raw.get("run_finished") else None
+        parts["runs"].append(
+            pl.DataFrame(
+                [
+                    {
+                        "run": rid,
+                        **{k: getattr(st, k) if st else None for k in T.RUN_FIELDS},
+                        "complete": arc.complete,
+                        "movements": fin["movements"] if fin else len(arc.raw.get("movement", [])),
+                        "episodes": fin["episodes"] if fin else len(arc.raw.get("episode", [])),
+                        "final_mean_error": fin["final_mean_error"] if fin else None,
+                    }
+                ],
+                schema=sch["runs"],
+            )
+        )
+    return {n: pl.concat(v) if v else pl.DataFrame(schema=sch[n]) for n, v in parts.items()}
+
+
+def same_archive(a: R.Archive, b: R.Archive) -> None:
+    assert (a.path, a.metadata, a.complete, a.problem, a.n_events) == (
+        b.path,
+        b.metadata,
+        b.complete,
+        b.problem,
+        b.n_events,
+    )
+    assert a.raw == b.raw and a._order == b._order and a.counts() == b.counts()
+
+
+def same_tables(got: dict, want: dict) -> None:
+    assert list(got) == list(T.TABLE_NAMES)
+    for name in T.TABLE_NAMES:
+        assert got[name].schema == want[name].schema, name
+        assert got[name].equals(want[name]), name
+
+
+# ----- fixtures -------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def runs(world, tmp_path_factory):
+    """Archives (path -> bytes): tabletop sgim-acts (chunks of 50 movements), reach sagg-riac, a sweep pair."""
+    d = tmp_path_factory.mktemp("fastruns")
+    out = {}
+    for name, cfg, seed, w in [
+        ("sgim-acts", RunConfig(algorithm="sgim-acts", movements=300, eval_every=100), 3, world),
+        ("reach", RunConfig(algorithm="sagg-riac", env="reach", movements=300, eval_every=100), 0, None),
+        ("sweep-a", RunConfig(algorithm="random", movements=120, eval_every=60), 1, world),
+        ("sweep-b", RunConfig(algorithm="random", movements=150, eval_every=50), 1, world),
+    ]:
+        (d / name).mkdir()
+        sink = McapSink(d / name / "events.mcap", flush_every=50)
+        run(cfg, seed, sink, world=w or load_world(cfg))
+        sink.close()
+        out[name] = d / name / "events.mcap"
+    return out
+
+
+# ----- the fast walk reads what the stream reader reads ---------------------------------------------------------
+def outcome(read, blob: bytes, p: Path):
+    try:
+        return read(blob, p)
+    except R.ArchiveError as exc:
+        return str(exc)
+
+
+def test_fast_walk_takes_the_fast_path_on_whole_and_cut_archives(runs, monkeypatch):
+    calls = []
+    monkeypatch.setattr(R, "_reference_walk", lambda *a: calls.append(a) or pytest.fail("fell back"))
+    blob = runs["sgim-acts"].read_bytes()
+    assert R.read_archive_bytes(blob, runs["sgim-acts"]).complete
+    arc = R.read_archive_bytes(blob[: len(blob) // 2], runs["sgim-acts"])  # cut inside a chunk
+    assert not arc.complete and "the file was cut" in arc.problem and arc.count("movement") % 50 == 0
+    assert not calls
+
+
+@pytest.mark.parametrize("name", ["sgim-acts", "reach"])
+def test_fast_walk_equals_the_stream_reader_on_damaged_files(runs, name):
+    blob = runs[name].read_bytes()
+    p = runs[name]
+    rng = random.Random(14)
+    cases = [blob, blob + b"junk", blob + blob[:100]]
+    cases += [blob[: rng.randrange(len(blob))] for _ in range(60)]
+    cases += [blob[:-k] for k in range(1, 30)]
+    for _ in range(60):
+        b = bytearray(blob)
+        b[rng.randrange(len(b))] ^= rng.randrange(1, 256)
+        cases.append(bytes(b))
+    for case in cases:
+        fast, ref = outcome(R.read_archive_bytes, case, p), outcome(reference_read, case, p)
+        if isinstance(ref, str) or isinstance(fast, str):
+            assert fast == ref
+        else:
+            same_archive(fast, ref)
+
+
+# ----- tables: the same as the previous builder's ---------------------------------------------------------------
+def test_tables_equal_the_previous_builder_on_tabletop_reach_cut_and_sweep_archives(runs, tmp_path):
+    blob = runs["sgim-acts"].read_bytes()
+    cut = tmp_path / "cut" / "events.mcap"
+    cut.parent.mkdir()
+    cut.write_bytes(blob[: int(len(blob) * 0.6)])
+    paths = [runs["sgim-acts"], runs["reach"], cut, runs["sweep-a"], runs["sweep-b"]]
+    new = T.tables([R.read_archive(p) for p in paths])
+    old = old_tables([reference_read(p.read_bytes(), p) for p in paths])
+    same_tables(new, old)
+    assert new["runs"]["complete"].to_list() == [True, True, False, True, True]
+    assert new["runs"]["run"].n_unique() == 4  # the sweep pair named apart by config hash (the cut run twice)
+    for p in paths:  # one at a time too
+        same_tables(T.tables([R.read_archive(p)]), old_tables([reference_read(p.read_bytes(), p)]))
+
+
+def test_tables_equal_the_previous_builder_on_the_shipped_quick_dataset():
+    ds = load("quick", cache=False)
+    arcs = ds.archives()[::8]  # nine runs, one per algorithm
+    same_tables(T.tables(arcs), old_tables([reference_read(a.path.read_bytes(), a.path) for a in arcs]))
+
+
+def test_tiny_batches_give_the_same_tables(runs, monkeypatch):
+    arcs = [R.read_archive(p) for p in runs.values()]
+    want = T.tables(arcs)
+    monkeypatch.setattr(T, "BATCH", 700)  # a few messages per call, batches across and within archives
+    same_tables(T.tables(arcs), want)
+    assert T.tables(iter(arcs), only=["movements"]).keys() == {"runs", "movements", "evaluations"}
+
+
+# ----- the canonical decoder ------------------------------------------------------------------------------------
+DECISION = (
+    b'{"episode":1,"goal":%s,"kind":"throw","method":"mimicry","mode":"p2","movement":3,"region":0,'
+    b'"strategy":"mimicry-0","teacher":%s}'
+)
+
+
+@pytest.mark.parametrize(
+    "goal, teacher",
+    [(b"[]", b"null"), (b"[1,-2.5e-3,0.0]", b"4"), (b"[-0.0,1E+2,123456789012345678]", b"0")],
+)
+def test_canonical_decoder_equals_read_ndjson(goal, teacher):
+    msgs = [DECISION % (goal, teacher), DECISION % (b"[0.5]", b"null")]
+    fast = columns.decode_canonical(msgs, Decision)
+    assert fast is not None and fast.equals(columns.checked_ndjson(msgs, Decision, Path("x")))
+
+
+@pytest.mark.parametrize(
+    "msg",
+    [
+        DECISION.replace(b'"kind":"throw"', b'"kind":"thr\\u00f6w"') % (b"[1]", b"1"),  # an escape
+        DECISION.replace(b":", b": ") % (b"[1]", b"1"),  # spaces
+        DECISION % (b"[1]", b"99999999999999999999"),  # beyond int64
+        DECISION % (b"[01]", b"1"),  # not JSON
+        DECISION % (b"[1]", b"1") + b"\n",
+    ],
+)
+def test_canonical_decoder_hands_over_what_it_does_not_vouch_for(msg):
+    assert columns.decode_canonical([msg], Decision) is None
+    try:
+        want = columns.checked_ndjson([msg], Decision, Path("x"))
+    except R.ArchiveError as exc:
+        with pytest.raises(R.ArchiveError, match="do not match"):
+            columns.decode([msg], Decision, Path("x"))
+        assert "x: its decision messages" in str(exc)
+    else:
+        assert columns.decode([msg], Decision, Path("x")).equals(want)
+
+
+def test_canonical_decoder_reads_movements_as_json_does():
+    import json
+
+    msgs = [
+        json.dumps(
+            {"episode": 0, "index": i, "kind": "throw", "policy": [0.1 * i, -1e-7, 3.0], "value": [i / 7]},
+            sort_keys=True,
+            separators=(",", ":"),
+        ).encode()
+        for i in range(50)
+    ]
+    df = columns.decode_canonical(msgs, Movement)
+    assert df["policy"].to_list() == [json.loads(m)["policy"] for m in msgs]
+    assert df["value"].to_list() == [json.loads(m)["value"] for m in msgs]
+
+
+# ----- the cache of tables --------------------------------------------------------------------------------------
+@pytest.fixture
+def dataset(world, tmp_path):
+    """A dataset folder of two small runs, and the tables built from its archives directly."""
+    d = tmp_path / "runs"
+    for seed in (0, 1):
+        run_to_dir(RunConfig(algorithm="sagg-riac", movements=120, eval_every=60), seed, d, world=world)
+    folder = build([d], name="cached", version="1", out=tmp_path / "ds")
+    return folder, T.tables([R.read_archive(p) for p in sorted(d.glob("*/events.mcap"))])
+
+
+def _no_build(monkeypatch):
+    monkeypatch.setattr(dsformat, "tables", lambda *a, **k: pytest.fail("the tables were built, not read"))
+
+
+def test_a_second_load_reads_the_cached_tables(dataset, monkeypatch):
+    folder, want = dataset
+    first = load(folder)
+    same_tables(first.tables(), want)
+    assert sorted(p.name for p in first.cache_dir().iterdir()) == sorted(
+        [dsformat.CACHE_MANIFEST, *(f"{n}.parquet" for n in T.TABLE_NAMES)]
+    )
+    _no_build(monkeypatch)
+    same_tables(load(folder).tables(), want)
+    lazy = load(folder).tables(lazy=True)
+    assert all(isinstance(lf, pl.LazyFrame) for lf in lazy.values())
+    same_tables({n: lf.collect() for n, lf in lazy.items()}, want)
+    assert isinstance(load(folder).table("movements", lazy=True), pl.LazyFrame)
+    assert not list((folder).glob("*.parquet"))  # nothing written in the dataset's folder
+
+
+def test_without_the_cache_nothing_is_written(dataset):
+    folder, want = dataset
+    ds = load(folder, cache=False)
+    same_tables(ds.tables(), want)
+    assert isinstance(ds.table("runs", lazy=True), pl.LazyFrame) and not ds.cache_dir().exists()
+
+
+def test_another_archive_or_table_version_misses_the_cache(dataset, world, tmp_path, monkeypatch):
+    folder, want = dataset
+    ds = load(folder)
+    ds.tables()
+    key = ds.cache_key()
+    d = tmp_path / "other"
+    run_to_dir(RunConfig(algorithm="sagg-riac", movements=120, eval_every=60), 0, d, world=world)
+    run_to_dir(RunConfig(algorithm="sagg-riac", movements=60, eval_every=60), 1, d, world=world)  # another archive
+    other = load(build([d], name="cached", version="1", out=tmp_path / "ds2"))
+    assert other.cache_key() != key
+    assert other.table("runs")["movements"].to_list() == [120, 60]
+    monkeypatch.setattr(T, "TABLE_VERSION", T.TABLE_VERSION + 1)
+    again = load(folder)
+    assert again.cache_key() != key and not again.cache_dir().exists()
+    built = []
+    real = dsformat.tables
+    monkeypatch.setattr(dsformat, "tables", lambda *a, **k: built.append(1) or real(*a, **k))
+    same_tables(again.tables(), want)
+    assert built == [1]
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda d: (d / "movements.parquet").write_bytes((d / "movements.parquet").read_bytes()[:100]),  # truncated
+        lambda d: (d / "runs.parquet").write_bytes(random.Random(0).randbytes((d / "runs.parquet").stat().st_size)),
+        lambda d: (d / "interest.parquet").unlink(),
+        lambda d: (d / dsformat.CACHE_MANIFEST).write_bytes(b"{not json"),
+        lambda d: (d / dsformat.CACHE_MANIFEST).unlink(),
+    ],
+    ids=["truncated", "garbage", "missing file", "garbage manifest", "no manifest"],
+)
+@pytest.mark.parametrize("lazy", [False, True])
+def test_a_damaged_cache_is_rebuilt_with_a_warning(dataset, damage, lazy):
+    folder, want = dataset
+    load(folder).tables()
+    damage(load(folder).cache_dir())
+    with pytest.warns(TableCacheWarning, match="damaged.*rebuilding them from the archives"):
+        got = load(folder).tables(lazy=lazy)
+    same_tables({n: t.collect() if lazy else t for n, t in got.items()}, want)
+    same_tables(load(folder).tables(), want)  # repaired: no warning now (warnings are errors in the tests)
+
+
+def test_a_cached_file_of_another_schema_is_rebuilt(dataset):
+    folder, want = dataset
+    ds = load(folder)
+    ds.tables()
+    d = ds.cache_dir()
+    pl.DataFrame({"x": [1]}).write_parquet(d / "splits.parquet")
+    manifest = (d / dsformat.CACHE_MANIFEST).read_text()
+    import json
+
+    m = json.loads(manifest)
+    m["files"]["splits"] = {
+        "sha256": dsformat.sha256_file(d / "splits.parquet"),
+        "bytes": (d / "splits.parquet").stat().st_size,
+    }
+    (d / dsformat.CACHE_MANIFEST).write_text(json.dumps(m))
+    with pytest.warns(TableCacheWarning, match="schema"):
+        same_tables(load(folder).tables(), want)
+
+
+def test_a_cache_that_cannot_be_written_warns_and_the_tables_come_from_memory(dataset, monkeypatch):
+    folder, want = dataset
+
+    def refuse(dest):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(dsformat, "atomic_folder", refuse)
+    ds = load(folder)
+    with pytest.warns(TableCacheWarning, match="could not be cached"):
+        got = ds.tables()
+    same_tables(got, want)
+    assert isinstance(ds.table("movements", lazy=True), pl.LazyFrame)
