@@ -13,8 +13,8 @@ Entity paths, relative to a run's prefix (``""`` for one run, ``runs/<label>/`` 
 * ``regions/<type>/boxes``, ``regions/<type>/labels``: the region tree's leaves, normalised.
 * ``error/<type>``, ``error/mean``: benchmark error; ``competence/<strategy>``;
   ``interest/strategy/<strategy>``: the largest interest of the strategy over the current regions;
-  ``interest/map/...``: the region x strategy heat map; ``interest/pairs/<type>/region-<id>/<strategy>``:
-  every pair's interest (in the recording, not in the default layout: ~190 series for 10k movements).
+  ``interest/map/...``: the strategy x region heat map with the top pairs (every pair's own series is in
+  the archive's ``interest`` table: ~190 of them for 10k movements, too many to read as lines).
 * ``log``: splits, the run's start and end.
 
 Timelines: ``movement`` (a sequence: movements executed so far) for everything, ``animation`` for the
@@ -47,7 +47,6 @@ ERROR = "error"
 COMPETENCE = "competence"
 INTEREST_BY_STRATEGY = "interest/strategy"
 INTEREST_MAP = "interest/map"
-INTEREST_PAIRS = "interest/pairs"
 LOG = "log"
 
 

@@ -152,11 +152,8 @@ def heat_map(table: InterestTable, colour_of, *, top: int = 3) -> HeatMap:
     top_value = float(m.max()) if m.size else 0.0
     scale = top_value if top_value > 0 else 1.0
     img = np.full((len(table.strategies), w, 3), 255, dtype=np.uint8)
-    j = 0
-    for x, rid in enumerate(layout):
-        if rid is not None:
-            img[:, x] = viridis(m[:, j] / scale)
-            j += 1
+    filled = [x for x, rid in enumerate(layout) if rid is not None]
+    img[:, filled] = viridis(m / scale)
     lines = [f"colour: 0 to {top_value:.4f} (the largest now)"]
     lines += [
         f"top {k}: {leaf.kind} {leaf.id} x {s} = {v:.4f}" for k, (leaf, s, v) in enumerate(table.top(top), start=1)

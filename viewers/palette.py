@@ -96,15 +96,18 @@ class Palette:
     def __init__(self, known: dict[str, str]) -> None:
         self.known = known
         self._extra: dict[str, str] = {}
+        self._rgb: dict[str, RGB] = {}
 
     def __call__(self, name: str) -> RGB:
-        if name in self.known:
-            return rgb(self.known[name])
-        if name not in self._extra:
+        c = self._rgb.get(name)
+        if c is not None:
+            return c
+        if name not in self.known and name not in self._extra:
             used = set(self.known.values()) | set(self._extra.values())
             free = [c for c in FALLBACK_HEX if c not in used]
             self._extra[name] = free[0] if free else FALLBACK_HEX[len(self._extra) % len(FALLBACK_HEX)]
-        return rgb(self._extra[name])
+        c = self._rgb[name] = rgb(self.known.get(name) or self._extra[name])
+        return c
 
 
 def run_colours(algorithms: Sequence[str]) -> list[RGB]:

@@ -51,6 +51,8 @@ _KINDS = (
 
 #: the learner's arm in the animation (the teacher's body has the teacher's colour)
 LEARNER = (64, 64, 64)
+#: movements between two pictures of the interest (heat map, regions pane) when no region was split
+PICTURE_EVERY = 25
 #: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
 LABEL_MIN_SIZE = 0.07
 
@@ -89,7 +91,10 @@ class _Rows:
             if self.duration
             else {"sequence": np.asarray(self.times, dtype=np.int64)}
         )
-        cols = self.archetype.columns(**dict(self.values)).partition(self.lengths)
+        values = {
+            k: np.asarray(v, dtype=np.uint8).reshape(-1, 3) if k == "colors" else v for k, v in self.values.items()
+        }
+        cols = self.archetype.columns(**values).partition(self.lengths)
         rec.send_columns(path, indexes=[rr.TimeColumn(self.timeline, **kw)], columns=cols)
         self.times, self.lengths, self.values = [], [], defaultdict(list)
 
@@ -207,6 +212,9 @@ class RerunSink:
         self._movements = 0
         self._interest_dirty: int | None = None
         self._last_best: dict[str, float] = {}
+        self._split_since = False
+        self._picture_at = -PICTURE_EVERY
+        self._picture_due: int | None = None  # a picture skipped since the last one
         self._closed = False
 
     # ----- helpers -------------------------------------------------------------------------------
@@ -331,13 +339,13 @@ class RerunSink:
         teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
         self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
         self._rows_of(f"{bp.LANES}/outcome_type", rr.StateChange).add(t, state=[ev.kind])
-        self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=_u8([colour]), radii=[-5.0])
+        self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=[colour], radii=[-5.0])
         self.animator.decision(ev.episode, ev.movement, ev.strategy, self.xy(ev.goal))
 
     def _on_Demonstration(self, ev) -> None:
         colour = rgb(TEACHER_HEX.get(ev.teacher, "#7f7f7f"))
         self._rows_of(bp.DEMONSTRATION, rr.Points2D).add(
-            ev.movement, positions=[self.xy(ev.outcome)], colors=_u8([colour]), radii=[-5.0]
+            ev.movement, positions=[self.xy(ev.outcome)], colors=[colour], radii=[-5.0]
         )
         self.animator.demonstration(ev.teacher, ev.policy, self.xy(ev.outcome))
 
@@ -345,7 +353,7 @@ class RerunSink:
         colour = self.strategy_colour(self._strategy)
         self._movements = ev.index + 1
         self._rows_of(bp.OUTCOMES, rr.Points2D).add(
-            ev.index, positions=[self.xy(ev.value)], colors=_u8([colour]), radii=[-1.0]
+            ev.index, positions=[self.xy(ev.value)], colors=[colour], radii=[-1.0]
         )
         if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
             self._draw_movement(ev, colour)
@@ -358,14 +366,6 @@ class RerunSink:
 
     def _on_InterestUpdate(self, ev) -> None:
         t = self._movements
-        kind = self.interest.kind_of(ev.region)
-        self._point(
-            t,
-            f"{bp.INTEREST_PAIRS}/{kind}/region-{ev.region}/{ev.strategy}",
-            ev.interest,
-            self.strategy_colour(ev.strategy),
-            name=f"{kind} {ev.region} {ev.strategy}",
-        )
         self.interest.update(ev.region, ev.strategy, ev.interest)
         self._interest_dirty = t
 
@@ -378,6 +378,7 @@ class RerunSink:
             Leaf(ev.right, ev.kind, tuple(ev.right_low), tuple(ev.right_high)),
         )
         self._interest_dirty = t
+        self._split_since = True
         self._text(
             t, f"split region {ev.parent} ({ev.kind}) at dim {ev.dim} = {ev.value:.3f} into {ev.left} and {ev.right}"
         )
@@ -394,8 +395,10 @@ class RerunSink:
         self._text(ev.movements, f"finished: {ev.movements} movements, final error {ev.final_mean_error:.4f}")
 
     # ----- interest: the heat map, the regions pane, the best interest of each strategy --------------
-    def _snapshot_interest(self) -> None:
-        """Log the interest picture as it is after the last change (once per episode at most)."""
+    def _snapshot_interest(self, *, force: bool = False) -> None:
+        """Log the interest as it is after the last change: each strategy's best (every change), and the
+        heat map and regions pane (after a split, and otherwise at most every :data:`PICTURE_EVERY` movements;
+        ``force``: now)."""
         t, self._interest_dirty = self._interest_dirty, None
         if t is None:
             return
@@ -404,6 +407,10 @@ class RerunSink:
             if self._last_best.get(s) != v:
                 self._last_best[s] = v
                 self._point(t, f"{bp.INTEREST_BY_STRATEGY}/{s}", v, self.strategy_colour(s), width=2.0)
+        if not (force or self._split_since or t - self._picture_at >= PICTURE_EVERY):
+            self._picture_due = t
+            return
+        self._split_since, self._picture_at, self._picture_due = False, t, None
         hm = heat_map(table, self.strategy_colour)
         h, w = hm.image.shape[:2]
         self._rows_of(f"{bp.INTEREST_MAP}/cells", rr.Image).add(
@@ -535,11 +542,11 @@ class RerunSink:
                     seg.start + float(tk), strips=[mo.joints[k]], colors=_u8([colour]), radii=[0.012], labels=[label]
                 )
             ball = self._rows_of(f"{bp.ANIM}/{who}/ball", rr.Points2D, ANIMATION)
-            path = self._rows_of(f"{bp.ANIM}/{who}/ball_path", rr.LineStrips2D, ANIMATION)
             for k, tk in enumerate(mo.ball_times):
                 ball.add(seg.start + float(tk), positions=[mo.ball[k]], colors=_u8([BLACK]), radii=[0.03])
-                if k:
-                    path.add(seg.start + float(tk), strips=[mo.ball[: k + 1]], colors=_u8([colour]), radii=[0.004])
+            self._rows_of(f"{bp.ANIM}/{who}/ball_path", rr.LineStrips2D, ANIMATION).add(
+                seg.start, strips=[mo.ball], colors=_u8([colour]), radii=[-1.0]
+            )  # the whole path from the start: where the ball is going
             rel = self._rows_of(f"{bp.ANIM}/{who}/release", rr.Points2D, ANIMATION)
             rel.add(
                 seg.start + float(mo.ball_times[mo.release]) if len(mo.ball_times) else seg.start,
@@ -577,9 +584,11 @@ class RerunSink:
             self._rows_of(f"{bp.ANIM}/{name}", rr.Points2D, ANIMATION).add(blank, positions=[])
 
     # ----- sending ---------------------------------------------------------------------------------
-    def _flush(self) -> None:
+    def _flush(self, *, last: bool = False) -> None:
         """Send every buffered row with the columnar API (deterministic: waits for the trace worker)."""
-        self._snapshot_interest()
+        if last and self._interest_dirty is None and self._picture_due is not None:
+            self._interest_dirty = self._picture_due  # the last picture of the run is never skipped
+        self._snapshot_interest(force=last)
         self._collect()
         if self._traces:
             self._traces.sort(key=lambda r: r[0])
@@ -611,7 +620,7 @@ class RerunSink:
         if self._closed:
             return
         self._closed = True
-        self._flush()
+        self._flush(last=True)
         if self._worker is not None:
             self._worker.close()
             self._worker = None

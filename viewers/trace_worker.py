@@ -75,6 +75,8 @@ class TraceWorker:
             OSError: the child stopped (or, with ``wait``, did not answer within ``timeout`` seconds).
         """
         out = []
+        if wait and self.answered < self.submitted:
+            self._proc.stdin.flush()
         while self.answered < self.submitted or not wait:
             try:
                 msg = self.results.get(timeout=timeout) if wait else self.results.get_nowait()
@@ -89,11 +91,15 @@ class TraceWorker:
             out.append(msg)
         return out
 
+    #: requests written to the pipe together (one system call each batch, not each movement)
+    BATCH = 16
+
     def submit(self, index: int, policy) -> None:
-        """Ask for the trace of movement ``index``."""
+        """Ask for the trace of movement ``index`` (sent with the next batch, or by :meth:`collect`)."""
         _send(self._proc.stdin, (index, tuple(policy)))
-        self._proc.stdin.flush()
         self.submitted += 1
+        if self.submitted % self.BATCH == 0:
+            self._proc.stdin.flush()
 
     def close(self) -> None:
         """No more requests; wait for the child to answer the pending ones and exit."""
