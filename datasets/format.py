@@ -25,6 +25,7 @@ import os
 import tarfile
 import warnings
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -208,13 +209,21 @@ class Dataset:
             raise DatasetError(str(exc)) from None
 
     def _each_archive(self) -> Iterator[Archive]:
-        """The runs' archives in the index's order, each read (and hashed) when its turn comes, not kept."""
+        """The runs' archives in the index's order, none kept: each is read (and hashed) in a worker thread
+        while the one before is decoded (the hash, zstd and polars release the GIL); errors come in order."""
         if self._archives is not None:
             yield from self._archives
             return
         listed = {e["path"]: e for e in self.index["files"]}
-        for r in self.index["runs"]:
-            yield self._read(r, listed)
+        runs = self.index["runs"]
+        with ThreadPoolExecutor(1, thread_name_prefix="sgim-read") as pool:
+            ahead = pool.submit(self._read, runs[0], listed) if runs else None
+            for r in runs[1:]:
+                arc = ahead.result()
+                ahead = pool.submit(self._read, r, listed)
+                yield arc
+            if ahead is not None:
+                yield ahead.result()
 
     def archives(self) -> list[Archive]:
         """The runs' archives, read (with CRCs) on first use, in the index's order; each file's sha256 is

@@ -3,8 +3,8 @@
 Two decoders give the same frame. The fast one reads the writer's canonical form (sorted keys, no spaces, plain
 ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every message must match, in full, a
 regular expression built from the event's fields (JSON's grammar for integers, numbers, arrays of numbers,
-booleans, null where the field may be null), so each value lies between two fixed delimiters; values are then
-sliced out and cast by polars (integers and floats parsed exactly, as a JSON parser does). Any message it does
+booleans, null where the field may be null), so each value is a fixed piece of the message split at its double
+quotes; values are then cut out and cast by polars (integers and floats parsed exactly, as a JSON parser does). Any message it does
 not vouch for, or a cast that fails (an integer beyond 64 bits), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
 (missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
@@ -57,8 +57,13 @@ def _dtype(tp: typing.Any) -> pl.DataType:
 
 def event_schema(cls: type[Event]) -> dict[str, pl.DataType]:
     """The polars schema of an event type's messages (field order kept)."""
+    return dict(_event_schema(cls))
+
+
+@cache
+def _event_schema(cls: type[Event]) -> tuple[tuple[str, pl.DataType], ...]:
     hints = typing.get_type_hints(cls)
-    return {f.name: _dtype(hints[f.name]) for f in dataclasses.fields(cls)}
+    return tuple((f.name, _dtype(hints[f.name])) for f in dataclasses.fields(cls))
 
 
 def _kind(tp: typing.Any) -> str | None:
@@ -75,7 +80,7 @@ def _kind(tp: typing.Any) -> str | None:
 @cache
 def _canonical_form(cls: type[Event]) -> tuple[str, tuple[tuple[str, str, str], ...]] | None:
     """The full-message pattern of ``cls``'s canonical messages and, per field in key order: name, kind, and
-    the delimiter before its value; None if a field has no canonical token."""
+    the text before its value; None if a field has no canonical token."""
     hints = typing.get_type_hints(cls)
     fields = []
     for i, name in enumerate(sorted(f.name for f in dataclasses.fields(cls))):
@@ -88,7 +93,8 @@ def _canonical_form(cls: type[Event]) -> tuple[str, tuple[tuple[str, str, str], 
 
 
 def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr:
-    """A value column from its text (a string's without its quotes; ``empty``: some array is ``[]``)."""
+    """A value column from its text (a string's without its quotes, an array's without its brackets;
+    ``empty``: some array is ``[]``)."""
     if kind in ("int", "float"):
         return text.cast(dtype)
     if kind == "bool":
@@ -103,22 +109,30 @@ def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr
 
 
 def decode_canonical(msgs: list[bytes], cls: type[Event]) -> pl.DataFrame | None:
-    """The canonical decoder: the frame, or None if a message is not in canonical form."""
+    """The canonical decoder: the frame, or None if a message is not in canonical form.
+
+    A canonical message split at its double quotes has fixed pieces (strings hold none): ``{``, then per field
+    its name and either ``:value,`` (the last field's ends with ``}``) or, for a string, ``:``, the string and
+    ``,``. A value is its piece without the punctuation around it (``:``, ``,``, ``}`` and an array's brackets).
+    """
     form = _canonical_form(cls)
     if form is None:
         return None
     pattern, fields = form
     schema = event_schema(cls)
-    m = pl.col("m")
-    texts = []  # each value's text: between its delimiter and the next (a string's and an array's inside)
-    for i, (name, kind, d) in enumerate(fields):
-        inner = kind in ("str", "vec")
-        start = m.str.find(d, literal=True) + len(d) + inner
-        stop = m.str.find(fields[i + 1][2], literal=True) if i + 1 < len(fields) else m.str.len_bytes() - 1
-        texts.append(m.str.slice(start, stop - inner - start).alias(name))
+    pieces, at = [], 1
+    for name, kind, _ in fields:
+        piece = pl.col("m").struct.field(f"field_{at + (2 if kind == 'str' else 1)}")
+        pieces.append((piece if kind == "str" else piece.str.strip_chars(":,[]}")).alias(name))
+        at += 4 if kind == "str" else 2
     try:
         lines = pl.Series("m", msgs, dtype=pl.Binary).cast(pl.String)  # fails on invalid UTF-8
-        got = pl.LazyFrame({"m": lines}).select(m.str.contains(pattern).all().alias("@ok"), *texts).collect()
+        got = (
+            pl.LazyFrame({"m": lines})
+            .select(pl.col("m").str.contains(pattern).all().alias("@ok"), pl.col("m").str.split_exact('"', at - 1))
+            .select("@ok", *pieces)
+            .collect()
+        )
         if not got["@ok"][0]:
             return None
         vecs = [name for name, kind, _ in fields if kind == "vec"]

@@ -37,7 +37,7 @@ from .reader import Archive
 #: tables is keyed by it, with the archives' sha256).
 TABLE_VERSION = 2
 #: Message bytes decoded per call (bounds the memory the decoding needs beside the tables).
-BATCH = 8 << 20
+BATCH = 1 << 20
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
