@@ -120,3 +120,113 @@ def test_interleaved_arms_and_repeats_do_not_change_outcomes():
         mixed.append(outcome_repr(a.execute(p)))
         assert outcome_repr(a.execute(p)) == mixed[-1]
     assert mixed == fresh
+
+
+def bits(values) -> list[str]:
+    """Exact bits of floats (``==`` would take -0.0 for 0.0)."""
+    return [float(x).hex() for x in values]
+
+
+def reference_targets(env: TabletopArm, mid: float, final: float, vel: float, n: int) -> list[float]:
+    """The spline targets as computed before the optimisation (whole-array numpy form, kept verbatim)."""
+    T = env.config.duration
+    h = T / 2.0
+    v1 = (3.0 * final / h - vel) / 4.0
+    t = np.arange(n, dtype=np.float64) * env.dt
+    first = t < h
+    u = np.where(first, t / h, (t - h) / h)
+    y0 = np.where(first, 0.0, mid)
+    y1 = np.where(first, mid, final)
+    s0 = np.where(first, 0.0, v1)
+    s1 = np.where(first, v1, vel)
+    u2 = u * u
+    u3 = u2 * u
+    q = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * s0 + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * s1
+    k_end = round(T / env.dt)
+    after = np.arange(n) > k_end
+    ext = final + vel * (t - T)
+    return np.where(after, np.where(np.arange(n) == k_end + 1, ext, final), np.where(t >= T, ext, q)).tolist()
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        TabletopConfig(),
+        TabletopConfig(physics_hz=97),
+        TabletopConfig(physics_hz=10, duration=0.73),
+        TabletopConfig(physics_hz=333, duration=1.37),
+    ],
+    ids=["default", "97hz", "10hz", "333hz"],
+)
+def test_spline_targets_equal_the_whole_array_form_bit_for_bit(config):
+    g = generator(2030, "speed-invariance")
+    env = TabletopArm(config)
+    n_max = int(1.5 * config.duration * config.physics_hz) + 4
+    for _ in range(60):
+        mid, final, vel = (float(x) for x in g.uniform(-3.0, 3.0, 3))
+        mid = -0.0 if g.random() < 0.1 else mid  # signed zeros on the path too
+        vel = 0.0 if g.random() < 0.3 else vel
+        n = int(g.integers(1, n_max))
+        ref = reference_targets(env, mid, final, vel, n)
+        assert bits(env._targets(mid, final, vel, n)) == bits(ref)
+        lo = int(g.integers(0, n))
+        got = env._targets3((mid, final), (final, mid), (vel, -vel), lo, n).tolist()
+        assert bits(got[0]) == bits(ref[lo:])
+        assert bits(got[1]) == bits(reference_targets(env, final, mid, -vel, n)[lo:])
+
+
+@pytest.mark.parametrize(
+    ("values", "needle"),
+    [
+        ([0.0] * 9 + [float("nan")], "non-finite values at index \\[9\\]"),
+        ([float("inf")] + [0.0] * 9, "non-finite"),
+        ([float("inf"), float("-inf")] + [0.0] * 8, "non-finite"),
+        ([0.0] * 3 + [1.5] + [0.0] * 6, "index \\[3\\] holds \\[1.5\\]"),
+        ([-1.0000001] + [0.0] * 9, "index \\[0\\]"),
+    ],
+)
+def test_float64_arrays_take_the_fast_check_and_still_raise_the_same_errors(values, needle):
+    from sgim_repro.env.base import PolicyError
+
+    with pytest.raises(PolicyError, match=needle):
+        TabletopArm().execute(np.array(values, dtype=np.float64))
+
+
+def test_the_fast_check_reads_the_same_policy_as_check_policy():
+    """Signed zeros, the bounds themselves, and other array types give the outcomes of the same list."""
+    env = TabletopArm()
+    p = [-0.0, 1.0, -1.0, 0.0, 0.5, -0.5, 0.2, -0.2, 1.0, -1.0]
+    want = outcome_repr(env.execute(p))
+    for arr in (np.array(p), np.repeat(np.array(p), 2)[::2], np.array([p])[0], tuple(p)):
+        assert outcome_repr(env.execute(arr)) == want
+    assert outcome_repr(env.execute(np.array(p, dtype=np.float32))) == outcome_repr(env.execute(np.float32(p).tolist()))
+
+
+def test_copies_and_pickles_rebuild_their_own_space():
+    import copy
+    import pickle
+
+    env = TabletopArm()
+    p = generator(2031, "speed-invariance").uniform(-1.0, 1.0, 10)
+    want = outcome_repr(env.execute(p))
+    for other in (copy.copy(env), copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        assert other._space is None and other._constraints == []
+        assert outcome_repr(other.execute(p)) == want
+        other.close()
+    assert outcome_repr(env.execute(p)) == want
+    env.close()
+    env.close()  # twice is fine
+    assert outcome_repr(env.execute(p)) == want  # and it rebuilds after a close
+
+
+def test_arms_dropped_without_close_free_their_constraints_safely():
+    import gc
+
+    p = np.zeros(10)
+    want = outcome_repr(TabletopArm().execute(p))
+    for _ in range(50):
+        env = TabletopArm()
+        env.execute(p)
+        del env
+    gc.collect()
+    assert outcome_repr(TabletopArm().execute(p)) == want

@@ -23,6 +23,7 @@ from typing import Literal
 
 import numpy as np
 import pymunk
+from pymunk._chipmunk import lib as _lib  # direct C calls: the hot loop runs ~100 times per movement
 
 from ..config import Config, option, positive
 from .base import Outcome, OutcomeSpace, Trace, check_policy
@@ -149,6 +150,11 @@ class ArmBody:
 
 LEARNER_BODY = ArmBody()
 
+#: Attributes holding the physics (C pointers and pymunk objects): never copied or pickled.
+_PHYSICS_STATE = frozenset(
+    {"_space", "_cp_space", "_cp_static", "_cp_bodies", "_cp_parents", "_constraints", "_links", "_ball", "_rest"}
+)
+
 
 class TabletopArm:
     """The tabletop throwing / placing world (implements :class:`~sgim_repro.env.base.Environment`).
@@ -180,6 +186,10 @@ class TabletopArm:
         for length in cfg.link_lengths:
             self.joint_x.append(self.joint_x[-1] + length)
         self.moments = [m * length * length / 12.0 for m, length in zip(cfg.link_masses, cfg.link_lengths, strict=True)]
+        self._basis_cache: tuple | None = None
+        self._stretch_cache: dict[tuple[int, int], tuple] = {}
+        self._space: pymunk.Space | None = None  # built on first use
+        self._constraints: list = []
 
     # ----- policy decoding -------------------------------------------------------------------------
     def decode(self, policy: tuple[float, ...]) -> tuple[list[float], list[float], list[float], float]:
@@ -197,6 +207,94 @@ class TabletopArm:
         release = self.body.release_clock * cfg.duration * (0.5 + 0.5 * min((br + 1.0) / cfg.release_saturation, 1.0))
         return mids, finals, vels, release
 
+    def _basis(self, n: int) -> tuple:
+        """Per-step constants of :meth:`_targets` for steps 0..n-1 (they do not depend on the policy).
+
+        Returns ``(h00_zero, h01, h11, h00, h10, t_minus_T, bounds)``: the cubic Hermite basis at each step
+        (``h10``, ``h11`` already times ``h``, as the spline's left-to-right evaluation multiplies them
+        first; ``h00_zero`` is ``h00 * 0 + h10 * 0``, the first half's zero start terms), ``t - T`` (s) and
+        the ends of the four stretches, in steps: first half of the spline, second half, the spline
+        continued at the final velocity, then the hold. Computed once for the longest movement and
+        sliced: every entry is an elementwise result, the same whatever the array's length.
+        """
+        basis = self._basis_cache
+        if basis is None or basis[0].shape[0] < n:
+            T = self.config.duration
+            h = T / 2.0
+            n = max(n, int(self.body.release_clock * T * self.config.physics_hz) + 4)
+            t = np.arange(n, dtype=np.float64) * self.dt
+            first = t < h
+            u = np.where(first, t / h, (t - h) / h)
+            u2 = u * u
+            u3 = u2 * u
+            h00 = 2 * u3 - 3 * u2 + 1
+            h10 = (u3 - 2 * u2 + u) * h
+            k_end = round(T / self.dt)  # the step at which the spline ends (T is a whole number of steps or not)
+            # t grows with the step, so each piece is one stretch of steps: [0, kh) first half, [kh, kq)
+            # second half (t < T and k <= k_end), [kq, k_end + 2) continued, the hold after.
+            kq = min(int(np.count_nonzero(t < T)), k_end + 1)
+            kh = min(int(np.count_nonzero(first)), kq)
+            self._stretch_cache.clear()
+            basis = self._basis_cache = (
+                h00 * 0.0 + h10 * 0.0,
+                -2 * u3 + 3 * u2,
+                (u3 - u2) * h,
+                h00,
+                h10,
+                t - T,
+                (kh, kq, k_end + 2),
+            )
+        return basis
+
+    def _stretches(self, lo: int, hi: int) -> tuple:
+        """The four stretches of :meth:`_basis` met by steps ``lo..hi-1``, with their constants sliced.
+
+        ``(first, second, continued, hold)``, each None when empty: ``(out_slice, zero, h01, h11)``,
+        ``(out_slice, h00, h10, h01, h11)``, ``(out_slice, t_minus_T)`` and ``out_slice``, the slices
+        counted from ``lo``. Cached per ``(lo, hi)`` (a movement's length takes a few hundred values).
+        """
+        cached = self._stretch_cache.get((lo, hi))
+        if cached is not None:
+            return cached
+        zero, h01, h11, h00, h10, t_minus_T, (kh, kq, ke) = self._basis(hi)
+        r1, r2, r3 = (min(max(k, lo), hi) for k in (kh, kq, ke))
+        out = (
+            (slice(0, r1 - lo), zero[lo:r1], h01[lo:r1], h11[lo:r1]) if r1 > lo else None,
+            (slice(r1 - lo, r2 - lo), h00[r1:r2], h10[r1:r2], h01[r1:r2], h11[r1:r2]) if r2 > r1 else None,
+            (slice(r2 - lo, r3 - lo), t_minus_T[r2:r3]) if r3 > r2 else None,
+            slice(r3 - lo, hi - lo) if hi > r3 else None,
+        )
+        if len(self._stretch_cache) >= 4096:
+            self._stretch_cache.clear()
+        self._stretch_cache[(lo, hi)] = out
+        return out
+
+    def _targets3(self, mids, finals, vels, lo: int, hi: int) -> np.ndarray:
+        """Target angles (rad) of every joint at steps ``lo..hi-1``, shape (joints, hi - lo): see :meth:`_targets`.
+
+        Each stretch evaluates the spline's own expression on its own constants, so every entry is the
+        same sequence of exactly rounded operations as the whole-array form (the test module keeps that
+        form and compares).
+        """
+        first, second, cont, hold = self._stretches(lo, hi)
+        h = self.config.duration / 2.0
+        # Hermite pieces; C2 continuity at T/2 gives the mid-point velocity (the mid angle cancels).
+        v1s = [(3.0 * f / h - v) / 4.0 for f, v in zip(finals, vels, strict=True)]
+        mid, final, vel, v1 = np.array((mids, finals, vels, v1s), dtype=np.float64)[:, :, None]
+        out = np.empty((len(mids), hi - lo))
+        if first is not None:  # first half: from (0, 0) with zero velocity to (T/2, mid) at v1
+            s, zero, h01, h11 = first
+            out[:, s] = zero + h01 * mid + h11 * v1
+        if second is not None:  # second half: from (T/2, mid) at v1 to (T, final) at vel
+            s, h00, h10, h01, h11 = second
+            out[:, s] = h00 * mid + h10 * v1 + h01 * final + h11 * vel
+        if cont is not None:  # continued at the final velocity over [T, T + dt]
+            s, t_minus_T = cont
+            out[:, s] = final + vel * t_minus_T
+        if hold is not None:  # the hold
+            out[:, hold] = final
+        return out
+
     def _targets(self, mid: float, final: float, vel: float, n: int) -> list[float]:
         """Target angle (rad) at steps 0..n-1 of the clamped cubic spline, then held at ``final``.
 
@@ -208,24 +306,7 @@ class TabletopArm:
 
         Only + - * / (exactly rounded, so bit-identical on any IEEE machine) on numpy arrays.
         """
-        T = self.config.duration
-        h = T / 2.0
-        # Hermite pieces; C2 continuity at T/2 gives the mid-point velocity (the mid angle cancels).
-        v1 = (3.0 * final / h - vel) / 4.0
-        t = np.arange(n, dtype=np.float64) * self.dt
-        first = t < h
-        u = np.where(first, t / h, (t - h) / h)
-        y0 = np.where(first, 0.0, mid)
-        y1 = np.where(first, mid, final)
-        s0 = np.where(first, 0.0, v1)
-        s1 = np.where(first, v1, vel)
-        u2 = u * u
-        u3 = u2 * u
-        q = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * s0 + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * s1
-        k_end = round(T / self.dt)  # the step at which the spline ends (T is a whole number of steps or not)
-        after = np.arange(n) > k_end
-        ext = final + vel * (t - T)
-        return np.where(after, np.where(np.arange(n) == k_end + 1, ext, final), np.where(t >= T, ext, q)).tolist()
+        return self._targets3((mid,), (final,), (vel,), 0, n)[0].tolist()
 
     # ----- execution -------------------------------------------------------------------------------
     def execute(self, policy: np.ndarray, rng: np.random.Generator | None = None, *, trace: bool = False) -> Outcome:
@@ -240,7 +321,15 @@ class TabletopArm:
             The outcome; ``info`` has ``release_time`` (s), ``release_speed`` (m/s), ``release_x``,
             ``release_y`` (m), ``release_vx``, ``release_vy`` (m/s) and ``rest_x``, ``rest_y`` (m).
         """
-        p = check_policy(policy, POLICY_DIM)
+        p = None
+        if type(policy) is np.ndarray and policy.dtype == np.float64 and policy.shape == (POLICY_DIM,):
+            # The learners' case, checked in a few C calls; anything else (and every error) is check_policy's.
+            p = tuple(policy.tolist())
+            s = sum(p)  # NaN if any value is NaN (or both infinities); min and max catch the rest
+            if not (s - s == 0.0 and min(p) >= -1.0 and max(p) <= 1.0):
+                p = None
+        if p is None:
+            p = check_policy(policy, POLICY_DIM)
         mids, finals, vels, release = self.decode(p)
         return self._run(mids, finals, vels, release, trace)
 
@@ -258,60 +347,95 @@ class TabletopArm:
         self._ball = pymunk.Body(cfg.ball_mass, 0.5 * cfg.ball_mass * cfg.ball_radius**2)
         self._rest = [((self.joint_x[i] + self.joint_x[i + 1]) / 2.0, 0.0) for i in range(N_JOINTS)]
         self._rest.append((self.joint_x[-1], 0.0))
-        self._space = space
-        self._static = space.static_body
-        self._constraints: list[pymunk.Constraint] = []
         space.add(*self._links, self._ball)
+        space.step(0.0)  # pymunk's own checks of the new bodies (mass, moment); a zero step is a no-op in C
+        self._space = space
+        self._cp_space = space._space
+        self._cp_static = space.static_body._body
+        self._cp_bodies = [b._body for b in (*self._links, self._ball)]
+        self._cp_parents = [self._cp_static, *self._cp_bodies]
+        self._pivots = [(x, 0.0) for x in self.joint_x]  # shoulder, elbow, wrist, hand (world, at rest)
+        self._constraints = []
 
-    def _reset(self) -> list[pymunk.SimpleMotor]:
+    def _reset(self) -> list:
         """Exact reset (bit-identical to a fresh Space): rest state, bias velocities cleared, new constraints.
 
-        Constraints carry accumulated impulses, so they are removed and recreated in a fixed order.
+        Constraints carry accumulated impulses, so they are removed and recreated in a fixed order. They are
+        made and freed through Chipmunk's C API directly, with the calls pymunk's own ``PivotJoint``,
+        ``SimpleMotor``, ``max_force``, ``Space.add`` and ``Space.remove`` make, in the same order (the
+        Python wrappers cost more than the C work; they only add bookkeeping that nothing here reads).
+
+        Returns:
+            The three motors (Chipmunk ``cpConstraint`` pointers), shoulder to wrist.
         """
-        cfg = self.config
-        space = self._space
-        if self._constraints:
-            space.remove(*self._constraints)
-        for body, pos in zip((*self._links, self._ball), self._rest, strict=True):
-            body.position = pos
-            body.angle = 0.0
-            body.velocity = (0.0, 0.0)
-            body.angular_velocity = 0.0
-            body.force = (0.0, 0.0)
-            body.torque = 0.0
-            pymunk.Body.update_position(body, 0.0)  # clears the bias velocities
-        parents = [self._static, *self._links]
-        items: list[pymunk.Constraint] = []
+        lib = _lib
+        sp = self._cp_space
+        old = self._constraints
+        self._constraints = []
+        remove, free = lib.cpSpaceRemoveConstraint, lib.cpConstraintFree
+        for c in old:
+            remove(sp, c)
+        for c in old:
+            free(c)
+        set_p, set_a, set_v, set_w = (
+            lib.cpBodySetPosition,
+            lib.cpBodySetAngle,
+            lib.cpBodySetVelocity,
+            lib.cpBodySetAngularVelocity,
+        )
+        set_f, set_t, update = lib.cpBodySetForce, lib.cpBodySetTorque, lib.cpBodyUpdatePosition
+        for body, pos in zip(self._cp_bodies, self._rest, strict=True):
+            set_p(body, pos)
+            set_a(body, 0.0)
+            set_v(body, (0.0, 0.0))
+            set_w(body, 0.0)
+            set_f(body, (0.0, 0.0))
+            set_t(body, 0.0)
+            update(body, 0.0)  # clears the bias velocities
+        pivot, motor, max_force = lib.cpPivotJointNew, lib.cpSimpleMotorNew, lib.cpConstraintSetMaxForce
+        parents = self._cp_parents  # static, links..., ball
+        items = []
         motors = []
+        torques = self.config.torque_limits
         for i in range(N_JOINTS):
-            items.append(pymunk.PivotJoint(parents[i], self._links[i], (self.joint_x[i], 0.0)))
-            m = pymunk.SimpleMotor(parents[i], self._links[i], 0.0)
-            m.max_force = cfg.torque_limits[i]
+            a, b = parents[i], parents[i + 1]
+            items.append(pivot(a, b, self._pivots[i]))
+            m = motor(a, b, 0.0)
+            max_force(m, torques[i])
             motors.append(m)
             items.append(m)
-        items.append(pymunk.PivotJoint(self._links[-1], self._ball, (self.joint_x[-1], 0.0)))
-        space.add(*items)
+        items.append(pivot(parents[N_JOINTS], parents[N_JOINTS + 1], self._pivots[N_JOINTS]))
         self._constraints = items
+        add = lib.cpSpaceAddConstraint
+        for c in items:
+            add(sp, c)
         return motors
 
     def close(self) -> None:
-        """Detach everything from the Space, so that pymunk frees it safely in any order."""
-        space = getattr(self, "_space", None)
+        """Detach and free the constraints and detach the bodies, so that pymunk frees the rest in any order."""
+        space = self.__dict__.get("_space")
         if space is None:
             return
-        if self._constraints:
-            space.remove(*self._constraints)
-        space.remove(*self._links, self._ball)
+        sp = self._cp_space
+        for c in self._constraints:
+            _lib.cpSpaceRemoveConstraint(sp, c)
+            _lib.cpConstraintFree(c)
         self._constraints = []
+        space.remove(*self._links, self._ball)
         self._space = None
 
     def __del__(self) -> None:
         with contextlib.suppress(Exception):  # interpreter shutdown: nothing left to free safely
             self.close()
 
-    def _run(self, mids: list[float], finals: list[float], vels: list[float], release: float, trace: bool) -> Outcome:
-        from pymunk._chipmunk import lib  # direct calls: the hot loop runs 120 times per movement
+    def __getstate__(self) -> dict:
+        """Copies and pickles carry the configuration only: the Space is rebuilt on first use (principle 13)."""
+        state = {k: v for k, v in self.__dict__.items() if k not in _PHYSICS_STATE}
+        state["_space"] = None
+        state["_constraints"] = []
+        return state
 
+    def _run(self, mids: list[float], finals: list[float], vels: list[float], release: float, trace: bool) -> Outcome:
         cfg = self.config
         dt = self.dt
         # Steps: release happens between step K and K + 1 (alpha in [0, 1)).
@@ -319,44 +443,36 @@ class TabletopArm:
         K = math.floor(pos)
         alpha = pos - K
         n_steps = K + 1 if alpha > 0.0 else K
-        targets = [self._targets(mids[j], finals[j], vels[j], n_steps + 2) for j in range(N_JOINTS)]
-        if getattr(self, "_space", None) is None:
+        # Step k commands the target of step k + 2 (the servo's look-ahead, see _drive).
+        t0, t1, t2 = self._targets3(mids, finals, vels, 2, n_steps + 2).tolist()
+        if self._space is None:
             self._build()
         motors = self._reset()
-        space, links, ball = self._space, self._links, self._ball
-        lb = [b._body for b in links]
-        mc = [m._constraint for m in motors]
-        bb = ball._body
-        get_a, get_w, set_rate = lib.cpBodyGetAngle, lib.cpBodyGetAngularVelocity, lib.cpSimpleMotorSetRate
-        get_p, get_v = lib.cpBodyGetPosition, lib.cpBodyGetVelocity
-        space.step(0.0)  # pymunk's own checks of the bodies, once; then the C step directly
-        step = lib.cpSpaceStep
-        sp = space._space
-        t0, t1, t2 = targets
-        b0, b1, b2 = lb
-        m0, m1, m2 = mc
+        sp, bodies, bb = self._cp_space, self._cp_bodies, self._cp_bodies[N_JOINTS]
+        get_p, get_v = _lib.cpBodyGetPosition, _lib.cpBodyGetVelocity
+        links = self._links
         every = cfg.trace_every
         tr_t: list[float] = []
         tr_j: list[list[tuple[float, float]]] = []
+        # The ball's state after the last two steps (its initial state stands in if there are fewer).
+        n_head = n_steps - min(n_steps, 2)
         prev_p = prev_v = None
         cur_p = get_p(bb)
         cur_v = get_v(bb)
-        for k in range(n_steps):
-            if trace and k % every == 0:
-                tr_t.append(k * dt)
-                tr_j.append(self._joints(links))
-            a0, a1, a2 = get_a(b0), get_a(b1), get_a(b2)
-            w0, w1, w2 = get_w(b0), get_w(b1), get_w(b2)
-            # Positions integrate before the solve: command the velocity that reaches target k+2 from the
-            # angle this step's integration will give. SimpleMotor drives (w_parent - w_child) to rate.
-            q0, q1, q2 = a0 + w0 * dt, (a1 - a0) + (w1 - w0) * dt, (a2 - a1) + (w2 - w1) * dt
-            set_rate(m0, -(t0[k + 2] - q0) / dt)
-            set_rate(m1, -(t1[k + 2] - q1) / dt)
-            set_rate(m2, -(t2[k + 2] - q2) / dt)
-            step(sp, dt)
-            if k >= n_steps - 2:
+        # The steps run in stretches without Python bookkeeping, stopping only where something is read:
+        # after each of the last two steps (the ball) and, with a trace, every ``every`` steps.
+        stops = {*range(n_head, n_steps + 1), *(range(0, n_steps, every) if trace else ())}
+        k = 0
+        for stop in sorted(stops):
+            if stop > k:
+                _drive(sp, bodies, motors, dt, t0[k:stop], t1[k:stop], t2[k:stop])
+                k = stop
+            if k > n_head:  # after a tail step
                 prev_p, prev_v = cur_p, cur_v
                 cur_p, cur_v = get_p(bb), get_v(bb)
+            if trace and k < n_steps and k % every == 0:
+                tr_t.append(k * dt)
+                tr_j.append(self._joints(links))
         if alpha > 0.0:
             px = prev_p.x + alpha * (cur_p.x - prev_p.x)
             py = prev_p.y + alpha * (cur_p.y - prev_p.y)
@@ -410,6 +526,30 @@ class TabletopArm:
                 ball_path.append((px + vx / speed * d, py + vy / speed * d))
                 ball_t.append(release + t)
         return Trace(np.asarray(tr_t), joints, np.asarray(ball_path, dtype=np.float64), np.asarray(ball_t))
+
+
+def _drive(sp, bodies, motors, dt: float, t0: list[float], t1: list[float], t2: list[float]) -> None:
+    """Step the arm once per entry of the joints' targets ``t0, t1, t2`` (rad), servoing the motors.
+
+    Positions integrate before the solve, so each step commands the velocity that reaches its target (two
+    steps ahead of the step's own index) from the angle this step's integration will give; a SimpleMotor
+    drives ``w_parent - w_child`` to its rate. ``sp``, ``bodies`` and ``motors`` are Chipmunk pointers.
+    """
+    get_a, get_w, set_rate, step = (
+        _lib.cpBodyGetAngle,
+        _lib.cpBodyGetAngularVelocity,
+        _lib.cpSimpleMotorSetRate,
+        _lib.cpSpaceStep,
+    )
+    b0, b1, b2 = bodies[0], bodies[1], bodies[2]
+    m0, m1, m2 = motors
+    for x0, x1, x2 in zip(t0, t1, t2, strict=True):
+        a0, a1, a2 = get_a(b0), get_a(b1), get_a(b2)
+        w0, w1, w2 = get_w(b0), get_w(b1), get_w(b2)
+        set_rate(m0, -(x0 - (a0 + w0 * dt)) / dt)
+        set_rate(m1, -(x1 - ((a1 - a0) + (w1 - w0) * dt)) / dt)
+        set_rate(m2, -(x2 - ((a2 - a1) + (w2 - w1) * dt)) / dt)
+        step(sp, dt)
 
 
 def slide_closed_form(px: float, py: float, vx: float, vy: float, decel: float) -> tuple[float, float]:
