@@ -11,8 +11,8 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
 3. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
    flushed every 10,000 movements as a long run would be) written once to ``--million-archive``, then
    ``read_archive`` + ``tables`` (target: 2 s or less), beside the same stream-reader walk.
-4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its RSS
-   before, against the tables' in-memory size; target: at most twice).
+4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
+   before, polars and the package imported, against the tables' in-memory size; target: at most twice).
 5. Archive size per 10,000 movements (the dataset's archives, and the synthetic one).
 
     python benchmarks/bench_tables.py [--dataset quick] [--repeat 5] [--million 1000000]
@@ -35,19 +35,21 @@ from pathlib import Path
 
 import numpy as np
 
+# VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec)
 MEMORY_PROBE = """
-import json, resource, sys
+import json, sys
 from pathlib import Path
 import polars as pl
 from sgim_repro.archive.reader import read_archive
 from sgim_repro.archive.tables import tables
 from sgim_repro.datasets import load
+def hwm():
+    return int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
 what, arg = sys.argv[1], sys.argv[2]
 ds = load(arg, cache=False) if what == "dataset" else None
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = hwm()
 tabs = ds.tables() if ds is not None else tables([read_archive(Path(arg))])
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"peak_kb": peak - before, "tables_bytes": sum(t.estimated_size() for t in tabs.values())}))
+print(json.dumps({"peak_kb": hwm() - before, "tables_bytes": sum(t.estimated_size() for t in tabs.values())}))
 """
 
 

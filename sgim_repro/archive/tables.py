@@ -129,7 +129,8 @@ class _Builder:
             lo = 0
             while lo < len(cum):  # slices of about BATCH bytes (the messages' bytes, not the archive, are kept)
                 done = int(cum[lo - 1]) if lo else 0
-                hi = max(lo + 1, int(np.searchsorted(cum, done + BATCH - self.size[name])))
+                room = BATCH - self.size[name]
+                hi = len(cum) if cum[-1] - done <= room else max(lo + 1, int(np.searchsorted(cum, done + room)))
                 self.pending[name].append((k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)))
                 self.size[name] += int(cum[hi - 1]) - done
                 if self.size[name] >= BATCH:
