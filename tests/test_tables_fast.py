@@ -168,10 +168,12 @@ def test_fast_walk_equals_the_stream_reader_on_damaged_files(runs, name):
     cases = [blob, blob + b"junk", blob + blob[:100]]
     cases += [blob[: rng.randrange(len(blob))] for _ in range(60)]
     cases += [blob[:-k] for k in range(1, 30)]
-    for _ in range(60):
-        b = bytearray(blob)
-        b[rng.randrange(len(b))] ^= rng.randrange(1, 256)
-        cases.append(bytes(b))
+    summary = blob.rindex(b"\x0f")  # about where the data section ends (a data-end record's opcode)
+    for lo, hi in [(0, len(blob)), (0, 1200), (summary - 200, len(blob))]:  # anywhere, the header, the summary
+        for _ in range(60):
+            b = bytearray(blob)
+            b[rng.randrange(max(lo, 0), hi)] ^= rng.randrange(1, 256)
+            cases.append(bytes(b))
     for case in cases:
         fast, ref = outcome(R.read_archive_bytes, case, p), outcome(reference_read, case, p)
         if isinstance(ref, str) or isinstance(fast, str):

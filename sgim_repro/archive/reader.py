@@ -1,7 +1,7 @@
 """Reading an archive back: typed events, metadata, and whether the run is complete.
 
-CRCs are always validated. The reader walks the records once (mcap's stream reader): it never seeks into
-a damaged summary and cannot hang on one. What it makes of a file (docs/reliability.md, "Archives"):
+CRCs are always validated. The reader walks the records in order, from the start: it never seeks into a
+damaged summary and cannot hang on one. What it makes of a file (docs/reliability.md, "Archives"):
 
 * **Whole**: the magic, the records, a data-end record, the summary, a footer whose offsets and summary
   CRC check out, and the closing magic as the file's last 8 bytes. ``complete`` when the run also
@@ -18,8 +18,10 @@ a damaged summary and cannot hang on one. What it makes of a file (docs/reliabil
   raises it where the message is decoded (:meth:`Archive.events`, :meth:`Archive.check`, the tables).
 
 The walk is :mod:`~sgim_repro.archive.walk`'s: each chunk decompressed once and its messages split in bulk
-(kept as offsets into the decompressed chunks, not as a Python object per message); whatever it does not
-vouch for is walked again with ``mcap``'s stream reader (the reference walk, below), whose verdict stands.
+(kept as offsets into the decompressed chunks, not as a Python object per message; :attr:`Archive.raw` is
+built on first use). A file it does not vouch for (damaged, cut inside anything but a chunk's data or a
+message index, written by another tool in ways ours never is) is walked again record by record with
+``mcap``'s stream reader (the reference walk, below), whose verdict stands: the same archive or the same error.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Sc
 from mcap.stream_reader import StreamReader
 
 from ..events import TOPICS, Event, RunFinished, RunStarted, json_schema
-from .walk import Fallback, walk
+from .walk import walk
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "sgim-repro"
@@ -53,7 +55,7 @@ class ArchiveError(ValueError):
     """An archive that cannot be read: missing, not MCAP, corrupt, or not an sgim-repro record."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Messages:
     """An archive's messages in event order (sorted by sequence, ties in file order), without a Python object
     per message: message ``i`` is ``bufs[buf[i]][start[i]:end[i]]`` on topic ``names[topic[i]]``."""
@@ -122,8 +124,8 @@ class Archive:
     complete: bool = False
     problem: str | None = None
     n_events: int = 0
-    _msgs: _Messages = field(default_factory=_Messages, repr=False)
-    _raw: dict[str, list[bytes]] | None = field(default=None, repr=False)
+    _msgs: _Messages = field(default_factory=_Messages, repr=False, compare=False)
+    _raw: dict[str, list[bytes]] | None = field(default=None, repr=False, compare=False)
 
     @property
     def raw(self) -> dict[str, list[bytes]]:
@@ -351,7 +353,7 @@ def read_archive_bytes(blob: bytes, p: Path) -> Archive:
     w = _Walk(p, Archive(p))
     try:
         w.truncated = walk(blob, w)
-    except Fallback:
+    except Exception:  # noqa: BLE001 - Fallback, or anything else the fast walk did not expect: it vouches for nothing
         w = _reference_walk(blob, p)
     else:
         if w.truncated and len(blob) > 2 * len(MAGIC) and blob[-len(MAGIC) :] == MAGIC:

@@ -64,7 +64,97 @@ _PARSERS = {
     Opcode.STATISTICS: Statistics.read,
     Opcode.SUMMARY_OFFSET: SummaryOffset.read,
 }
-_EMPTY = np.zeros(0, np.int64)
+
+
+def _str(b: bytes, i: int, end: int) -> tuple[str, int]:
+    """A length-prefixed UTF-8 string at ``i``, within ``end``."""
+    n = int.from_bytes(b[i : i + 4], "little")
+    if i + 4 + n > end:
+        raise Fallback
+    try:
+        return str(b[i + 4 : i + 4 + n], "utf-8"), i + 4 + n
+    except UnicodeDecodeError:
+        raise Fallback from None
+
+
+def _strmap(b: bytes, i: int, end: int) -> tuple[dict[str, str], int]:
+    """A map of strings (its byte length first), every entry within it."""
+    stop = i + 4 + int.from_bytes(b[i : i + 4], "little")
+    if i + 4 > end or stop > end:
+        raise Fallback
+    out, i = {}, i + 4
+    while i < stop:
+        k, i = _str(b, i, stop)
+        out[k], i = _str(b, i, stop)
+    return out, i
+
+
+def _skipmap(b: bytes, i: int, end: int, entry: int) -> int:
+    """Past a map of fixed-size entries (its byte length first, a whole number of entries)."""
+    n = int.from_bytes(b[i : i + 4], "little")
+    if i + 4 > end or n % entry or i + 4 + n > end:
+        raise Fallback
+    return i + 4 + n
+
+
+def _parse(op: int, b: bytes, i: int, end: int) -> Any:
+    """The record with opcode ``op`` whose content is ``b[i:end]``, as mcap's own parser reads it (None for
+    the summary's index records, which the walk's target ignores), or Fallback if mcap's parser would not
+    read exactly ``end - i`` bytes without an error."""
+    if op == Opcode.CHANNEL:
+        if end - i < 4:
+            raise Fallback
+        cid, sid = struct.unpack_from("<HH", b, i)
+        topic, j = _str(b, i + 4, end)
+        encoding, j = _str(b, j, end)
+        meta, j = _strmap(b, j, end)
+        rec: Any = Channel(id=cid, topic=topic, message_encoding=encoding, metadata=meta, schema_id=sid)
+    elif op == Opcode.SCHEMA:
+        if end - i < 2:
+            raise Fallback
+        name, j = _str(b, i + 2, end)
+        encoding, j = _str(b, j, end)
+        n = int.from_bytes(b[j : j + 4], "little")
+        if j + 4 + n > end:
+            raise Fallback
+        rec = Schema(id=int.from_bytes(b[i : i + 2], "little"), name=name, encoding=encoding, data=b[j + 4 : j + 4 + n])
+        j += 4 + n
+    elif op == Opcode.METADATA:
+        name, j = _str(b, i, end)
+        meta, j = _strmap(b, j, end)
+        rec = Metadata(name=name, metadata=meta)
+    elif op == Opcode.HEADER:
+        profile, j = _str(b, i, end)
+        library, j = _str(b, j, end)
+        rec = Header(profile=profile, library=library)
+    elif op == Opcode.DATA_END and end - i == 4:
+        rec, j = DataEnd(data_section_crc=int.from_bytes(b[i:end], "little")), end
+    elif op == Opcode.FOOTER and end - i == 20:
+        a, c, crc = struct.unpack_from("<QQI", b, i)
+        rec, j = Footer(summary_start=a, summary_offset_start=c, summary_crc=crc), end
+    elif op == Opcode.CHUNK_INDEX and end - i >= 36:
+        j = _skipmap(b, i + 32, end, 10) + 8
+        j = _str(b, j, end)[1] + 16
+        rec = None
+    elif op == Opcode.STATISTICS and end - i >= 46:
+        rec, j = None, _skipmap(b, i + 42, end, 10)
+    elif op == Opcode.SUMMARY_OFFSET and end - i == 17:
+        rec, j = None, end
+    elif op == Opcode.METADATA_INDEX and end - i >= 20:
+        rec, j = None, _str(b, i + 16, end)[1]
+    elif op == Opcode.ATTACHMENT_INDEX and end - i >= 44:
+        j = _str(b, i + 40, end)[1]
+        rec, j = None, _str(b, j, end)[1]
+    else:  # attachments, and anything of an unexpected size: mcap's parser, on the record alone
+        stream = ReadDataStream(io.BytesIO(b[i:end]))
+        try:
+            rec = _PARSERS[op](stream)
+        except Exception:  # noqa: BLE001 - whatever the stream reader would make of it, it decides
+            raise Fallback from None
+        j = i + stream.count
+    if j != end:
+        raise Fallback
+    return rec
 
 
 class Fallback(Exception):
@@ -81,7 +171,6 @@ def walk(blob: bytes, target: Any) -> bool:
         Fallback: see the module docstring; ``target`` is then to be discarded.
     """
     n = len(blob)
-    f = io.BytesIO(blob)
     pos = 8
     while True:
         if n - pos < 9:
@@ -107,17 +196,11 @@ def walk(blob: bytes, target: Any) -> bool:
             ch, seq = struct.unpack_from("<HI", blob, body)
             target.take_run(blob, *(np.array([v], np.int64) for v in (ch, seq, body + 22, end)))
         elif op in _PARSERS:
-            f.seek(body)
-            stream = ReadDataStream(f)
-            try:
-                rec = _PARSERS[op](stream)
-            except Exception:  # noqa: BLE001 - whatever the stream reader would make of it, it decides
-                raise Fallback from None
-            if stream.count != length:
-                raise Fallback
+            rec = _parse(op, blob, body, end)
             if op == Opcode.DATA_END and rec.data_section_crc and rec.data_section_crc != zlib.crc32(blob[:pos]):
                 raise Fallback
-            target.take(rec, end)
+            if rec is not None:
+                target.take(rec, end)
             if op == Opcode.FOOTER:
                 return False
         # any other opcode: skipped, as the stream reader skips it
@@ -226,7 +309,6 @@ def _split(data: bytes, target: Any, offs: np.ndarray | None, pos: int) -> None:
 def _records(data: bytes, lo: int, hi: int, target: Any, pos: int) -> None:
     """Records of a chunk from ``lo`` to exactly ``hi``, one by one, as mcap's ``breakup_chunk`` reads them
     (messages gathered into runs)."""
-    f = io.BytesIO(data)
     run: list[tuple[int, int, int, int]] = []
     while lo < hi:
         if hi - lo < 9:
@@ -243,15 +325,7 @@ def _records(data: bytes, lo: int, hi: int, target: Any, pos: int) -> None:
             run.append((ch, seq, body + 22, end))
         elif op in (Opcode.SCHEMA, Opcode.CHANNEL):
             _flush(data, run, target)
-            f.seek(body)
-            stream = ReadDataStream(f)
-            try:
-                rec = _PARSERS[op](stream)
-            except Exception:  # noqa: BLE001 - see walk
-                raise Fallback from None
-            if stream.count != length:
-                raise Fallback
-            target.take(rec, pos)
+            target.take(_parse(op, data, body, end), pos)
         # other records inside a chunk are skipped, as breakup_chunk skips them
         lo = end
     _flush(data, run, target)
