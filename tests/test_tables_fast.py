@@ -212,6 +212,65 @@ def test_tiny_batches_give_the_same_tables(runs, monkeypatch):
     assert T.tables(iter(arcs), only=["movements"]).keys() == {"runs", "movements", "evaluations"}
 
 
+def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_path, monkeypatch):
+    streamed = []
+    real = R.read_archive_streaming
+    monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
+    blob = runs["sgim-acts"].read_bytes()
+    files = {
+        "cut": blob[: int(len(blob) * 0.6)],
+        "flipped": blob[:3000] + bytes([blob[3000] ^ 1]) + blob[3001:],  # corrupt: the reference walk's error
+        "foreign": blob.replace(b"sgim-repro", b"other-tool", 1),  # its profile: not ours
+    }
+    for name, data in files.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "events.mcap").write_bytes(data)
+    paths = [*runs.values(), tmp_path / "cut" / "events.mcap"]
+    monkeypatch.setattr(T, "BATCH", 5000)  # several batches within an archive
+    same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
+    assert all(a is not None for a in streamed)  # every one read chunk by chunk
+    for name in ("flipped", "foreign"):
+        p = tmp_path / name / "events.mcap"
+        with pytest.raises(R.ArchiveError) as want:
+            R.read_archive(p)
+        with pytest.raises(R.ArchiveError) as got:
+            T.tables([runs["reach"], p])
+        assert str(got.value) == str(want.value)
+
+
+def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, tmp_path):
+    from mcap.writer import CompressionType, Writer
+
+    from sgim_repro.config import canonical_json
+    from sgim_repro.events import EVENT_TYPES, json_schema
+
+    src = R.read_archive(runs["reach"])
+    out = tmp_path / "bad" / "events.mcap"
+    out.parent.mkdir()
+    with open(out, "wb") as f:  # the same record, one movement's policy a string
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="sgim-repro", library="test")
+        ch = {}
+        for cls in EVENT_TYPES:
+            sch = json_schema(cls)
+            ch[cls.TOPIC] = w.register_channel(
+                cls.TOPIC, "json", w.register_schema(sch["title"], "jsonschema", canonical_json(sch).encode())
+            )
+        for seq, (_, topic, i) in enumerate(src._order):
+            data = src.raw[topic][i]
+            if topic == "movement" and i == 7:
+                data = data.replace(b'"policy":[', b'"policy":"x","y":[')
+            w.add_message(ch[topic], log_time=seq, publish_time=seq, data=data, sequence=seq)
+        for name, meta in src.metadata.items():
+            w.add_metadata(name, meta)
+        w.finish()
+    with pytest.raises(R.ArchiveError, match=rf"{out}: its movement messages do not match their schema") as a:
+        T.tables([R.read_archive(out)])
+    with pytest.raises(R.ArchiveError) as b:
+        T.tables([out])
+    assert str(a.value) == str(b.value)
+
+
 # ----- the canonical decoder ------------------------------------------------------------------------------------
 DECISION = (
     b'{"episode":1,"goal":%s,"kind":"throw","method":"mimicry","mode":"p2","movement":3,"region":0,'

@@ -30,11 +30,12 @@ import dataclasses
 import io
 import json
 import math
+import mmap
 import struct
 import types
 import typing
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,8 @@ class Archive:
     n_events: int = 0
     _msgs: _Messages = field(default_factory=_Messages, repr=False, compare=False)
     _raw: dict[str, list[bytes]] | None = field(default=None, repr=False, compare=False)
+    #: topics handed out while read (read_archive_streaming): their count and last message, nothing else
+    _streamed: dict[str, tuple[int, bytes]] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def raw(self) -> dict[str, list[bytes]]:
@@ -146,6 +149,8 @@ class Archive:
 
     def count(self, topic: str) -> int:
         """Number of messages of ``topic``."""
+        if topic in self._streamed:
+            return self._streamed[topic][0]
         ix = self._msgs.index.get(topic)
         return 0 if ix is None else len(ix)
 
@@ -186,7 +191,14 @@ class Archive:
 
     def counts(self) -> dict[str, int]:
         """Number of events per topic."""
-        return {t: len(v) for t, v in sorted(self._msgs.index.items())}
+        return dict(
+            sorted(
+                {
+                    **{t: len(v) for t, v in self._msgs.index.items()},
+                    **{t: c for t, (c, _) in self._streamed.items()},
+                }.items()
+            )
+        )
 
     def message(self, topic: str, i: int) -> dict[str, Any]:
         """Message ``i`` of ``topic`` as a dict, checked against the topic's schema.
@@ -194,7 +206,10 @@ class Archive:
         Raises:
             ArchiveError: not JSON, not an object, missing or extra fields, or a value of the wrong type.
         """
-        raw = self._raw[topic][i] if self._raw is not None else self._msgs.data(topic, i)
+        if topic in self._streamed and i == self._streamed[topic][0] - 1:
+            raw = self._streamed[topic][1]
+        else:
+            raw = self._raw[topic][i] if self._raw is not None else self._msgs.data(topic, i)
         try:
             obj = json.loads(raw)
         except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
@@ -361,6 +376,51 @@ def read_archive_bytes(blob: bytes, p: Path) -> Archive:
     return _finish(blob, p, w)
 
 
+def read_archive_streaming(
+    path: str | Path, topics: Iterable[str], take: Callable[[str, bytes, np.ndarray, np.ndarray], None]
+) -> Archive | None:
+    """:func:`read_archive` of a file that hands the messages of ``topics`` to ``take(topic, data, start,
+    end)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order) instead of keeping
+    them. The archive returned holds the other topics; of these, only their counts and last messages. The
+    file is mapped and its pages released as the walk passes them: one chunk at a time is in memory.
+
+    Returns None if the file cannot be read that way (the fast walk does not vouch for it, or its messages
+    are not in sequence order): read it with :func:`read_archive` (``take`` may have had some messages;
+    discard them).
+
+    Raises:
+        ArchiveError: as :func:`read_archive`, for a file the fast walk read.
+    """
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            mm = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except (OSError, ValueError):  # missing, unreadable, empty: read_archive says what it is
+        return None
+    if mm[: len(MAGIC)] != MAGIC:
+        return None
+    w = _Walk(p, Archive(p))
+    w.stream, w.streamed_topics = take, frozenset(topics)
+    released = 0
+
+    def passed(end: int) -> None:
+        nonlocal released
+        upto = end - end % mmap.PAGESIZE
+        if upto > released and hasattr(mmap, "MADV_DONTNEED"):
+            mm.madvise(mmap.MADV_DONTNEED, released, upto - released)
+            released = upto
+
+    try:
+        w.truncated = walk(mm, w, passed)
+    except Exception:  # noqa: BLE001 - as in read_archive_bytes: the reference walk decides, in read_archive
+        return None
+    if not w.in_order:
+        return None
+    if w.truncated and len(mm) > 2 * len(MAGIC) and mm[-len(MAGIC) :] == MAGIC:
+        raise _corrupt(p, "its records end early although the file ends with the MCAP magic")
+    return _finish(mm, p, w)
+
+
 def _reference_walk(blob: bytes, p: Path) -> _Walk:
     """The walk with mcap's stream reader, record by record: the reference :func:`walk` falls back on."""
     w = _Walk(p, Archive(p))
@@ -394,7 +454,8 @@ def _finish(blob: bytes, p: Path, w: _Walk) -> Archive:
     if w.foreign:  # only now: a damaged file is corrupt (above), an intact one is not ours
         raise ArchiveError(w.foreign)
     arc._msgs = _Messages.build(w.segments(), w.names)
-    arc.n_events = len(arc._msgs.seq)
+    arc._streamed = {w.names[c]: (n, last) for c, (n, last) in w.streamed.items()}
+    arc.n_events = len(arc._msgs.seq) + sum(n for n, _ in arc._streamed.values())
     finished = arc.count(RunFinished.TOPIC) > 0
     arc.complete = w.footer is not None and tail == MAGIC and finished
     if not arc.complete:
@@ -417,6 +478,10 @@ class _Walk:
         self._one: list[tuple[int, int, bytes]] = []  # (sequence, topic code, data) of Message records
         self._lut: np.ndarray | None = None  # channel id -> topic code, -2 foreign, -1 unknown
         self.n_messages = 0
+        self.stream: Callable[[str, bytes, np.ndarray, np.ndarray], None] | None = None  # see read_archive_streaming
+        self.streamed_topics: frozenset[str] = frozenset()
+        self.streamed: dict[int, tuple[int, bytes]] = {}  # topic code -> (count, last message)
+        self.in_order, self._last_seq = True, -1
         self.footer: Footer | None = None
         self.footer_end = self.data_end = 0
         self.header = self.truncated = False
@@ -453,9 +518,26 @@ class _Walk:
         keep = code >= 0
         if not keep.all():
             code, seq, start, end = code[keep], seq[keep], start[keep], end[keep]
+        if len(code) and self.stream is not None:
+            code, seq, start, end = self._hand_out(data, code, seq, start, end)
         if len(code):
             self._runs.append((data, code, seq, start, end))
             self.n_messages += len(code)
+
+    def _hand_out(self, data: bytes, code: np.ndarray, seq: np.ndarray, start: np.ndarray, end: np.ndarray) -> tuple:
+        """Hand the streamed topics' messages of a run to ``stream``; the rest, to keep."""
+        if seq[0] < self._last_seq or (seq[1:] < seq[:-1]).any():
+            self.in_order = False
+        self._last_seq = int(seq[-1])
+        out = np.array([t in self.streamed_topics for t in self.names])[code]
+        for c in np.unique(code[out]).tolist():
+            sel = code == c
+            s, e = start[sel], end[sel]
+            self.stream(self.names[c], data, s, e)
+            n = self.streamed.get(c, (0, b""))[0] + len(s)
+            self.streamed[c] = (n, data[int(s[-1]) : int(e[-1])])
+        self.n_messages += int(out.sum())
+        return code[~out], seq[~out], start[~out], end[~out]
 
     def take(self, rec: Any, pos: int) -> None:
         """One record; ``pos`` is the offset just after it (after its chunk, for a chunk's records)."""

@@ -31,7 +31,7 @@ from ..events import (
     RegionSplit,
 )
 from .columns import checked_ndjson, decode_canonical, event_schema
-from .reader import Archive
+from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
@@ -121,9 +121,7 @@ class _Builder:
 
     def add(self, arc: Archive) -> None:
         k = len(self.bases)
-        st = arc.started()
-        self.bases.append(f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name)
-        self.hashes.append(st.config_hash if st else None)
+        arc.started()  # a start event that does not decode is the first error, as it always was
         for name, cls in self.events.items():
             cum = np.cumsum(arc.message_sizes(cls.TOPIC))
             lo = 0
@@ -136,6 +134,47 @@ class _Builder:
                 if self.size[name] >= BATCH:
                     self._flush(name)
                 lo = hi
+        self._rest(k, arc)
+
+    def add_file(self, path: Path) -> None:
+        """An archive read from its file chunk by chunk, its event tables' messages decoded as they come
+        (:func:`~sgim_repro.archive.reader.read_archive_streaming`), or, if it cannot be, read whole."""
+        for name in self.events:  # this file's batches are its own: they can be dropped if it must be read whole
+            self._flush(name)
+        k, marks = len(self.bases), {n: len(self.parts[n]) for n in self.events}
+        by_topic = {cls.TOPIC: n for n, cls in EVENT_TABLES.items()}
+        failed: list[ArchiveError] = []  # a message that does not decode: raised once the file has been read
+
+        def take(topic: str, data: bytes, start: np.ndarray, end: np.ndarray) -> None:
+            name = by_topic[topic]
+            if name not in self.events or failed:
+                return
+            self.pending[name].append((k, path, [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]))
+            self.size[name] += int((end - start).sum())
+            if self.size[name] >= BATCH:
+                try:
+                    self._flush(name)
+                except ArchiveError as exc:
+                    failed.append(exc)
+
+        arc = read_archive_streaming(path, by_topic, take)
+        if arc is None:
+            for n in self.events:
+                del self.parts[n][marks[n] :]
+                self.pending[n], self.size[n] = [], 0
+            self.add(read_archive(path))
+            return
+        if failed:
+            raise failed[0]
+        for name in self.events:
+            self._flush(name)
+        self._rest(k, arc)
+
+    def _rest(self, k: int, arc: Archive) -> None:
+        """The run's row, its evaluations, and its name's parts."""
+        st = arc.started()
+        self.bases.append(f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name)
+        self.hashes.append(st.config_hash if st else None)
         for e in arc.messages("evaluation"):
             for kind, err in sorted(e["errors"].items()):
                 self.evals.append((k, e["movement"], e["episode"], kind, err))
@@ -185,11 +224,13 @@ class _Builder:
         return {n: out[n] for n in TABLE_NAMES if n in out}
 
 
-def tables(archives: Iterable[Archive], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
+def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
     """The eight tables of a set of archives (each concatenated over runs, in the given order).
 
     ``only``: build just these tables (``runs`` and ``evaluations`` are always built). ``archives`` is read
-    once, in order, one archive at a time (a generator that reads each lazily keeps one in memory).
+    once, in order, one archive at a time (a generator that reads each lazily keeps one in memory). An item
+    may be an archive's path: it is then read chunk by chunk, its messages decoded as they come, so that a
+    large archive never sits in memory whole (what ``tables([read_archive(path)])`` gives, with less memory).
 
     Raises:
         ValueError: an unknown table name in ``only``.
@@ -203,5 +244,8 @@ def tables(archives: Iterable[Archive], only: Iterable[str] | None = None) -> di
         )
     b = _Builder(want)
     for arc in archives:
-        b.add(arc)
+        if isinstance(arc, Archive):
+            b.add(arc)
+        else:
+            b.add_file(Path(arc))
     return b.finish()

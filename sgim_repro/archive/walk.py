@@ -26,6 +26,7 @@ import io
 import itertools
 import struct
 import zlib
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -161,8 +162,11 @@ class Fallback(Exception):
     """Something the fast walk does not vouch for: read the file with mcap's stream reader instead."""
 
 
-def walk(blob: bytes, target: Any) -> bool:
+def walk(blob: bytes, target: Any, passed: Callable[[int], None] | None = None) -> bool:
     """Walk the records of ``blob`` (which starts with the MCAP magic) into ``target``, up to its footer.
+
+    ``blob`` may be an ``mmap``: it is read in order, and ``passed(offset)`` (if given) is called once the
+    bytes before ``offset`` are no longer needed (after each chunk), e.g. to release their pages.
 
     Returns:
         True if the file is cut before its footer (the stream reader's ``EndOfFile``), False at the footer.
@@ -170,8 +174,13 @@ def walk(blob: bytes, target: Any) -> bool:
     Raises:
         Fallback: see the module docstring; ``target`` is then to be discarded.
     """
+    return _walk(blob, memoryview(blob), target, passed)
+
+
+def _walk(blob: bytes, view: memoryview, target: Any, passed: Callable[[int], None] | None) -> bool:
     n = len(blob)
     pos = 8
+    crc = zlib.crc32(view[:8])  # of the data section so far (the stream reader's running CRC)
     while True:
         if n - pos < 9:
             return True
@@ -185,7 +194,7 @@ def walk(blob: bytes, target: Any) -> bool:
                 return True
             raise Fallback
         if op == Opcode.CHUNK:
-            data = _chunk_data(blob, body, length)
+            data = _chunk_data(view, body, length)
             _split(data, target, _index_offsets(blob, end), end)
         elif op == Opcode.MESSAGE_INDEX:
             if length < 6 or int.from_bytes(blob[body + 2 : body + 6], "little") != length - 6 or (length - 6) % 16:
@@ -197,13 +206,16 @@ def walk(blob: bytes, target: Any) -> bool:
             target.take_run(blob, *(np.array([v], np.int64) for v in (ch, seq, body + 22, end)))
         elif op in _PARSERS:
             rec = _parse(op, blob, body, end)
-            if op == Opcode.DATA_END and rec.data_section_crc and rec.data_section_crc != zlib.crc32(blob[:pos]):
+            if op == Opcode.DATA_END and rec.data_section_crc and rec.data_section_crc != crc:
                 raise Fallback
             if rec is not None:
                 target.take(rec, end)
             if op == Opcode.FOOTER:
                 return False
         # any other opcode: skipped, as the stream reader skips it
+        crc = zlib.crc32(view[pos:end], crc)
+        if passed is not None and op == Opcode.CHUNK:
+            passed(end)
         pos = end
 
 
@@ -224,7 +236,7 @@ def _cut_chunk(blob: bytes, body: int, length: int) -> bool:
     return 40 + clen + dlen == length and dlen > 0
 
 
-def _chunk_data(blob: bytes, body: int, length: int) -> bytes:
+def _chunk_data(blob: memoryview, body: int, length: int) -> bytes:
     """A whole chunk record's decompressed records, their CRC checked."""
     if length < 40:
         raise Fallback
@@ -238,7 +250,7 @@ def _chunk_data(blob: bytes, body: int, length: int) -> bytes:
     dlen = int.from_bytes(blob[body + 32 + clen : body + 40 + clen], "little")
     if 40 + clen + dlen != length:
         raise Fallback
-    raw = memoryview(blob)[body + 40 + clen : body + length]
+    raw = blob[body + 40 + clen : body + length]
     if compression == "zstd":
         try:
             data = zstandard.decompress(raw, size)
