@@ -10,7 +10,8 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
    collected).
 3. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
    flushed every 10,000 movements as a long run would be) written once to ``--million-archive``, then
-   ``read_archive`` + ``tables`` (target: 2 s or less), beside the same stream-reader walk.
+   ``tables([path])`` (read chunk by chunk; target: 2 s or less), beside the same stream-reader walk, and
+   ``read_archive`` then ``tables([archive])``, and the previous decoder (``read_ndjson``) on its messages.
 4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
    before, polars and the package imported, against the tables' in-memory size; target: at most twice).
 5. Archive size per 10,000 movements (the dataset's archives, and the synthetic one).
@@ -35,7 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-# VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec)
+# VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec). Measured twice:
+# in a fresh process (polars' first query sets up its thread pool and allocator arenas, a fixed cost), and
+# after a warm-up on one archive of the same kind (what scales with the data).
 MEMORY_PROBE = """
 import json, sys
 from pathlib import Path
@@ -45,10 +48,13 @@ from sgim_repro.archive.tables import tables
 from sgim_repro.datasets import load
 def hwm():
     return int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
-what, arg = sys.argv[1], sys.argv[2]
+what, arg, warm = sys.argv[1], sys.argv[2], sys.argv[3] == "warm"
 ds = load(arg, cache=False) if what == "dataset" else None
+if warm:
+    first = ds.path / ds.index["runs"][0]["run"] / "events.mcap" if ds is not None else None
+    tables([read_archive(first)]) if first is not None else pl.DataFrame({"x": [1]}).lazy().collect()
 before = hwm()
-tabs = ds.tables() if ds is not None else tables([read_archive(Path(arg))])
+tabs = ds.tables() if ds is not None else tables([Path(arg)])
 print(json.dumps({"peak_kb": hwm() - before, "tables_bytes": sum(t.estimated_size() for t in tabs.values())}))
 """
 
@@ -62,6 +68,21 @@ def walk(paths: list[Path]) -> int:
         for _ in StreamReader(io.BytesIO(p.read_bytes()), validate_crcs=True).records:
             n += 1
     return n
+
+
+def previous(blobs: list[tuple[bytes, Path]]) -> None:
+    """The pipeline before issue 14, for reference: every archive walked record by record with mcap's stream
+    reader (the reader's reference walk), then each table of each run decoded by ``read_ndjson`` with its
+    schema and checked (the previous table builder's decoder, kept as the general decoder)."""
+    from sgim_repro.archive import reader
+    from sgim_repro.archive.columns import checked_ndjson
+    from sgim_repro.archive.tables import EVENT_TABLES
+
+    for blob, p in blobs:
+        arc = reader._finish(blob, p, reader._reference_walk(blob, p))
+        for cls in EVENT_TABLES.values():
+            checked_ndjson(arc.raw.get(cls.TOPIC, []), cls, p)
+        arc.messages("evaluation")
 
 
 def timed(fn) -> float:
@@ -104,11 +125,23 @@ def synthetic_archive(path: Path, n: int) -> None:
     os.replace(tmp, path)
 
 
-def peak_memory(what: str, arg: str) -> dict:
-    out = subprocess.run(
-        [sys.executable, "-P", "-c", MEMORY_PROBE, what, arg], capture_output=True, text=True, check=True, timeout=600
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def peak_memory(what: str, arg: str) -> str:
+    """The peak memory of building tables, in words: fresh process, then warmed up (see MEMORY_PROBE)."""
+    out = []
+    for warm in ("fresh", "warm"):
+        res = subprocess.run(
+            [sys.executable, "-P", "-c", MEMORY_PROBE, what, arg, warm],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=900,
+        )
+        m = json.loads(res.stdout.strip().splitlines()[-1])
+        tab = m["tables_bytes"]
+        out.append(f"{warm} process +{m['peak_kb'] / 1024:.0f} MiB ({m['peak_kb'] * 1024 / tab:.2f}x)")
+        if warm == "fresh":
+            out.insert(0, f"for {tab / 2**20:.0f} MiB of tables:")
+    return " ".join(out) + " (target 2x or less)"
 
 
 def main() -> None:
@@ -139,9 +172,17 @@ def main() -> None:
         for lf in Dataset(ds.path, ds.index).tables(lazy=True).values():
             lf.collect()
 
-    rounds: dict[str, list[float]] = {"walk": [], "cold": [], "warm": [], "lazy scans": [], "lazy collected": []}
+    rounds: dict[str, list[float]] = {
+        "walk": [],
+        "previous": [],
+        "cold": [],
+        "warm": [],
+        "lazy scans": [],
+        "lazy collected": [],
+    }
     for _ in range(args.repeat):
         rounds["walk"].append(timed(lambda: walk(paths)))
+        rounds["previous"].append(timed(lambda: previous([(p.read_bytes(), p) for p in paths])))
         rounds["cold"].append(timed(lambda: Dataset(ds.path, ds.index, cache=False).tables()))
         rounds["warm"].append(timed(lambda: Dataset(ds.path, ds.index).tables()))
         rounds["lazy scans"].append(timed(lambda: Dataset(ds.path, ds.index).tables(lazy=True)))
@@ -152,6 +193,7 @@ def main() -> None:
     print(f"  {'':44s} {'median s':>9s} {'x walk':>7s}   (all rounds)")
     labels = {
         "walk": "walk the records (mcap stream reader, CRCs)",
+        "previous": "previous pipeline (for reference)",
         "cold": "eight tables, cold (no Parquet cache)",
         "warm": "eight tables, warm (from the Parquet cache)",
         "lazy scans": "eight LazyFrames (cache checked, scans)",
@@ -159,40 +201,58 @@ def main() -> None:
     }
     for k, label in labels.items():
         print(f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})")
-    print(f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less)")
-    print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
-    mem = peak_memory("dataset", str(ds.path))
     print(
-        f"  peak memory of the cold tables: +{mem['peak_kb'] / 1e3:.0f} MB for {mem['tables_bytes'] / 1e6:.0f} MB of tables "
-        f"({mem['peak_kb'] * 1024 / mem['tables_bytes']:.2f}x; target 2 or less)"
+        f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less); "
+        f"previous / walk = {med['previous'] / med['walk']:.2f}; cold / previous = {med['cold'] / med['previous']:.2f}"
     )
+    print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
+    print(f"  peak memory of the cold tables {peak_memory('dataset', str(ds.path))}")
 
     if args.million:
         big = args.million_archive
-        if not big.is_file() or read_archive(big).count("movement") != args.million:
+        mark = big.with_name(big.name + ".movements")  # written after the archive: it is whole
+        if not big.is_file() or not mark.is_file() or mark.read_text().strip() != str(args.million):
             t = timed(lambda: synthetic_archive(big, args.million))
+            mark.write_text(f"{args.million}\n")
             print(f"wrote {big} ({args.million} movements) in {t:.0f} s")
-        one: dict[str, list[float]] = {"walk": [], "table": []}
+        from sgim_repro.archive.columns import checked_ndjson
+        from sgim_repro.events import Movement
+
+        one: dict[str, list[float]] = {"walk": [], "file": [], "read": [], "table": [], "previous table": []}
         for _ in range(max(1, min(args.repeat, 3))):
             one["walk"].append(timed(lambda: walk([big])))
-            one["table"].append(timed(lambda: tables([read_archive(big)])["movements"]))
-        wm, tm = statistics.median(one["walk"]), statistics.median(one["table"])
+            one["file"].append(timed(lambda: tables([big])))
+            t0 = time.perf_counter()
+            arc = read_archive(big)
+            one["read"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            tables([arc])
+            one["table"].append(time.perf_counter() - t0)
+            msgs = arc.message_bytes("movement")
+            t0 = time.perf_counter()
+            checked_ndjson(msgs, Movement, big)
+            one["previous table"].append(time.perf_counter() - t0)
+            del arc, msgs
+        m1 = {k: statistics.median(v) for k, v in one.items()}
         size = big.stat().st_size
         print(
             f"{args.million} movements, synthetic archive {size / 1e6:.0f} MB ({size / args.million * 1e4 / 1e6:.2f} MB per 10k)"
         )
+        labels = {
+            "walk": "walk the records (mcap stream reader, CRCs)",
+            "file": "tables([path]): read chunk by chunk + tables",
+            "read": "read_archive (fast walk, CRCs)",
+            "table": "tables([archive]) after read_archive",
+            "previous table": "previous decoder: read_ndjson + checks",
+        }
+        for k, label in labels.items():
+            print(f"  {label:44s} {m1[k]:8.2f} s   ({' '.join(f'{t:.2f}' for t in one[k])})")
         print(
-            f"  walk the records (mcap stream reader, CRCs) {wm:8.2f} s   ({' '.join(f'{t:.2f}' for t in one['walk'])})"
+            f"  into a table: tables([path]) {m1['file']:.2f} s (target 2 s or less), x walk {m1['file'] / m1['walk']:.2f}; "
+            f"read_archive + tables {m1['read'] + m1['table']:.2f} s; the table step / previous decoder "
+            f"{m1['table'] / m1['previous table']:.2f}"
         )
-        print(
-            f"  read_archive + movements table           {tm:8.2f} s   ({' '.join(f'{t:.2f}' for t in one['table'])}); "
-            f"x walk {tm / wm:.2f} (target 2 s or less)"
-        )
-        mem = peak_memory("archive", str(big))
-        print(
-            f"  peak memory: +{mem['peak_kb'] / 1e3:.0f} MB for {mem['tables_bytes'] / 1e6:.0f} MB of tables "
-            f"({mem['peak_kb'] * 1024 / mem['tables_bytes']:.2f}x; target 2 or less)"
-        )
+        print(f"  peak memory of tables([path]) {peak_memory('archive', str(big))}")
 
 
 if __name__ == "__main__":
