@@ -40,6 +40,8 @@ class InterestTable:
         }
         self.values: dict[tuple[int, str], float] = {}
         self.max_seen = 0.0
+        self._best: dict[str, float] = {}
+        self._stale: set[str] = set()  # strategies whose best may have changed
 
     def kind_of(self, region: int) -> str:
         """The outcome type of a current region (``"?"`` for an unknown id)."""
@@ -53,6 +55,7 @@ class InterestTable:
             self.values.pop((parent, s), None)
         self.leaves[left.id] = left
         self.leaves[right.id] = right
+        self._stale.update(self.strategies)
 
     def update(self, region: int, strategy: str, interest: float) -> None:
         """The interest of one pair changed."""
@@ -60,6 +63,7 @@ class InterestTable:
             self.strategies += (strategy,)
         self.values[(region, strategy)] = float(interest)
         self.max_seen = max(self.max_seen, float(interest))
+        self._stale.add(strategy)
 
     def columns(self) -> list[Leaf]:
         """The current regions, grouped by outcome type (in ``kinds`` order), by id within a type."""
@@ -77,11 +81,15 @@ class InterestTable:
 
     def best_by_strategy(self) -> dict[str, float]:
         """Each strategy's largest interest over the current regions (strategies with a value only)."""
-        out: dict[str, float] = {}
-        for (region, s), v in self.values.items():
-            if region in self.leaves:
-                out[s] = max(out.get(s, v), v)
-        return out
+        if self._stale:
+            for s in self._stale:
+                vs = [self.values[(r, s)] for r in self.leaves if (r, s) in self.values]
+                if vs:
+                    self._best[s] = max(vs)
+                else:
+                    self._best.pop(s, None)
+            self._stale.clear()
+        return dict(self._best)
 
     def best_strategy(self, region: int) -> str | None:
         """The strategy with the largest interest in ``region`` (None while all are 0 or missing)."""

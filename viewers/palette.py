@@ -127,8 +127,11 @@ def run_colours(algorithms: Sequence[str]) -> list[RGB]:
 
 def viridis(values: np.ndarray) -> np.ndarray:
     """Values in [0, 1] (any shape; clipped) as RGB colours, shape ``values.shape + (3,)``, uint8."""
-    anchors = np.asarray([rgb(h) for h in VIRIDIS_HEX], dtype=np.float64)
+    anchors = _VIRIDIS
     x = np.clip(np.asarray(values, dtype=np.float64), 0.0, 1.0) * (len(anchors) - 1)
     i = np.minimum(x.astype(np.int64), len(anchors) - 2)
     f = (x - i)[..., None]
     return np.rint(anchors[i] * (1.0 - f) + anchors[i + 1] * f).astype(np.uint8)
+
+
+_VIRIDIS = np.asarray([rgb(h) for h in VIRIDIS_HEX], dtype=np.float64)

@@ -94,6 +94,7 @@ def replay(
                 run=view,
                 close_recording=False,
                 flush_every=REPLAY_FLUSH,
+                deterministic=True,
             )
             events = arc.events()
             try:

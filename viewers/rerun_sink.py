@@ -14,6 +14,7 @@ is never the record.
 from __future__ import annotations
 
 import math
+import time
 from collections import defaultdict
 
 import numpy as np
@@ -51,8 +52,11 @@ _KINDS = (
 
 #: the learner's arm in the animation (the teacher's body has the teacher's colour)
 LEARNER = (64, 64, 64)
+#: seconds between two sends of a live run at least (each send has a fixed cost per entity; a live view
+#: lags by the larger of this and one evaluation period)
+LIVE_SEND_EVERY = 1.0
 #: movements between two pictures of the interest (heat map, regions pane) when no region was split
-PICTURE_EVERY = 25
+PICTURE_EVERY = 100
 #: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
 LABEL_MIN_SIZE = 0.07
 
@@ -83,6 +87,15 @@ class _Rows:
         for k, v in components.items():
             self.values[k].extend(v)
 
+    def extend(self, times, **components) -> None:
+        """Rows of one instance each, one per time (each component a list as long as ``times``)."""
+        if any(len(v) != len(times) for v in components.values()):
+            raise ValueError("every component needs one value per time")
+        self.times.extend(times)
+        self.lengths.extend([1] * len(times))
+        for k, v in components.items():
+            self.values[k].extend(v)
+
     def send(self, rec: rr.RecordingStream, path: str) -> None:
         if not self.times:
             return
@@ -91,9 +104,7 @@ class _Rows:
             if self.duration
             else {"sequence": np.asarray(self.times, dtype=np.int64)}
         )
-        values = {
-            k: np.asarray(v, dtype=np.uint8).reshape(-1, 3) if k == "colors" else v for k, v in self.values.items()
-        }
+        values = {k: _as_column(k, v) for k, v in self.values.items()}
         cols = self.archetype.columns(**values).partition(self.lengths)
         rec.send_columns(path, indexes=[rr.TimeColumn(self.timeline, **kw)], columns=cols)
         self.times, self.lengths, self.values = [], [], defaultdict(list)
@@ -138,6 +149,18 @@ def arm_bounds(env, margin: float = 0.3) -> tuple[float, float, float, float]:
     return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
 
 
+_VEC2 = ("positions", "centers", "half_sizes")
+
+
+def _as_column(name: str, values: list):
+    """One component's values as the array rerun converts fastest (colours uint8 rgb, 2D vectors float32)."""
+    if name == "colors":
+        return np.asarray(values, dtype=np.uint8).reshape(-1, 3)
+    if name in _VEC2:
+        return np.asarray(values, dtype=np.float32).reshape(-1, 2)
+    return values
+
+
 def _static(rec: rr.RecordingStream, path: str, columns) -> None:
     """One static row (``columns`` of one instance batch)."""
     rec.send_columns(path, indexes=[], columns=columns)
@@ -157,8 +180,13 @@ class RerunSink:
             (``"3,40"``); see :class:`~.animation.Animator`.
         run: the run's label and entity-path prefix (several runs in one recording); default: no prefix.
         close_recording: :meth:`close` ends the recording (False when several sinks share it).
-        flush_every: movements between two sends (at an evaluation); 0: at every evaluation (a live
-            view lags by one evaluation period at most). Replaying an archive sends larger, fewer chunks.
+        flush_every: movements between two sends (at an evaluation); 0: at every evaluation, or in a live
+            run (not ``deterministic``) at the first evaluation :data:`LIVE_SEND_EVERY` seconds after the last
+            send. Replaying an archive sends larger, fewer chunks.
+        deterministic: at each send, wait for the trace worker to answer every movement submitted, so that
+            the recording is a function of the events alone (``sgim-repro view`` sets it). A live run does
+            not wait (the view must not slow the run): its traces arrive at the next send after they are
+            computed, so two recordings of one run may split them differently between chunks.
     """
 
     def __init__(
@@ -172,6 +200,7 @@ class RerunSink:
         run: RunView | None = None,
         close_recording: bool = True,
         flush_every: int = 0,
+        deterministic: bool = False,
     ) -> None:
         if trace not in ("first", "all", "none"):
             raise ValueError(f"trace must be first, all or none, got {trace!r}")
@@ -181,7 +210,9 @@ class RerunSink:
         self.run = run or RunView("run")
         self.close_recording = close_recording
         self.flush_every = flush_every
+        self.deterministic = deterministic
         self._flushed_at = 0
+        self._flushed_clock = -math.inf
         self._episodes = parse_episodes(animate)
         if trace_in_worker is None:
             trace_in_worker = (os.cpu_count() or 1) > 1 and trace != "none"
@@ -211,6 +242,7 @@ class RerunSink:
         self._first_of_episode = False
         self._movements = 0
         self._interest_dirty: int | None = None
+        self._outcomes: _Rows | None = None
         self._last_best: dict[str, float] = {}
         self._split_since = False
         self._picture_at = -PICTURE_EVERY
@@ -352,9 +384,13 @@ class RerunSink:
     def _on_Movement(self, ev) -> None:
         colour = self.strategy_colour(self._strategy)
         self._movements = ev.index + 1
-        self._rows_of(bp.OUTCOMES, rr.Points2D).add(
-            ev.index, positions=[self.xy(ev.value)], colors=[colour], radii=[-1.0]
-        )
+        rows = self._outcomes or self._rows_of(bp.OUTCOMES, rr.Points2D)
+        self._outcomes = rows
+        rows.times.append(ev.index)  # _Rows.add, inlined: this runs once per movement
+        rows.lengths.append(1)
+        rows.values["positions"].append(self.xy(ev.value))
+        rows.values["colors"].append(colour)
+        rows.values["radii"].append(-1.0)
         if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
             self._draw_movement(ev, colour)
         if self.animator.wants():
@@ -387,8 +423,10 @@ class RerunSink:
         for kind, err in sorted(ev.errors.items()):
             self._point(ev.movement, f"{bp.ERROR}/{kind}", err, self.kind_colour(kind))
         self._point(ev.movement, f"{bp.ERROR}/mean", ev.mean_error, self.kind_colour("mean"), width=3.0)
-        if ev.movement - self._flushed_at >= self.flush_every:
-            self._flushed_at = ev.movement
+        if ev.movement - self._flushed_at >= self.flush_every and (
+            self.deterministic or time.monotonic() - self._flushed_clock >= LIVE_SEND_EVERY
+        ):
+            self._flushed_at, self._flushed_clock = ev.movement, time.monotonic()
             self._flush()
 
     def _on_RunFinished(self, ev) -> None:
@@ -489,12 +527,13 @@ class RerunSink:
         self._text(self._movements, why)
         self._worker = None
 
-    def _collect(self) -> None:
-        """The traces the worker has answered: all of those submitted (a flush must not depend on timing)."""
+    def _collect(self, wait: bool) -> None:
+        """The traces the worker has answered so far; with ``wait``, all of those submitted (so that what a
+        flush sends does not depend on timing)."""
         if self._worker is None:
             return
         try:
-            answers = self._worker.collect(wait=True)
+            answers = self._worker.collect(wait=wait)
         except OSError as exc:
             self._stop_worker(f"trace worker stopped ({exc}); tracing in process")
             from .trace_worker import trace_of
@@ -536,14 +575,17 @@ class RerunSink:
         if seg.teacher is not None:
             parts.append(("teacher", seg.teacher, tc, f"teacher {seg.teacher_id}'s body"))
         for who, mo, colour, label in parts:
-            arm = self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION)
-            for k, tk in enumerate(mo.times):
-                arm.add(
-                    seg.start + float(tk), strips=[mo.joints[k]], colors=_u8([colour]), radii=[0.012], labels=[label]
-                )
-            ball = self._rows_of(f"{bp.ANIM}/{who}/ball", rr.Points2D, ANIMATION)
-            for k, tk in enumerate(mo.ball_times):
-                ball.add(seg.start + float(tk), positions=[mo.ball[k]], colors=_u8([BLACK]), radii=[0.03])
+            n, m = len(mo.times), len(mo.ball_times)
+            self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION).extend(
+                (seg.start + mo.times).tolist(),
+                strips=list(mo.joints),
+                colors=[colour] * n,
+                radii=[0.012] * n,
+                labels=[label] * n,
+            )
+            self._rows_of(f"{bp.ANIM}/{who}/ball", rr.Points2D, ANIMATION).extend(
+                (seg.start + mo.ball_times).tolist(), positions=mo.ball.tolist(), colors=[BLACK] * m, radii=[0.03] * m
+            )
             self._rows_of(f"{bp.ANIM}/{who}/ball_path", rr.LineStrips2D, ANIMATION).add(
                 seg.start, strips=[mo.ball], colors=_u8([colour]), radii=[-1.0]
             )  # the whole path from the start: where the ball is going
@@ -589,7 +631,7 @@ class RerunSink:
         if last and self._interest_dirty is None and self._picture_due is not None:
             self._interest_dirty = self._picture_due  # the last picture of the run is never skipped
         self._snapshot_interest(force=last)
-        self._collect()
+        self._collect(wait=self.deterministic or last)
         if self._traces:
             self._traces.sort(key=lambda r: r[0])
             arm = self._rows_of(bp.ARM, rr.LineStrips2D)
@@ -610,7 +652,6 @@ class RerunSink:
                     indexes=[rr.TimeColumn(TIMELINE, sequence=np.asarray(ts, dtype=np.int64))],
                     columns=rr.Scalars.columns(scalars=np.asarray(vs, dtype=np.float64)),
                 )
-                # keep the last point: a later snapshot at the same time may still replace it
                 self._series[key] = ([], [])
         for (path, _), rows in sorted(self._rows.items()):
             rows.send(self.rec, path)
