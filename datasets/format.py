@@ -249,7 +249,11 @@ class Dataset:
         if self.cache and self._files is None:
             self._files = self._cached()
         if self._files is not None:
-            return pl.scan_parquet(self._files[name]) if lazy else self._keep(self._files)[name]
+            if lazy:
+                return pl.scan_parquet(self._files[name])
+            kept = self._keep(self._files)
+            if kept is not None:
+                return kept[name]
         built = self._build()
         self._files = self._store(built) if self.cache else None
         if lazy and self._files is not None:
@@ -285,8 +289,18 @@ class Dataset:
     def _build(self) -> dict[str, pl.DataFrame]:
         return tables(self._each_archive())
 
-    def _keep(self, files: dict[str, Path]) -> dict[str, pl.DataFrame]:
-        self._tables = {n: pl.read_parquet(f) for n, f in files.items()}
+    def _keep(self, files: dict[str, Path]) -> dict[str, pl.DataFrame] | None:
+        """The cached tables read into memory (None, with a warning, if one cannot be read after all)."""
+        try:
+            self._tables = {n: pl.read_parquet(f) for n, f in files.items()}
+        except (OSError, pl.exceptions.PolarsError) as exc:
+            warnings.warn(
+                f"{self.cache_dir()}: the cached tables of {self.name} cannot be read ({exc}); rebuilding them",
+                TableCacheWarning,
+                stacklevel=4,
+            )
+            self._files = None
+            return None
         return self._tables
 
     def _cached(self) -> dict[str, Path] | None:
@@ -333,9 +347,10 @@ class Dataset:
                     }
                 manifest = {"key": self.cache_key(), "dataset": self.name, "files": entries}
                 (tmp / CACHE_MANIFEST).write_text(canonical_json(manifest) + "\n")
-        except OSError as exc:
+        except (OSError, pl.exceptions.PolarsError) as exc:
+            why = getattr(exc, "strerror", None) or exc
             warnings.warn(
-                f"{d}: the tables of {self.name} could not be cached ({exc.strerror or exc}); using them from memory",
+                f"{d}: the tables of {self.name} could not be cached ({why}); using them from memory",
                 TableCacheWarning,
                 stacklevel=3,
             )
