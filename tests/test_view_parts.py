@@ -162,3 +162,27 @@ def test_table_bounds_hold_every_subspace(world):
     a0, a1, b0, b1 = arm_bounds(world.env)
     assert x0 <= a0 < a1 <= x1 and a1 - a0 < x1 - x0  # the arm's pane is a close-up
     assert b0 < 0 < b1
+
+
+def test_the_screenshot_script_skips_without_a_browser(tmp_path):
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-P",
+            "-m",
+            "sgim_repro.viewers.screenshots",
+            "--browser",
+            str(tmp_path / "no-chromium"),
+            "--out",
+            str(tmp_path / "shots"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0
+    assert res.stderr.startswith("skipped: --browser") and "apt-get install -y chromium" in res.stderr
+    assert not (tmp_path / "shots").exists()

@@ -121,8 +121,11 @@ def test_start_server_checks_and_stops(tmp_path):
         assert srv.alive() and srv.bind == "127.0.0.1"
         assert serve.listening_pids(srv.grpc_port) == {srv.proc.pid}
         assert srv.web_url.startswith(f"http://127.0.0.1:{srv.web_port}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A")
-        with pytest.raises(serve.ServeError, match=f"port {srv.grpc_port} .*in use"):
+        with pytest.raises(serve.ServeError, match=f"port {srv.grpc_port} .*in use") as err:
             serve.start_server(port=srv.grpc_port, web_port=0)  # our own server holds it: refused, not reused
+        from sgim_repro.cli.common import describe_error
+
+        assert describe_error(err.value) == str(err.value)  # one line in every command (run --viewer serve too)
     finally:
         srv.stop()
     assert not srv.alive() and not answers(srv.grpc_port) and serve.current() is None
@@ -137,6 +140,14 @@ def test_connect_sends_to_a_running_server_and_checks_the_address(run_dir):
     assert res.exit_code == 2 and "nothing answers" in res.output and len(res.output.strip().splitlines()) == 1
     res = runner.invoke(app, ["view", str(run_dir), "--connect", "http://example.org/x"])
     assert res.exit_code == 2 and "expected rerun+http://HOST:PORT/proxy" in res.output
+    mute = listen_on_free_port()  # accepts connections, never answers: the SDK would wait for it forever
+    try:
+        t0 = time.monotonic()
+        res = runner.invoke(app, ["view", str(run_dir), "--connect", str(mute.getsockname()[1])])
+        assert res.exit_code == 2 and "does not answer like a Rerun viewer" in res.output
+        assert time.monotonic() - t0 < 30
+    finally:
+        mute.close()
     srv = serve.start_server(port=0, web_port=0)
     try:
         res = runner.invoke(app, ["view", str(run_dir), "--connect", srv.grpc_url, "--animate", "none"])

@@ -19,6 +19,8 @@ from .rerun_sink import RerunSink, arm_bounds, recording, table_bounds
 
 #: movements between two sends when replaying: few, large chunks load faster in a viewer than many small ones
 REPLAY_FLUSH = 20_000
+#: seconds a viewer given by --connect has to take the recording
+CONNECT_TIMEOUT = 30.0
 
 
 def recording_id(algorithm: str, seed: int, config_hash: str) -> str:
@@ -105,6 +107,15 @@ def replay(
             total += len(events)
     finally:
         if mode == "connect":
-            rec.flush(timeout_sec=30.0)
+            try:
+                rec.flush(timeout_sec=CONNECT_TIMEOUT)
+            except Exception as exc:  # noqa: BLE001 - rerun raises a bare RuntimeError on a timeout
+                from .serve import ServeError
+
+                rec.disconnect()
+                raise ServeError(
+                    f"--connect {connect}: the recording was not taken within {CONNECT_TIMEOUT:.0f} s ({exc}); "
+                    "is a Rerun viewer or server listening there?"
+                ) from None
         rec.disconnect()
     return total

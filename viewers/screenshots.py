@@ -7,8 +7,9 @@ subprocess on free loopback ports and stopped with SIGTERM afterwards), opened i
 
 * ``whole-run.png``: one run, the default layout, the time cursor at the end: the whole learning curve;
 * ``interest.png``: the interest heat map and the regions pane of the same page, at twice the resolution;
-* ``animation.png``: the ``animation`` timeline chosen and the cursor put mid-movement in a mimicry
-  episode (teacher 3's mirrored body beside the learner's attempt);
+* ``animation.png``: the ``animation`` timeline (``--timeline animation``) and the cursor put mid-movement
+  in a mimicry episode (teacher 3's mirrored body beside the learner's attempt); ``animation-pane.png``:
+  its animation pane;
 * ``compare.png``: two runs (SGIM-ACTS and SAGG-RIAC, same seed) in the comparison tab.
 
 Needs Playwright (``pip install playwright``) and a Chromium it may drive: the system one
@@ -40,6 +41,8 @@ PLAY_BUTTON = (27, TIME_ROW)
 RESTING = (1150, 15)
 #: the interest heat map and regions panes in the default layout (left, top, right, bottom)
 INTEREST_PANES = (1165, 36, 1600, 660)
+#: the animation pane (left, top, right, bottom)
+ANIMATION_PANE = (0, 598, 582, 972)
 
 
 class Skip(Exception):
@@ -47,11 +50,17 @@ class Skip(Exception):
 
 
 def find_browser(explicit: str | None) -> str:
-    """A Chromium executable: ``explicit``, $SGIM_REPRO_CHROMIUM, or chromium on PATH."""
-    for cand in (explicit, os.environ.get("SGIM_REPRO_CHROMIUM"), "chromium", "chromium-browser", "google-chrome"):
+    """A Chromium executable: ``explicit`` (only it, when given), else $SGIM_REPRO_CHROMIUM or chromium on PATH."""
+    cands = (
+        [explicit]
+        if explicit
+        else [os.environ.get("SGIM_REPRO_CHROMIUM"), "chromium", "chromium-browser", "google-chrome"]
+    )
+    for cand in cands:
         if cand and (path := shutil.which(cand) or (cand if Path(cand).is_file() else None)):
             return path
-    raise Skip("no Chromium found (install Debian's with `apt-get install -y chromium`, or pass --browser PATH)")
+    where = f"--browser {explicit} does not exist" if explicit else "no Chromium on PATH"
+    raise Skip(f"{where} (install Debian's with `apt-get install -y chromium`, or pass --browser PATH)")
 
 
 def cli(*args: str) -> list[str]:
@@ -95,11 +104,26 @@ class Served:
             print(f"warning: the view did not report stopping its server: {out[-300:]}", file=sys.stderr)
 
 
+def welcome(page) -> bool:
+    """Whether the viewer still shows its welcome screen (no recording yet: the sources panel is open on
+    its highlighted "Welcome to rerun" entry; the default blueprint collapses that panel)."""
+    import io
+
+    from PIL import Image
+
+    im = Image.open(io.BytesIO(page.screenshot(clip={"x": 40, "y": 70, "width": 20, "height": 10})))
+    r, _, b = im.convert("RGB").getpixel((10, 5))
+    return b > 180 and r < 100
+
+
 def settle(page, *, least: float = 12.0, most: float = 300.0, every: float = 4.0) -> bytes:
-    """Wait until the page stops changing (two pictures ``every`` s apart identical); return the last one."""
+    """Wait for a recording, then until the page stops changing (two pictures ``every`` s apart identical);
+    return the last picture."""
     time.sleep(least)
-    last = page.screenshot()
     deadline = time.monotonic() + most
+    while welcome(page) and time.monotonic() < deadline:
+        time.sleep(every)
+    last = page.screenshot()
     while time.monotonic() < deadline:
         time.sleep(every)
         now = page.screenshot()
@@ -276,8 +300,10 @@ def main() -> int:
                 click(page, x0 + (x1 - x0) * into / seg_end, TIME_ROW)
                 pause(page)
                 page.mouse.move(*RESTING)
-                (args.out / "animation.png").write_bytes(settle(page, least=3.0))
+                moving = settle(page, least=3.0)
+                (args.out / "animation.png").write_bytes(moving)
                 page.close()
+            crop(moving, ANIMATION_PANE, args.out / "animation-pane.png")
             with Served(str(run_a), str(run_b)) as srv:
                 page = chrome.new_page(viewport=VIEWPORT)
                 page.goto(srv.url)
@@ -285,7 +311,7 @@ def main() -> int:
                 page.close()
         finally:
             chrome.close()
-    for name in ("whole-run", "interest", "animation", "compare"):
+    for name in ("whole-run", "interest", "animation", "animation-pane", "compare"):
         print(args.out / f"{name}.png")
     return 0
 

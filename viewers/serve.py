@@ -7,7 +7,8 @@ and the web viewer) as a child process, and
   whatever holds it: another Rerun server, or a program that never answers;
 * binds loopback (``127.0.0.1``) unless told otherwise;
 * checks that the process listening on both ports is the child it started (on Linux, through
-  ``/proc``; elsewhere: the child is alive and the ports answer), and that the web port serves the viewer;
+  ``/proc``; elsewhere: the child is alive and the ports answer), that the web port serves the viewer and
+  the gRPC port answers gRPC;
 * asks the kernel to stop the child if this process dies (Linux ``PR_SET_PDEATHSIG``), and
   :func:`serve_until_interrupted` stops it on Ctrl-C and SIGTERM, so no server is left behind.
 
@@ -35,8 +36,10 @@ DEFAULT_WEB_PORT = 9090
 LOOPBACK = "127.0.0.1"
 
 
-class ServeError(RuntimeError):
-    """A server could not be started, or is not the one answering (the message is one line)."""
+class ServeError(ValueError):
+    """A server could not be started, or is not the one answering, or an address does not answer: a
+    problem with the user's input or machine, stated in one line (a ValueError, so that every command
+    reports it as one line, ``run --viewer serve`` included)."""
 
 
 @dataclass
@@ -80,6 +83,8 @@ class Server:
                 self.proc.wait(timeout=timeout)
         if _CURRENT is self:
             _CURRENT = None
+        if self.log is not None:
+            self.log.unlink(missing_ok=True)
 
 
 _CURRENT: Server | None = None
@@ -258,7 +263,7 @@ def start_server(
                 tail = [ln for ln in log.read_text(errors="replace").splitlines() if ln.strip()][-1:] or ["(no output)"]
                 raise ServeError(f"the rerun server exited with code {proc.returncode}: {_strip_ansi(tail[0])[:200]}")
             ready = [not port_free(bind, p) for p in (port, web_port)]
-            if all(ready) and _web_answers(host, web_port):
+            if all(ready) and _web_answers(host, web_port) and speaks_grpc(host, port):
                 break
             if time.monotonic() > deadline:
                 raise ServeError(f"the rerun server did not open {bind}:{port} and :{web_port} within {timeout:.0f} s")
@@ -283,9 +288,26 @@ def _strip_ansi(text: str) -> str:
     return re.sub(r"\x1b\[[0-9;]*m", "", text)
 
 
+def speaks_grpc(host: str, port: int, timeout: float = 3.0) -> bool:
+    """Whether ``host:port`` answers a gRPC-web request like a gRPC server (Rerun's proxy and viewers do:
+    the web viewer talks gRPC-web to them). A program that accepts connections and never answers, or
+    answers something else, is not sent a recording (the SDK would wait for it forever)."""
+    probe = (
+        f"POST /sgim_repro.Probe/Probe HTTP/1.1\r\nHost: {host}:{port}\r\n"
+        "Content-Type: application/grpc-web\r\nContent-Length: 0\r\nConnection: close\r\n\r\n"
+    ).encode()
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as s:
+            s.sendall(probe)
+            head = s.recv(4096).decode("latin-1").lower()
+    except OSError:
+        return False
+    return head.startswith("http/1.1") and "grpc-status" in head
+
+
 def check_reachable(url: str, timeout: float = 3.0) -> None:
-    """Raise :class:`ServeError` unless something accepts TCP connections at the host and port of ``url``
-    (``rerun+http://HOST:PORT/proxy``)."""
+    """Raise :class:`ServeError` unless a gRPC server answers at the host and port of ``url``
+    (``rerun+http://HOST:PORT/proxy``; for ``rerun+https`` only that the port accepts connections)."""
     from urllib.parse import urlsplit
 
     u = urlsplit(url)
@@ -296,6 +318,11 @@ def check_reachable(url: str, timeout: float = 3.0) -> None:
             pass
     except OSError as exc:
         raise ServeError(f"--connect {url}: nothing answers at {u.hostname}:{u.port} ({exc.strerror or exc})") from None
+    if u.scheme != "rerun+https" and not speaks_grpc(u.hostname, u.port, timeout):
+        raise ServeError(
+            f"--connect {url}: {u.hostname}:{u.port} accepts connections but does not answer like a Rerun viewer "
+            "or server (gRPC); is it another program?"
+        )
 
 
 def connect_url(addr: str) -> str:
