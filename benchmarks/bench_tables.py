@@ -156,7 +156,12 @@ def main() -> None:
         help="the synthetic archive (written once, reused while its movement count matches)",
     )
     args = ap.parse_args()
-    os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="sgim-bench-cache-")  # before any sgim_repro import
+    with tempfile.TemporaryDirectory(prefix="sgim-bench-cache-") as cache:
+        os.environ["XDG_CACHE_HOME"] = cache  # before any sgim_repro import
+        run(args)
+
+
+def run(args: argparse.Namespace) -> None:
 
     from sgim_repro.archive.reader import read_archive
     from sgim_repro.archive.tables import tables
