@@ -15,7 +15,9 @@ def view_command(
     runs: Annotated[
         list[Path],
         typer.Argument(
-            help="Run directories (holding events.mcap) or .mcap archives; several are compared.", show_default=False
+            help="Run directories (holding events.mcap) or .mcap archives; several are compared.",
+            show_default=False,
+            metavar="RUN",
         ),
     ],
     save: Annotated[
