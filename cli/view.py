@@ -47,8 +47,11 @@ def view_command(
     ] = None,
     trace: Annotated[
         str,
-        typer.Option(help="Movements redrawn with arm and ball path on the table: first (of each episode), all, none."),
-    ] = "first",
+        typer.Option(
+            help="Movements redrawn with arm and ball path on the table: sampled (an episode's first, one every "
+            "50 movements at most), first (of each episode), all, none."
+        ),
+    ] = "sampled",
     animate: Annotated[
         str,
         typer.Option(
@@ -82,8 +85,8 @@ def view_command(
     from sgim_repro.viewers.replay import replay
     from sgim_repro.viewers.serve import ServeError
 
-    if trace not in ("first", "all", "none"):
-        fail(f"--trace must be first, all or none, got {trace!r}")
+    if trace not in ("sampled", "first", "all", "none"):
+        fail(f"--trace must be sampled, first, all or none, got {trace!r}")
     if timeline not in ("movement", "animation"):
         fail(f"--timeline must be movement or animation, got {timeline!r}")
     try:

@@ -117,7 +117,7 @@ def test_two_saves_of_one_archive_compare_equal(run_dir, tmp_path):
     The files' bytes still differ: rerun gives every chunk and row a fresh id (a time-based TUID)."""
     a, b = tmp_path / "a.rrd", tmp_path / "b.rrd"
     for out in (a, b):  # trace "first" re-executes in the worker process: its timing must not matter
-        res = runner.invoke(app, ["view", str(run_dir), "--save", str(out)])
+        res = runner.invoke(app, ["view", str(run_dir), "--save", str(out), "--trace", "first"])
         assert res.exit_code == 0, res.output
     rerun = Path(sys.executable).parent / "rerun"
     cmp = subprocess.run([str(rerun), "rrd", "compare", str(a), str(b)], capture_output=True, text=True, timeout=300)
@@ -142,7 +142,7 @@ def test_view_mistakes_are_one_line(run_dir, tmp_path):
     for args, needle in (
         (["--timeline", "log_time"], "--timeline must be movement or animation"),
         (["--animate", "3,x"], "--animate: episodes to animate"),
-        (["--trace", "some"], "--trace must be first, all or none"),
+        (["--trace", "some"], "--trace must be sampled, first, all or none"),
         (["--save", str(tmp_path / "x.rrd"), "--serve"], "choose one of"),
     ):
         res = runner.invoke(app, ["view", str(run_dir), *args])

@@ -43,7 +43,7 @@ def replay(
     mode: str,
     path: Path | None = None,
     *,
-    trace: str = "first",
+    trace: str = "sampled",
     animate: str = "auto",
     server=None,
     connect: str | None = None,
@@ -55,7 +55,8 @@ def replay(
         run: a run directory or archive, or several (one recording comparing them).
         mode: ``save``, ``spawn``, ``serve`` or ``connect`` (see :func:`~.rerun_sink.recording`).
         path: the .rrd file for ``save``.
-        trace: movements drawn with arm and ball path: ``first`` of each episode, ``all``, ``none``.
+        trace: movements drawn with arm and ball path: ``sampled`` (an episode's first, one every 50
+            movements at most), ``first`` of each episode, ``all``, ``none``.
         animate: episodes animated on the ``animation`` timeline: ``auto``, ``none`` or ``3,40,...``.
         server: the :class:`~.serve.Server` for ``serve``; connect: the URL for ``connect``.
         timeline: the timeline the viewer starts on: ``movement`` or ``animation``.

@@ -52,6 +52,12 @@ _KINDS = (
 
 #: the learner's arm in the animation (the teacher's body has the teacher's colour)
 LEARNER = (64, 64, 64)
+#: what ``trace`` may be
+TRACES = ("sampled", "first", "all", "none")
+#: ``trace="sampled"``: movements between two movements re-executed for the table's arm and ball path (each
+#: costs about one movement of simulation, in the trace worker: every episode's first would be a tenth
+#: of a run's computing on another core, which a shared machine does not have to spare)
+TRACE_EVERY = 50
 #: seconds between two sends of a live run at least (each send has a fixed cost per entity; a live view
 #: lags by the larger of this and one evaluation period)
 LIVE_SEND_EVERY = 1.0
@@ -172,8 +178,9 @@ class RerunSink:
     Args:
         rec: an explicit recording stream (never the global one).
         world: the run's world (for drawing, and to re-execute movements for their paths).
-        trace: movements re-executed and drawn with the arm and ball path on the table: ``"first"`` (the
-            first of each episode), ``"all"`` or ``"none"``.
+        trace: movements re-executed and drawn with the arm and ball path on the table: ``"sampled"``
+            (the first of an episode, at most one every :data:`TRACE_EVERY` movements: the default, cheap
+            enough for a live run), ``"first"`` (the first of each episode), ``"all"`` or ``"none"``.
         trace_in_worker: re-execute them in a separate process (the second core of a 2-core machine), so
             that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores.
         animate: episodes animated on the ``animation`` timeline: ``"auto"``, ``"none"`` or numbers
@@ -194,7 +201,7 @@ class RerunSink:
         rec: rr.RecordingStream,
         world,
         *,
-        trace: str = "first",
+        trace: str = "sampled",
         trace_in_worker: bool | None = None,
         animate: str = "auto",
         run: RunView | None = None,
@@ -202,8 +209,8 @@ class RerunSink:
         flush_every: int = 0,
         deterministic: bool = False,
     ) -> None:
-        if trace not in ("first", "all", "none"):
-            raise ValueError(f"trace must be first, all or none, got {trace!r}")
+        if trace not in TRACES:
+            raise ValueError(f"trace must be one of {', '.join(TRACES)}, got {trace!r}")
         import os
 
         self.rec, self.world, self.trace = rec, world, trace
@@ -243,6 +250,7 @@ class RerunSink:
         self._movements = 0
         self._interest_dirty: int | None = None
         self._outcomes: _Rows | None = None
+        self._traced_at = -TRACE_EVERY
         self._last_best: dict[str, float] = {}
         self._split_since = False
         self._picture_at = -PICTURE_EVERY
@@ -391,7 +399,11 @@ class RerunSink:
         rows.values["positions"].append(self.xy(ev.value))
         rows.values["colors"].append(colour)
         rows.values["radii"].append(-1.0)
-        if self.trace == "all" or (self.trace == "first" and self._first_of_episode):
+        if self.trace == "all" or (
+            self._first_of_episode
+            and (self.trace == "first" or (self.trace == "sampled" and ev.index - self._traced_at >= TRACE_EVERY))
+        ):
+            self._traced_at = ev.index
             self._draw_movement(ev, colour)
         if self.animator.wants():
             self._animate(ev)
