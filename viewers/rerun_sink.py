@@ -60,7 +60,7 @@ TRACES = ("sampled", "first", "all", "none")
 TRACE_EVERY = 50
 #: seconds between two sends of a live run at least (each send has a fixed cost per entity; a live view
 #: lags by the larger of this and one evaluation period)
-LIVE_SEND_EVERY = 1.0
+LIVE_SEND_EVERY = 2.0
 #: movements between two pictures of the interest (heat map, regions pane) when no region was split
 PICTURE_EVERY = 100
 #: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
