@@ -153,7 +153,7 @@ def test_blueprint_ids_are_derived_from_the_layout():
 
 
 def test_table_bounds_hold_every_subspace(world):
-    from sgim_repro.viewers.rerun_sink import arm_bounds, outline, table_bounds
+    from sgim_repro.viewers.geometry import arm_bounds, outline, table_bounds
 
     x0, x1, y0, y1 = table_bounds(world.env)
     for s in world.env.spaces:

@@ -15,7 +15,8 @@ from sgim_repro.archive.reader import read_archive
 from sgim_repro.archive.verify import archive_path, config_of
 
 from .blueprint import RunView
-from .rerun_sink import RerunSink, arm_bounds, recording, table_bounds
+from .geometry import arm_bounds, table_bounds
+from .rerun_sink import RerunSink, recording
 
 #: movements between two sends when replaying: few, large chunks load faster in a viewer than many small ones
 REPLAY_FLUSH = 20_000

@@ -1,10 +1,12 @@
 """The Rerun view of a run: a sink that turns events into a Rerun recording (STYLE principles 6-8).
 
-Entity paths and the layout are defined in :mod:`.blueprint`; colours in :mod:`.palette`. Events are read
-by field name only. Every temporal row is buffered and sent with the columnar API at each evaluation
-(and at the end), so a live viewer lags by at most one evaluation period, and the recording is a
-function of the event stream alone: the same archive gives the same recording (movements re-executed in
-the trace worker are waited for at each flush; no row is ever timed by the wall clock). Static content
+Entity paths and the layout are defined in :mod:`.blueprint`; colours in :mod:`.palette`; the table's
+geometry in :mod:`.geometry`; the interest pictures in :mod:`.interest`; the animation in
+:mod:`.animation`. Events are read by field name only. Every row is buffered (:mod:`.rows`) and sent with
+the columnar API at evaluations: in a live run at most every :data:`LIVE_SEND_EVERY` seconds (a live
+viewer lags by that, or one evaluation period); when replaying an archive (``deterministic``) at fixed
+movement counts, waiting for the trace worker, so that the recording is a function of the event stream
+alone (no row goes through the SDK's batcher, whose chunks are cut by a wall-clock timer). Static content
 is sent once, with the columnar API too.
 
 The recording is a view: it can be regenerated from the archive at any time (``sgim-repro view``), and
@@ -23,6 +25,7 @@ import rerun as rr
 from . import blueprint as bp
 from .animation import Animator, Segment, motion_of, parse_episodes, teacher_body_env
 from .blueprint import ANIMATION, APP_ID, TIMELINE, RunView, default_blueprint
+from .geometry import arm_bounds, display, outline
 from .interest import InterestTable, Leaf, heat_map
 from .palette import (
     BLACK,
@@ -33,6 +36,7 @@ from .palette import (
     Palette,
     rgb,
 )
+from .rows import Rows, send_static, u8
 
 __all__ = ["APP_ID", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
@@ -65,111 +69,6 @@ LIVE_SEND_EVERY = 2.0
 PICTURE_EVERY = 100
 #: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
 LABEL_MIN_SIZE = 0.07
-
-
-def _u8(colours) -> np.ndarray:
-    return np.asarray(colours, dtype=np.uint8).reshape(-1, 3)
-
-
-class _Rows:
-    """Rows of one entity, one archetype and one timeline, to be sent with the columnar API.
-
-    Each row holds any number of instances (points, strips, boxes): ``add(t, **components)`` with one
-    list per component, all of the same length (0 clears the entity from ``t`` on).
-    """
-
-    def __init__(self, archetype, timeline: str = TIMELINE, duration: bool = False) -> None:
-        self.archetype, self.timeline, self.duration = archetype, timeline, duration
-        self.times: list = []
-        self.lengths: list[int] = []
-        self.values: dict[str, list] = defaultdict(list)
-
-    def add(self, t, **components) -> None:
-        n = {len(v) for v in components.values()}
-        if len(n) != 1:
-            raise ValueError(f"components of one row differ in length: { {k: len(v) for k, v in components.items()} }")
-        self.times.append(t)
-        self.lengths.append(n.pop())
-        for k, v in components.items():
-            self.values[k].extend(v)
-
-    def extend(self, times, **components) -> None:
-        """Rows of one instance each, one per time (each component a list as long as ``times``)."""
-        if any(len(v) != len(times) for v in components.values()):
-            raise ValueError("every component needs one value per time")
-        self.times.extend(times)
-        self.lengths.extend([1] * len(times))
-        for k, v in components.items():
-            self.values[k].extend(v)
-
-    def send(self, rec: rr.RecordingStream, path: str) -> None:
-        if not self.times:
-            return
-        kw = (
-            {"duration": np.asarray(self.times, dtype=np.float64)}
-            if self.duration
-            else {"sequence": np.asarray(self.times, dtype=np.int64)}
-        )
-        values = {k: _as_column(k, v) for k, v in self.values.items()}
-        cols = self.archetype.columns(**values).partition(self.lengths)
-        rec.send_columns(path, indexes=[rr.TimeColumn(self.timeline, **kw)], columns=cols)
-        self.times, self.lengths, self.values = [], [], defaultdict(list)
-
-
-def outline(space, polar: bool) -> np.ndarray:
-    """The border of an outcome subspace on the table, display coordinates, shape (k, 2): an annulus sector
-    for polar (angle, distance) subspaces, a rectangle of the first two dimensions otherwise."""
-    if polar:
-        a0, r0 = space.low
-        a1, r1 = space.high
-        th = np.linspace(a0, a1, 64)
-        pts = np.concatenate(
-            [np.c_[r1 * np.cos(th), r1 * np.sin(th)], np.c_[r0 * np.cos(th[::-1]), r0 * np.sin(th[::-1])]]
-        )
-        pts = np.vstack([pts, pts[:1]])
-    else:
-        lo, hi = (*space.low, 0.0)[:2], (*space.high, 0.0)[:2]
-        (x0, y0), (x1, y1) = lo, hi
-        pts = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]], dtype=np.float64)
-    return RerunSink.display(pts)
-
-
-def table_bounds(env, margin: float = 0.05) -> tuple[float, float, float, float]:
-    """(x min, x max, y min, y max) of every subspace and the arm's base, display coordinates, plus a margin."""
-    polar = getattr(env, "name", "") == "tabletop"
-    pts = np.vstack([outline(s, polar) for s in env.spaces] + [np.zeros((1, 2))])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = margin * float(max(hi - lo))
-    return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
-
-
-def arm_bounds(env, margin: float = 0.3) -> tuple[float, float, float, float]:
-    """Bounds of the animation pane: the smallest subspace (the arm's reach: placing) and the arm's base,
-    plus a margin; a throw's ball leaves it, the arm's motion and the release stay readable."""
-    polar = getattr(env, "name", "") == "tabletop"
-    outlines = [outline(s, polar) for s in env.spaces]
-    small = min(outlines, key=lambda o: float(np.ptp(o, axis=0).max()))
-    pts = np.vstack([small, np.zeros((1, 2))])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    pad = margin * float(max(hi - lo))
-    return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
-
-
-_VEC2 = ("positions", "centers", "half_sizes")
-
-
-def _as_column(name: str, values: list):
-    """One component's values as the array rerun converts fastest (colours uint8 rgb, 2D vectors float32)."""
-    if name == "colors":
-        return np.asarray(values, dtype=np.uint8).reshape(-1, 3)
-    if name in _VEC2:
-        return np.asarray(values, dtype=np.float32).reshape(-1, 2)
-    return values
-
-
-def _static(rec: rr.RecordingStream, path: str, columns) -> None:
-    """One static row (``columns`` of one instance batch)."""
-    rec.send_columns(path, indexes=[], columns=columns)
 
 
 class RerunSink:
@@ -238,7 +137,7 @@ class RerunSink:
         self.interest = InterestTable(self.kinds, [s.dim for s in self.env.spaces], ())
         self.animator = Animator("none")
         self._teacher_envs: dict[int, object] = {}
-        self._rows: dict[tuple[str, str], _Rows] = {}
+        self._rows: dict[tuple[str, str], Rows] = {}
         self._series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
         self._series_style: list[tuple[str, tuple[int, int, int], float, str]] = []
         self._styled: set[str] = set()
@@ -249,7 +148,7 @@ class RerunSink:
         self._first_of_episode = False
         self._movements = 0
         self._interest_dirty: int | None = None
-        self._outcomes: _Rows | None = None
+        self._outcomes: Rows | None = None
         self._traced_at = -TRACE_EVERY
         self._last_best: dict[str, float] = {}
         self._split_since = False
@@ -271,18 +170,11 @@ class RerunSink:
             return d * math.cos(a), -d * math.sin(a)
         return float(v[0]), -float(v[1])
 
-    @staticmethod
-    def display(points: np.ndarray) -> np.ndarray:
-        """Metres (k, 2) on the table to display coordinates (y negated)."""
-        out = np.array(points, dtype=np.float64, copy=True).reshape(-1, 2)
-        out[:, 1] = -out[:, 1]
-        return out
-
-    def _rows_of(self, rel: str, archetype, timeline: str = TIMELINE, key: str = "") -> _Rows:
+    def _rows_of(self, rel: str, archetype, timeline: str = TIMELINE, key: str = "") -> Rows:
         """The row buffer of one entity (and archetype: ``key`` tells two buffers of one entity apart)."""
         k = (self.path(rel), key)
         if k not in self._rows:
-            self._rows[k] = _Rows(archetype, timeline, duration=timeline == ANIMATION)
+            self._rows[k] = Rows(archetype, timeline, duration=timeline == ANIMATION)
         return self._rows[k]
 
     def _point(self, t: int, rel: str, v: float, colour, width: float = 1.5, name: str | None = None) -> None:
@@ -304,48 +196,48 @@ class RerunSink:
         budget = int((ev.config or {}).get("movements", 0) or 0) if isinstance(ev.config, dict) else 0
         self.animator = Animator(self._episodes, budget)
         for s in self.env.spaces:
-            _static(
+            send_static(
                 rec,
                 self.path(f"{bp.WORLD}/subspace/{s.name}"),
-                rr.LineStrips2D.columns(strips=[self._outline(s)], colors=_u8([GREY]), radii=[-1.0]).partition([1]),
+                rr.LineStrips2D.columns(strips=[self._outline(s)], colors=u8([GREY]), radii=[-1.0]).partition([1]),
             )
         for kind, pts in self.world.benchmark.items():
-            _static(
+            send_static(
                 rec,
                 self.path(f"{bp.WORLD}/benchmark/{kind}"),
                 rr.Points2D.columns(
-                    positions=[self.xy(p) for p in pts], colors=_u8([BLACK] * len(pts)), radii=[-2.0] * len(pts)
+                    positions=[self.xy(p) for p in pts], colors=u8([BLACK] * len(pts)), radii=[-2.0] * len(pts)
                 ).partition([len(pts)]),
             )
         for n, t in enumerate(self.world.teachers, start=1):
             demos = list(getattr(t, "demos", ()))
             colour = rgb(TEACHER_HEX.get(n, "#7f7f7f"))
-            _static(
+            send_static(
                 rec,
                 self.path(f"{bp.WORLD}/teachers/{getattr(t, 'name', f'teacher-{n}')}"),
                 rr.Points2D.columns(
                     positions=[self.xy(d.outcome) for d in demos],
-                    colors=_u8([colour] * len(demos)),
+                    colors=u8([colour] * len(demos)),
                     radii=[-2.0] * len(demos),
                 ).partition([len(demos)]),
             )
-        _static(
+        send_static(
             rec,
             self.path(f"{bp.LANES}/strategy"),
             rr.StateConfiguration.columns(
                 values=list(self.strategies),
                 labels=list(self.strategies),
-                colors=_u8([self.strategy_colour(s) for s in self.strategies]),
+                colors=u8([self.strategy_colour(s) for s in self.strategies]),
             ).partition([len(self.strategies)]),
         )
         # the regions pane's subspace titles
-        _static(
+        send_static(
             rec,
             self.path(f"{bp.REGIONS}/titles"),
             rr.Points2D.columns(
                 positions=[(1.2 * i + 0.5, -0.08) for i in range(len(self.kinds))],
                 labels=list(self.kinds),
-                colors=_u8([self.kind_colour(k) for k in self.kinds]),
+                colors=u8([self.kind_colour(k) for k in self.kinds]),
                 radii=[0.0] * len(self.kinds),
             ).partition([len(self.kinds)]),
         )
@@ -394,7 +286,7 @@ class RerunSink:
         self._movements = ev.index + 1
         rows = self._outcomes or self._rows_of(bp.OUTCOMES, rr.Points2D)
         self._outcomes = rows
-        rows.times.append(ev.index)  # _Rows.add, inlined: this runs once per movement
+        rows.times.append(ev.index)  # Rows.add, inlined: this runs once per movement
         rows.lengths.append(1)
         rows.values["positions"].append(self.xy(ev.value))
         rows.values["colors"].append(colour)
@@ -475,7 +367,7 @@ class RerunSink:
             t,
             positions=[(x, y) for x, y, _, _ in hm.labels],
             labels=[text for _, _, text, _ in hm.labels],
-            colors=_u8([c for _, _, _, c in hm.labels]),
+            colors=u8([c for _, _, _, c in hm.labels]),
             radii=[0.0] * len(hm.labels),
         )
         self._regions(t)
@@ -504,7 +396,7 @@ class RerunSink:
                 t,
                 centers=[(m[0] + z[0] / 2, m[1] + z[1] / 2) for m, z in zip(mins, sizes, strict=True)],
                 half_sizes=[(z[0] / 2, z[1] / 2) for z in sizes],
-                colors=_u8(colours) if colours else np.zeros((0, 3), np.uint8),
+                colors=u8(colours) if colours else np.zeros((0, 3), np.uint8),
                 labels=names,
                 show_labels=[False] * len(mins),
                 radii=[-1.0] * len(mins),
@@ -513,7 +405,7 @@ class RerunSink:
                 t,
                 positions=centres,
                 labels=shown,
-                colors=_u8([(60, 60, 60)] * len(shown)) if shown else np.zeros((0, 3), np.uint8),
+                colors=u8([(60, 60, 60)] * len(shown)) if shown else np.zeros((0, 3), np.uint8),
                 radii=[0.0] * len(shown),
             )
 
@@ -563,7 +455,7 @@ class RerunSink:
             o = env.execute(np.asarray(policy, dtype=np.float64), rng, trace=True)
         except (ValueError, TypeError):
             return None
-        return None if o.trace is None else motion_of(o.trace, self.display)
+        return None if o.trace is None else motion_of(o.trace, display)
 
     def _animate(self, ev) -> None:
         req = self.animator.teacher_request()
@@ -599,13 +491,13 @@ class RerunSink:
                 (seg.start + mo.ball_times).tolist(), positions=mo.ball.tolist(), colors=[BLACK] * m, radii=[0.03] * m
             )
             self._rows_of(f"{bp.ANIM}/{who}/ball_path", rr.LineStrips2D, ANIMATION).add(
-                seg.start, strips=[mo.ball], colors=_u8([colour]), radii=[-1.0]
+                seg.start, strips=[mo.ball], colors=u8([colour]), radii=[-1.0]
             )  # the whole path from the start: where the ball is going
             rel = self._rows_of(f"{bp.ANIM}/{who}/release", rr.Points2D, ANIMATION)
             rel.add(
                 seg.start + float(mo.ball_times[mo.release]) if len(mo.ball_times) else seg.start,
                 positions=[mo.ball[mo.release]],
-                colors=_u8([colour]),
+                colors=u8([colour]),
                 radii=[0.025],
                 labels=["release"],
             )
@@ -618,7 +510,7 @@ class RerunSink:
         for name, pos, text, colour, radius in marks:
             if pos is not None:
                 self._rows_of(f"{bp.ANIM}/{name}", rr.Points2D, ANIMATION).add(
-                    seg.start, positions=[pos], colors=_u8([colour]), radii=[radius], labels=[text]
+                    seg.start, positions=[pos], colors=u8([colour]), radii=[radius], labels=[text]
                 )
         # blank every animation entity after the segment, so that nothing of it lingers into the next
         blank = seg.end + 0.25
@@ -649,12 +541,12 @@ class RerunSink:
             arm = self._rows_of(bp.ARM, rr.LineStrips2D)
             path = self._rows_of(bp.BALL_PATH, rr.LineStrips2D)
             for index, colour, joints, ball in self._traces:
-                arm.add(index, strips=[self.display(joints)], colors=_u8([colour]), radii=[-2.5])
-                path.add(index, strips=[self.display(ball)], colors=_u8([colour]), radii=[-1.0])
+                arm.add(index, strips=[display(joints)], colors=u8([colour]), radii=[-2.5])
+                path.add(index, strips=[display(ball)], colors=u8([colour]), radii=[-1.0])
             self._traces.clear()
         for key, colour, width, name in self._series_style:
-            _static(
-                self.rec, key, rr.SeriesLines.columns(colors=_u8([colour]), widths=[width], names=[name]).partition([1])
+            send_static(
+                self.rec, key, rr.SeriesLines.columns(colors=u8([colour]), widths=[width], names=[name]).partition([1])
             )
         self._series_style.clear()
         for key, (ts, vs) in sorted(self._series.items()):
