@@ -166,3 +166,33 @@ def test_inspect_a_bad_archive(tmp_path):
     res = runner.invoke(app, ["inspect", str(tmp_path)])
     assert res.exit_code in (0, 2)
     assert "incomplete" in res.output or "corrupt" in res.output
+
+
+class _Wrapped:
+    """An environment the trace worker cannot rebuild from ``(module, class, config)``: it is defined in a test
+    module (not importable in the worker) and takes another environment, not a config."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.config = inner.config
+        self.name, self.policy_dim, self.spaces = inner.name, inner.policy_dim, inner.spaces
+        self.deterministic = inner.deterministic
+
+    def execute(self, policy, rng=None, *, trace=False):
+        return self.inner.execute(policy, rng, trace=trace)
+
+
+def test_a_worker_that_cannot_rebuild_the_environment_falls_back_to_tracing_here(world, tmp_path):
+    import dataclasses
+
+    from sgim_repro.experiment import run
+    from sgim_repro.viewers.rerun_sink import RerunSink, recording
+
+    wrapped = dataclasses.replace(world, env=_Wrapped(world.env))
+    path = tmp_path / "w.rrd"
+    sink = RerunSink(recording("w", "save", path), wrapped, trace="first", trace_in_worker=True)
+    run(RunConfig(movements=260), 0, sink, world=world)
+    sink.close()
+    text = rrd_print(path)
+    assert "/world/arm" in entities(text)  # drawn all the same, in this process
+    assert rrd_verify(path).returncode == 0

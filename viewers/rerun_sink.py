@@ -428,8 +428,14 @@ class RerunSink:
             self._traces.append((ev.index, colour, *tr))
 
     def _stop_worker(self, why: str) -> None:
+        """The worker failed: say so in the log, reap it, trace in this process from now on."""
+        import contextlib
+
         self._text(self._movements, why)
-        self._worker = None
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            with contextlib.suppress(OSError, ValueError):
+                worker.close()
 
     def _collect(self, wait: bool) -> None:
         """The traces the worker has answered so far; with ``wait``, all of those submitted (so that what a

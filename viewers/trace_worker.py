@@ -4,7 +4,9 @@ almost nothing on a machine with a second core.
 Started as ``python -P -m sgim_repro.viewers.trace_worker`` (-P: never the current folder; no multiprocessing: nothing of the parent's
 main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The first request is
 ``(module, class, config)``: the environment to build (from its config, never a pickled Space); every
-next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``.
+next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``. A child that cannot build the
+environment (one that is not ``Class(config)``) answers ``("error", why)`` and exits; the parent then
+traces in its own process.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ import sys
 import threading
 
 import numpy as np
+
+#: the first field of the child's answer when it cannot build the environment (then it exits)
+ERROR = "error"
 
 
 def _send(stream, obj) -> None:
@@ -84,9 +89,9 @@ class TraceWorker:
                 if not wait:
                     break
                 raise OSError(f"the trace worker did not answer within {timeout:.0f} s") from None
-            if msg is None:
-                self.results.put(None)  # stays visible to the next call
-                raise OSError("the trace worker stopped")
+            if msg is None or msg[0] == ERROR:
+                self.results.put(msg)  # stays visible to the next call
+                raise OSError("the trace worker stopped" + (f": {msg[1]}" if msg else ""))
             self.answered += 1
             out.append(msg)
         return out
@@ -105,9 +110,13 @@ class TraceWorker:
         """No more requests; wait for the child to answer the pending ones and exit."""
         with contextlib.suppress(OSError):  # the child is gone: nothing more will come back
             self._proc.stdin.close()
-        self._reader.join()
+        self._reader.join(timeout=600)
         self._proc.stdout.close()
-        self._proc.wait(timeout=600)
+        try:
+            self._proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
 
 
 def main() -> None:
@@ -117,7 +126,12 @@ def main() -> None:
     if first is None:  # the parent went away before asking anything
         return
     module, name, config = first
-    env = getattr(importlib.import_module(module), name)(config)
+    try:
+        env = getattr(importlib.import_module(module), name)(config)
+    except Exception as exc:  # noqa: BLE001 - any environment that cannot be rebuilt from its config
+        _send(out, (ERROR, f"{module}.{name} cannot be rebuilt from its config in the worker: {exc}"))
+        out.flush()
+        return
     while (req := _recv(inp)) is not None:
         index, policy = req
         tr = trace_of(env, policy, index)
