@@ -39,9 +39,10 @@ def run_command(
     set_: Annotated[
         list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")
     ] = [],  # noqa: B006
-    out: Annotated[Path, typer.Option(help="Parent folder: one <algorithm>-s<seed>/ directory per run.")] = Path(
-        "runs"
-    ),
+    out: Annotated[
+        Path,
+        typer.Option(help="The folder to write into: one run directory per run, <algorithm>-s<seed>[-<hash8>]/."),
+    ] = Path("runs"),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
     viewer: Annotated[
         Literal["none", "save", "spawn", "serve"],
@@ -51,24 +52,33 @@ def run_command(
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
 
-    Each run goes to OUT/<algorithm>-s<seed>/ (events.mcap and manifest.json); an existing run
-    directory is never overwritten without --force. Prints final errors per subspace and strategy shares.
-    Ctrl-C or SIGTERM stops the run in progress: its archive keeps every event so far and is flagged
-    incomplete (exit 130 or 143).
+    Each run goes to OUT/<algorithm>-s<seed>/ when its config is the algorithm's default, else to
+    OUT/<algorithm>-s<seed>-<hash8>/, hash8 the first 8 hex digits of its config hash (the seed excluded;
+    `sgim-repro inspect` shows it): so --env, --movements, --set or --config each get their own folder.
+    Each holds events.mcap and manifest.json; an existing run directory (the same config and seed) is never
+    overwritten without --force. An algorithm given twice runs once. Prints final errors per subspace and
+    strategy shares on stdout, progress on stderr. Ctrl-C or SIGTERM stops the run in progress: its
+    events.mcap keeps every event so far and is flagged incomplete (exit 130 or 143).
 
     Examples:
-      sgim-repro run --algorithm sgim-acts --seeds 0-9
-      sgim-repro run -a sagg-riac --env reach --movements 5000 --set learner.window=10
+
+      sgim-repro run --algorithm sgim-acts --seeds 0-9         # runs/sgim-acts-s0 ... runs/sgim-acts-s9
+
+      sgim-repro run -a sagg-riac --env reach --movements 5000  # runs/sagg-riac-s0-<hash8>
+
       sgim-repro run -a sagg-riac --env toy_env:make --movements 300
+
+    Exit codes: 0 ok; 2 an error (a bad option or config, a run directory that exists); 130/143 stopped by
+    a signal.
     """
-    from sgim_repro.runner import RunInterrupted, parse_seeds
+    from sgim_repro.runner import RunInterrupted, parse_seeds, run_dir_name
 
     try:
         seed_list = parse_seeds(seeds)
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--seeds") from None
-    cfgs = [build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])]
-    refuse_overwrite([out / f"{cfg.algorithm}-s{s}" for cfg in cfgs for s in seed_list], force)
+    cfgs = _distinct([build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])])
+    refuse_overwrite([out / run_dir_name(cfg, s) for cfg in cfgs for s in seed_list], force)
     state: dict = {"done": [], "current": None}
     try:
         worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
@@ -86,6 +96,20 @@ def run_command(
         from sgim_repro.viewers.rerun_sink import serve_until_interrupted
 
         serve_until_interrupted(typer.echo)
+
+
+def _distinct(cfgs: list) -> list:
+    """The configs in order, each once: ``-a random -a random`` runs random once (said on stderr)."""
+    from sgim_repro.config import config_hash
+
+    seen: dict[str, object] = {}
+    for cfg in cfgs:
+        key = config_hash(cfg, 64)
+        if key in seen:
+            typer.echo(f"note: --algorithm {cfg.algorithm} is given more than once; running it once", err=True)
+            continue
+        seen[key] = cfg
+    return list(seen.values())
 
 
 def _worlds(cfgs) -> dict:
@@ -123,7 +147,7 @@ def _run_all(
     )
 
     from sgim_repro.experiment import world_id
-    from sgim_repro.runner import RunExistsError, run_to_dir
+    from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
     with Progress(
         TextColumn("{task.description}"),
@@ -140,7 +164,7 @@ def _run_all(
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
                 extra = _viewer_sink(viewer, cfg, s, out, worlds[key])
-                state["current"] = out / f"{cfg.algorithm}-s{s}"
+                state["current"] = out / run_dir_name(cfg, s)
                 try:
                     with deferred_signals():  # a signal stops the run at the end of an episode, never mid-event
                         summary = run_to_dir(
@@ -173,14 +197,16 @@ def _viewer_sink(viewer: str, cfg, seed: int, out: Path, world):
     if viewer == "none":
         return None
     from sgim_repro.config import config_hash
+    from sgim_repro.runner import run_dir_name
     from sgim_repro.viewers.replay import recording_id
     from sgim_repro.viewers.rerun_sink import RerunSink, recording
 
     rid = recording_id(cfg.algorithm, seed, config_hash(cfg))
+    name = run_dir_name(cfg, seed)
     path = None
     if viewer == "save":
-        path = out / f"{cfg.algorithm}-s{seed}.rrd.tmp"  # moved into the run directory when done
-    return _SavedRecording(RerunSink(recording(rid, viewer, path), world), path, out / f"{cfg.algorithm}-s{seed}")
+        path = out / f"{name}.rrd.tmp"  # moved into the run directory when done
+    return _SavedRecording(RerunSink(recording(rid, viewer, path), world), path, out / name)
 
 
 class _SavedRecording:

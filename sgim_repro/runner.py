@@ -1,4 +1,4 @@
-"""Run directories: one folder per (algorithm, seed) holding the archive and a manifest.
+"""Run directories: one folder per (config, seed) holding the archive and a manifest.
 
 ``events.mcap`` is the canonical record (byte-identical for the same config and seed);
 ``manifest.json`` holds what must not enter it: wall-clock times, host, platform fingerprint, versions,
@@ -119,9 +119,25 @@ def git_state() -> dict | None:
     return {"commit": commit.stdout.strip(), "dirty": bool(status.stdout.strip())}
 
 
-def run_dir_name(algorithm: str, seed: int) -> str:
-    """``<algorithm>-s<seed>``."""
-    return f"{algorithm}-s{seed}"
+def is_default_config(cfg: RunConfig) -> bool:
+    """Whether ``cfg`` is its algorithm's default config (:class:`RunConfig` with only the algorithm set)."""
+    from .config import to_dict
+
+    return to_dict(cfg) == to_dict(RunConfig(algorithm=cfg.algorithm))
+
+
+def run_dir_name(cfg: RunConfig, seed: int) -> str:
+    """The folder name of the run of ``cfg`` with ``seed``, distinct for distinct configs.
+
+    ``<algorithm>-s<seed>`` when ``cfg`` is its algorithm's default config, else
+    ``<algorithm>-s<seed>-<hash8>``: the first 8 hex digits of :func:`~sgim_repro.config.config_hash`
+    (which never includes the seed: a :class:`RunConfig` has none), the same digits that start the
+    ``config_hash`` of the run's manifest and of ``sgim-repro inspect``. So ``--env reach``,
+    ``--movements 200`` or ``--set learner.window=10`` each get their own folder, and the same config and
+    seed always name the same folder.
+    """
+    base = f"{cfg.algorithm}-s{seed}"
+    return base if is_default_config(cfg) else f"{base}-{config_hash(cfg)[:8]}"
 
 
 class _StrategyCounter:
@@ -162,14 +178,14 @@ def run_to_dir(
     progress: Callable[[int, int], None] | None = None,
     world=None,
 ) -> RunSummary:
-    """Run and record into ``out / <algorithm>-s<seed>``.
+    """Run and record into ``out / run_dir_name(cfg, seed)`` (``<algorithm>-s<seed>[-<hash8>]``).
 
     Raises:
         RunExistsError: the directory exists and ``force`` is false.
         RunInterrupted: a ``KeyboardInterrupt`` stopped the run (with a ``signum`` attribute for another
             signal than SIGINT); the archive and manifest were finalised as incomplete.
     """
-    d = out / run_dir_name(cfg.algorithm, seed)
+    d = out / run_dir_name(cfg, seed)
     if d.exists():
         if not force:
             raise RunExistsError(f"run directory {d} exists; pass --force to overwrite it")

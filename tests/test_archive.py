@@ -15,7 +15,7 @@ from sgim_repro.archive.verify import verify
 from sgim_repro.archive.writer import McapSink
 from sgim_repro.events import EVENT_TYPES, Movement, RunFinished, json_schema
 from sgim_repro.experiment import RunConfig, run
-from sgim_repro.runner import RunExistsError, run_to_dir
+from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 from sgim_repro.sinks import MemorySink, Tee
 
 CFG = RunConfig(movements=2500, eval_every=250)
@@ -162,7 +162,7 @@ def test_run_dir_never_overwritten_and_killed_run_is_incomplete(world, tmp_path)
 
     with pytest.raises(Boom):
         run_to_dir(cfg, 1, tmp_path, world=world, progress=explode)
-    d = tmp_path / "sagg-riac-s1"
+    d = tmp_path / run_dir_name(cfg, 1)
     assert json.loads((d / "manifest.json").read_text())["complete"] is False
     arc = read_archive(d / "events.mcap")
     assert not arc.complete and "incomplete" in arc.problem
@@ -170,8 +170,8 @@ def test_run_dir_never_overwritten_and_killed_run_is_incomplete(world, tmp_path)
 
 def test_verify_identical_and_names_the_first_difference(world, tmp_path):
     cfg = RunConfig(algorithm="emulation-2", movements=200)
-    run_to_dir(cfg, 3, tmp_path, world=world)
-    d = tmp_path / "emulation-2-s3"
+    d = run_to_dir(cfg, 3, tmp_path, world=world).path
+    assert d == tmp_path / run_dir_name(cfg, 3)
     res = verify(d)
     assert res.identical and res.first_difference is None
     # tamper: rewrite the archive with one movement's outcome changed
@@ -244,7 +244,7 @@ def test_a_run_interrupted_midway_is_finalised_as_an_incomplete_prefix(world, tm
     exc = info.value
     assert exc.signum == signal.SIGINT and exc.exit_code == 130 and exc.movements >= 1234
     assert f"interrupted by SIGINT at movement {exc.movements} of 3000" in exc.message()
-    d = tmp_path / "sagg-riac-s2"
+    d = tmp_path / run_dir_name(cfg, 2)
     arc = read_archive(d / "events.mcap")
     assert not arc.complete and f"interrupted by SIGINT at movement {exc.movements}" in arc.problem
     assert len(arc.raw["movement"]) == exc.movements  # nothing lost, although flush_every is 1000

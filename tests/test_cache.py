@@ -328,14 +328,17 @@ def test_one_overwrite_rule_for_every_command_that_writes(tmp_path, capsys):
     assert exc.value.exit_code == 2
     assert capsys.readouterr().err == f"error: {a} exists; pass --force to overwrite it\n"
     runs = tmp_path / "runs"
-    (runs / "random-s0").mkdir(parents=True)
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_dir_name
+
+    (runs / run_dir_name(RunConfig(algorithm="random", movements=5), 0)).mkdir(parents=True)
     tar = tmp_path / "d.tar"
     tar.write_text("keep")
     for args, existing in [
-        (["run", "-a", "random", "--seeds", "0", "--movements", "5", "--out", str(runs), "-q"], runs / "random-s0"),
+        (["run", "-a", "random", "--seeds", "0", "--movements", "5", "--out", str(runs), "-q"], next(runs.iterdir())),
         (["dataset", "build", str(runs), "--name", "x", "--version", "1", "--out", str(tar)], tar),
         (["env", "build", "--out", str(tar)], tar),
-        (["view", str(runs / "random-s0"), "--save", str(tar)], tar),
+        (["view", str(next(runs.iterdir())), "--save", str(tar)], tar),
     ]:
         res = runner.invoke(app, args)
         assert res.exit_code == 2, (args, res.output)

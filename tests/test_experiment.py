@@ -18,6 +18,7 @@ from sgim_repro.events import (
     RunStarted,
 )
 from sgim_repro.experiment import ALGORITHMS, RunConfig, run
+from sgim_repro.runner import run_dir_name
 from sgim_repro.sinks import MemorySink
 
 TINY = 300
@@ -165,7 +166,8 @@ def test_cli_run_writes_a_run_dir_and_refuses_to_overwrite(tmp_path):
     res = runner.invoke(app, args)
     assert res.exit_code == 0, res.output
     assert "final error" in res.output and "strategies: autonomous 100%" in res.output
-    d = tmp_path / "sagg-riac-s2"
+    d = tmp_path / run_dir_name(RunConfig(algorithm="sagg-riac", movements=60), 2)
+    assert d.name.startswith("sagg-riac-s2-") and len(d.name) == len("sagg-riac-s2-") + 8
     evs = read_archive(d / "events.mcap").events()
     assert isinstance(evs[0], RunStarted) and isinstance(evs[-1], RunFinished)
     assert json.loads((d / "manifest.json").read_text())["complete"] is True
@@ -204,4 +206,6 @@ def test_config_show_round_trips(tmp_path):
     assert cfg.algorithm == "sagg-riac" and cfg.learner.window == 10
     res = runner.invoke(app, ["run", "--config", str(f), "--movements", "30", "--out", str(tmp_path), "-q"])
     assert res.exit_code == 0, res.output
-    assert (tmp_path / "sagg-riac-s0" / "events.mcap").exists()
+    assert (
+        tmp_path / run_dir_name(RunConfig(algorithm="sagg-riac", movements=30, learner=cfg.learner), 0) / "events.mcap"
+    ).exists()

@@ -42,10 +42,10 @@ def test_the_extending_guide_runs_as_written(tmp_path):
                 ran.append((line, p.stdout))
     assert len(ran) >= 8
     outputs = dict(ran)
-    assert "toy_env:make" in outputs["$ sgim-repro inspect runs/sagg-riac-s0"]
-    assert "identical" in outputs["$ sgim-repro verify runs/sagg-riac-s0"]
+    assert "toy_env:make" in outputs["$ sgim-repro inspect runs/sagg-riac-s0-6db13f69"]
+    assert "identical" in outputs["$ sgim-repro verify runs/sagg-riac-s0-6db13f69"]
     assert (tmp_path / "figures" / "fig3.csv").is_file()
-    assert (tmp_path / "runs-strategy").is_dir() and (tmp_path / "runs-teachers" / "sgim-acts-s0").is_dir()
+    assert (tmp_path / "runs-strategy").is_dir() and (tmp_path / "runs-teachers" / "sgim-acts-s0-0691d88f").is_dir()
     refused = subprocess.run(
         [str(exe), "run", "-a", "sgim-acts", "--env", "toy_env:make", "--movements", "30", "--out", "refused"],
         cwd=tmp_path,

@@ -46,7 +46,7 @@ from sgim_repro.cli.app import app
 from sgim_repro.config import canonical_json
 from sgim_repro.events import EVENT_TYPES, Movement, json_schema
 from sgim_repro.experiment import RunConfig, run
-from sgim_repro.runner import run_to_dir
+from sgim_repro.runner import run_dir_name, run_to_dir
 from sgim_repro.sinks import MemorySink, Tee
 
 runner = CliRunner()
@@ -301,7 +301,7 @@ def test_figure_names_a_foreign_archive(world, tmp_path):
     runs = tmp_path / "runs"
     for alg in ALGORITHMS:
         run_to_dir(RunConfig(algorithm=alg, movements=40, eval_every=20), 0, runs, world=world)
-    bad = runs / "sgim-acts-s0" / "events.mcap"
+    bad = runs / run_dir_name(RunConfig(movements=40, eval_every=20), 0) / "events.mcap"
     src = read_archive(bad)
     bad.unlink()
     write_foreign(bad, src, mutate=_edit("kind", 5))
@@ -511,7 +511,7 @@ def finish(proc: subprocess.Popen, timeout: float = 60.0) -> tuple[int, str, str
 
 def kill_contract(tmp_path: Path, sig: int, delay: float = 0.0, twice: bool = False, check_prefix: bool = False):
     name = signal.Signals(sig).name
-    d = tmp_path / "sgim-acts-s0"
+    d = tmp_path / run_dir_name(RunConfig(movements=200_000), 0)
     proc = start_run(tmp_path)
     with fault(f"signal: {name} (run)"):
         if delay:  # a random moment once the run has started (its manifest written)

@@ -317,7 +317,7 @@ def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
         app, ["run", "-a", "sagg-riac", "--env", MOUNTAIN_CAR, "--movements", "300", *small, "--out", str(runs), "-q"]
     )
     assert res.exit_code == 0, res.output
-    run_dir = runs / "sagg-riac-s0"
+    (run_dir,) = runs.glob("sagg-riac-s0-*")  # <algorithm>-s<seed>-<hash8>: not the default config
     assert (run_dir / "events.mcap").stat().st_size > 10_000 and "300 movements" in res.output
     res = cli.invoke(app, ["inspect", str(run_dir), "--json"])
     assert res.exit_code == 0, res.output

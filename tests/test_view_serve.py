@@ -29,8 +29,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ch
 @pytest.fixture(scope="module")
 def run_dir(world, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
-    run_to_dir(RunConfig(movements=300), 0, out, world=world)
-    return out / "sgim-acts-s0"
+    return run_to_dir(RunConfig(movements=300), 0, out, world=world).path
 
 
 @pytest.fixture

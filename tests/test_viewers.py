@@ -24,8 +24,7 @@ def _strict():
 @pytest.fixture(scope="module")
 def run_dir(world, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
-    run_to_dir(RunConfig(movements=1200), 0, out, world=world)
-    return out / "sgim-acts-s0"
+    return run_to_dir(RunConfig(movements=1200), 0, out, world=world).path
 
 
 def rrd_verify(path: Path) -> subprocess.CompletedProcess:
@@ -71,7 +70,8 @@ def test_run_with_viewer_save(tmp_path):
         app, ["run", "-a", "mimicry-3", "--movements", "80", "--out", str(tmp_path), "-q", "--viewer", "save"]
     )
     assert res.exit_code == 0, res.output
-    rrd = tmp_path / "mimicry-3-s0" / "recording.rrd"
+    (run,) = tmp_path.glob("mimicry-3-s0-*")  # not the default config (80 movements): <algorithm>-s<seed>-<hash8>
+    rrd = run / "recording.rrd"
     assert rrd.is_file() and rrd_verify(rrd).returncode == 0
 
 
@@ -126,9 +126,9 @@ def test_two_saves_of_one_archive_compare_equal(run_dir, tmp_path):
 
 def test_several_runs_in_one_recording(run_dir, tmp_path):
     other = tmp_path / "runs"
-    run_to_dir(RunConfig(algorithm="sagg-riac", movements=300), 0, other)
+    sagg = run_to_dir(RunConfig(algorithm="sagg-riac", movements=300), 0, other).path
     out = tmp_path / "both.rrd"
-    res = runner.invoke(app, ["view", str(run_dir), str(other / "sagg-riac-s0"), str(run_dir), "--save", str(out)])
+    res = runner.invoke(app, ["view", str(run_dir), str(sagg), str(run_dir), "--save", str(out)])
     assert res.exit_code == 0, res.output
     assert "3 runs" in res.output
     paths = entities(rrd_print(out))

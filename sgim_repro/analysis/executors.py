@@ -36,8 +36,7 @@ def run_job(config: dict, seed: int) -> RunBytes:
 
     cfg = from_nested(RunConfig, config, "a job")
     with tempfile.TemporaryDirectory(prefix="sgim-repro-job-") as tmp:
-        run_to_dir(cfg, seed, Path(tmp), world=load_world(cfg))
-        d = Path(tmp) / f"{cfg.algorithm}-s{seed}"
+        d = run_to_dir(cfg, seed, Path(tmp), world=load_world(cfg)).path
         return RunBytes(cfg.algorithm, seed, (d / ARCHIVE).read_bytes(), (d / MANIFEST).read_bytes())
 
 
