@@ -198,6 +198,20 @@ class Dataset:
         """``name@version``."""
         return f"{self.index['name']}@{self.index['version']}"
 
+    def __repr__(self) -> str:
+        """One line: name, runs, algorithms, seeds, movements and folder (not the nine configs of the index)."""
+        runs = self.index.get("runs", [])
+        proto = self.index.get("protocol", {})
+        algs = sorted(proto.get("algorithms") or {r.get("algorithm") for r in runs} - {None})
+        seeds = sorted(proto.get("seeds") or {r.get("seed") for r in runs} - {None})
+        moves = proto.get("movements") or []
+        span = f"{seeds[0]}-{seeds[-1]}" if seeds and seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
+        shown = ", ".join(algs) if len(algs) <= 3 else f"{len(algs)} ({algs[0]} ... {algs[-1]})"
+        return (
+            f"<Dataset {self.name}: {len(runs)} runs, algorithms {shown}, seeds {span}, "
+            f"movements {', '.join(f'{m:,}' for m in moves) or '?'}; {self.path}>"
+        )
+
     def _read(self, r: dict, listed: dict) -> Archive:
         rel = f"{r['run']}/{ARCHIVE}"
         if rel not in listed:

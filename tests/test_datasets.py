@@ -826,3 +826,11 @@ def test_build_prints_a_registry_file_that_the_registry_reads_back(run_folder, s
     assert [e["name"] for e in registry()] == ["quick", "mine"]
     assert runner.invoke(app, ["dataset", "fetch", "mine"]).exit_code == 0
     assert load("mine@3").table("runs").height == 4
+
+
+def test_a_dataset_repr_is_one_short_line():
+    text = repr(load("quick"))
+    assert "\n" not in text and len(text) < 250, text
+    assert text.startswith(
+        "<Dataset quick@1: 72 runs, algorithms 9 (emulation-1 ... sgim-acts), seeds 0-7, movements 2,000;"
+    )
