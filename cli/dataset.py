@@ -25,10 +25,18 @@ def build(
     licence: Annotated[str, typer.Option(help="Licence of the data.")] = "CC-BY-4.0",
     force: Annotated[bool, typer.Option("--force", help="Overwrite --out.")] = False,
 ) -> None:
-    """Build a dataset from complete runs (deterministic: the same runs give the same bytes) and print
-    a registry file for it.
+    """Build a dataset from complete runs (deterministic: the same runs give the same bytes); for a .tar,
+    print on stdout the whole registry file that publishes it.
 
-    Example: sgim-repro dataset build runs/ --name my-ablation --version 1 --out my-ablation-1.tar
+    The registry file is {"datasets": [ENTRY]}: save it (stdout only holds it; messages go to stderr), put
+    the URL where you host the .tar in the entry's "urls", and name the file in $SGIM_REPRO_REGISTRY (paths
+    separated by ":"). A file holding only the entry, or a list of entries, is refused with a one-line error.
+
+    Example:
+
+      sgim-repro dataset build runs/ --name my-runs --version 1 --out my-runs-1.tar > my-registry.json
+
+      SGIM_REPRO_REGISTRY=$PWD/my-registry.json sgim-repro dataset info my-runs
     """
     from sgim_repro.datasets import DatasetError
     from sgim_repro.datasets import build as build_dataset
@@ -38,12 +46,18 @@ def build(
         p = build_dataset(
             list(runs), name=name, version=version, out=out, description=description, licence=licence, force=force
         )
-        typer.echo(f"wrote {p}")
+        typer.echo(f"wrote {p}", err=True)
         if p.suffix == ".tar":
             from sgim_repro.datasets.registry import entry_for_tar
 
-            entry = entry_for_tar(p, name=name, version=version, urls=["https://YOUR-HOST/" + p.name])
-            typer.echo("a registry file for it (save it, put your URL in, and name it in $SGIM_REPRO_REGISTRY):")
+            urls = [str(p.resolve()), "https://YOUR-HOST/" + p.name]
+            entry = entry_for_tar(p, name=name, version=version, urls=urls, description=description)
+            typer.echo(
+                "the registry file for it follows on stdout: save it (e.g. > registry.json) and name it in "
+                "$SGIM_REPRO_REGISTRY; its first URL is the .tar on this machine, the second a placeholder: "
+                "put where you publish the .tar",
+                err=True,
+            )
             typer.echo(json.dumps({"datasets": [entry]}, indent=2, sort_keys=True))
     except DatasetError as exc:
         fail(str(exc))
@@ -58,9 +72,10 @@ def list_() -> None:
         entries = registry()
     except DatasetError as exc:
         fail(str(exc))
-    for e in entries:
-        spec = f"{e['name']}@{e['version']}"
-        typer.echo(f"{spec:20s} {e['bytes'] / 1e6:8.1f} MB  {e.get('description', '')}")
+    rows = [(f"{e['name']}@{e['version']}", f"{e['bytes'] / 1e6:.1f} MB", e.get("description", "")) for e in entries]
+    widths = [max((len(r[i]) for r in rows), default=0) for i in range(2)]
+    for spec, size, description in rows:
+        typer.echo(f"{spec:<{widths[0]}}  {size:>{widths[1]}}  {description}".rstrip())
 
 
 @app.command()

@@ -820,12 +820,37 @@ def test_build_prints_a_registry_file_that_the_registry_reads_back(run_folder, s
         app, ["dataset", "build", str(run_folder), "--name", "mine", "--version", "3", "--out", str(out)]
     )
     assert res.exit_code == 0, res.output
-    printed = json.loads(res.stdout[res.stdout.index("{") :])
-    printed["datasets"][0]["urls"] = [str(out)]
-    monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(_write_registry(sandbox / "mine.json", printed)))
+    printed = json.loads(res.stdout)  # stdout is the whole registry file, messages are on stderr
+    assert set(printed) == {"datasets"} and printed["datasets"][0]["urls"][0] == str(out.resolve())
+    assert "SGIM_REPRO_REGISTRY" in res.stderr and "wrote" in res.stderr
+    reg = sandbox / "mine.json"
+    reg.write_text(res.stdout)  # saved as printed: `dataset build ... > mine.json`
+    monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(reg))
     assert [e["name"] for e in registry()] == ["quick", "mine"]
     assert runner.invoke(app, ["dataset", "fetch", "mine"]).exit_code == 0
     assert load("mine@3").table("runs").height == 4
+    res = runner.invoke(app, ["dataset", "list"])
+    lines = res.stdout.splitlines()
+    assert res.exit_code == 0 and len(lines) == 2, res.output
+    assert len({line.index(" MB") for line in lines}) == 1, lines  # sizes right-aligned, descriptions after
+
+
+@pytest.mark.parametrize(
+    ("content", "hint"),
+    [
+        ('{"name": "x", "version": "1"}', 'wrap it in {"datasets": [...]}'),
+        ('[{"name": "x"}]', "got a list"),
+        ('{"datasets": [', "is not valid JSON"),
+    ],
+)
+def test_a_pasted_entry_a_list_or_broken_json_is_one_line_naming_the_file(sandbox, monkeypatch, content, hint):
+    reg = sandbox / "pasted.json"
+    reg.write_text(content)
+    monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(reg))
+    for args in (["dataset", "list"], ["dataset", "info", "quick"]):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+        assert res.stderr.count("\n") == 1 and str(reg) in res.stderr and hint in res.stderr, res.stderr
 
 
 def test_a_dataset_repr_is_one_short_line():
