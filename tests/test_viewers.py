@@ -169,8 +169,8 @@ def test_inspect_a_bad_archive(tmp_path):
 
 
 class _Wrapped:
-    """An environment the trace worker cannot rebuild from ``(module, class, config)``: it is defined in a test
-    module (not importable in the worker) and takes another environment, not a config."""
+    """An environment no other process can rebuild: not built by ``build_env`` from a name or an import path
+    (it wraps another environment, in a test module)."""
 
     def __init__(self, inner) -> None:
         self.inner = inner
@@ -196,3 +196,125 @@ def test_a_worker_that_cannot_rebuild_the_environment_falls_back_to_tracing_here
     text = rrd_print(path)
     assert "/world/arm" in entities(text)  # drawn all the same, in this process
     assert rrd_verify(path).returncode == 0
+    (note,) = [line for line in log_lines(path) if line.startswith("trace worker")]
+    assert "_Wrapped was not built from a name or an import path" in note and "tracing in this process" in note
+
+
+def log_lines(path: Path) -> list[str]:
+    """Every text of the recording's log entity, in the order of its chunks."""
+    from rerun.chunk import RrdReader
+
+    out = []
+    for chunk in RrdReader(path).stream():
+        if str(chunk.entity_path) == "/log":
+            batch = chunk.to_record_batch()
+            out += [t for row in batch.column(batch.schema.names.index("TextLog:text")).to_pylist() for t in row]
+    return out
+
+
+#: an import-path environment that draws its movements (docs/extending.md's arm, with a Trace), and prints
+TRACED_TOY = """
+import math
+
+import numpy as np
+
+from sgim_repro.env.base import Outcome, OutcomeSpace, Trace, check_policy
+
+
+class TracedArm:
+    name = "traced-two-joint-arm"
+    policy_dim = 2
+    deterministic = True
+
+    def __init__(self, l1, l2):
+        self.l1, self.l2 = l1, l2
+        self.spaces = (OutcomeSpace("hand", ("x_m", "y_m"), (-1.0, -1.0), (1.0, 1.0)),)
+        self.config = {"l1": l1, "l2": l2}
+
+    def execute(self, policy, rng=None, *, trace=False):
+        a, b = (math.pi * v for v in check_policy(policy, 2))
+        elbow = (self.l1 * math.cos(a), self.l1 * math.sin(a))
+        hand = (elbow[0] + self.l2 * math.cos(a + b), elbow[1] + self.l2 * math.sin(a + b))
+        tr = None
+        if trace:
+            t = np.linspace(0.0, 1.0, 5)
+            joints = np.array([[(0.0, 0.0), (s * elbow[0], s * elbow[1]), (s * hand[0], s * hand[1])] for s in t])
+            tr = Trace(t, joints, joints[:, 2].copy(), t.copy())
+        return Outcome("hand", hand, trace=tr)
+
+
+def make(l1=0.6, l2=0.4):
+    print("building the traced arm")  # on the worker's stdout: it must not be taken for an answer
+    return TracedArm(l1, l2)
+"""
+
+
+@pytest.fixture
+def toy_folder(tmp_path, monkeypatch):
+    """A folder holding ``traced_toy_env.py``, as the current folder (found there as docs/extending.md says)."""
+    (tmp_path / "traced_toy_env.py").write_text(TRACED_TOY)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", list(sys.path))  # the registry appends the current folder: undone after
+    yield tmp_path
+    sys.modules.pop("traced_toy_env", None)
+
+
+def test_the_trace_worker_rebuilds_an_import_path_environment(toy_folder, capfd):
+    import numpy as np
+
+    from sgim_repro.env.registry import env_spec, make_env, rebuild_recipe
+    from sgim_repro.viewers.trace_worker import TraceWorker
+
+    env = make_env("traced_toy_env:make", {"l1": 0.7})
+    assert env_spec(env) == ("traced_toy_env:make", {"l1": 0.7})
+    worker = TraceWorker(rebuild_recipe(*env_spec(env)))
+    for i, p in enumerate([(0.1, 0.2), (-0.5, 0.9)]):
+        worker.submit(i, p)
+    answers = worker.collect(wait=True)
+    worker.close()
+    assert [a[0] for a in answers] == [0, 1]
+    for (_, joints, ball), p in zip(answers, [(0.1, 0.2), (-0.5, 0.9)], strict=True):
+        here = env.execute(np.asarray(p), trace=True).trace
+        assert np.array_equal(joints, here.joints[-1]) and np.array_equal(ball, here.ball)
+    err = capfd.readouterr().err
+    assert "building the traced arm" in err and "Traceback" not in err  # its print went to stderr
+
+
+def test_run_with_viewer_save_traces_an_import_path_environment(toy_folder, capfd):
+    args = ["run", "-a", "sagg-riac", "--env", "traced_toy_env:make", "--movements", "300", "--out", "runs", "-q"]
+    res = runner.invoke(app, [*args, "--viewer", "save"])
+    assert res.exit_code == 0, res.output
+    (rrd,) = (toy_folder / "runs").glob("sagg-riac-s0*/recording.rrd")
+    assert rrd_verify(rrd).returncode == 0
+    assert {"/world/arm", "/world/ball_path", "/animation/learner/arm"} <= entities(rrd_print(rrd))
+    logs = log_lines(rrd)
+    assert not [line for line in logs if "trace worker" in line or "no traces" in line], logs
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_an_environment_without_traces_is_said_once_and_not_re_executed(tmp_path, monkeypatch):
+    """The Gymnasium adapter rebuilds in the worker, but its movements have no Trace: one line says so."""
+    pytest.importorskip("gymnasium")
+    import dataclasses
+
+    from sgim_repro.experiment import load_world, run
+    from sgim_repro.viewers import trace_worker
+    from sgim_repro.viewers.rerun_sink import RerunSink, recording
+
+    cfg = RunConfig(algorithm="random", env="sgim_repro.env.gym_adapter:mountain_car", movements=120, eval_every=20)
+    cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, random_benchmark_policies=50, benchmark_size=5))
+    world = load_world(cfg)
+    submitted = []
+    real_submit = trace_worker.TraceWorker.submit
+    monkeypatch.setattr(trace_worker.TraceWorker, "submit", lambda w, i, p: (submitted.append(i), real_submit(w, i, p)))
+    path = tmp_path / "g.rrd"
+    sink = RerunSink(
+        recording("g", "save", path), world, trace="all", animate="none", trace_in_worker=True, deterministic=True
+    )  # deterministic: the worker's answers are read at each evaluation
+    run(cfg, 0, sink, world=world)
+    sink.close()
+    (note,) = [line for line in log_lines(path) if "no traces" in line]
+    assert note.startswith("no traces: mountain-car's execute(policy, rng, trace=True) returned no Trace")
+    assert not [line for line in log_lines(path) if "trace worker" in line]  # the worker rebuilt it
+    assert 0 < len(submitted) < cfg.movements  # it stopped asking
+    assert "/world/arm" not in entities(rrd_print(path))

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 import time
 from collections import defaultdict
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -81,7 +83,12 @@ class RerunSink:
             (the first of an episode, at most one every :data:`TRACE_EVERY` movements: the default, cheap
             enough for a live run), ``"first"`` (the first of each episode), ``"all"`` or ``"none"``.
         trace_in_worker: re-execute them in a separate process (the second core of a 2-core machine), so
-            that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores.
+            that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores. The worker
+            rebuilds the environment from ``env_spec`` (:func:`~sgim_repro.env.registry.rebuild_env`); an
+            environment it cannot rebuild is traced in this process (the log says why).
+        env_spec: ``(name or import path, options)`` that :func:`~sgim_repro.env.registry.build_env` rebuilds
+            the world's environment from; None: :func:`~sgim_repro.env.registry.env_spec` (known for the
+            built-in arms and for anything built from an import path in this process).
         animate: episodes animated on the ``animation`` timeline: ``"auto"``, ``"none"`` or numbers
             (``"3,40"``); see :class:`~.animation.Animator`.
         run: the run's label and entity-path prefix (several runs in one recording); default: no prefix.
@@ -107,6 +114,7 @@ class RerunSink:
         close_recording: bool = True,
         flush_every: int = 0,
         deterministic: bool = False,
+        env_spec: tuple[str, Mapping[str, Any]] | None = None,
     ) -> None:
         if trace not in TRACES:
             raise ValueError(f"trace must be one of {', '.join(TRACES)}, got {trace!r}")
@@ -122,11 +130,8 @@ class RerunSink:
         self._episodes = parse_episodes(animate)
         if trace_in_worker is None:
             trace_in_worker = (os.cpu_count() or 1) > 1 and trace != "none"
-        self._worker = None
-        if trace_in_worker:
-            from .trace_worker import TraceWorker
-
-            self._worker = TraceWorker(world.env)
+        self._notes: list[str] = []  # said in the log after the run's first line
+        self._worker = self._start_worker(world.env, env_spec) if trace_in_worker and trace != "none" else None
         self.env = world.env
         self.polar = getattr(self.env, "name", "") == "tabletop"
         self._anim_bounds = arm_bounds(self.env)
@@ -154,7 +159,28 @@ class RerunSink:
         self._split_since = False
         self._picture_at = -PICTURE_EVERY
         self._picture_due: int | None = None  # a picture skipped since the last one
+        self._traced_any = False
+        self._untraceable = False  # the environment gives no traces: nothing more is re-executed
         self._closed = False
+
+    def _start_worker(self, env, given: tuple[str, Mapping[str, Any]] | None):
+        """The trace worker for ``env``, or None (tracing in this process; :attr:`_notes` says why)."""
+        from sgim_repro.env.registry import env_spec, rebuild_recipe
+
+        from .trace_worker import TraceWorker
+
+        spec = given if given is not None else env_spec(env)
+        if spec is None:
+            self._notes.append(
+                f"trace worker: this {type(env).__name__} was not built from a name or an import path "
+                "(sgim_repro.env.registry.build_env), so no other process can rebuild it; tracing in this process"
+            )
+            return None
+        try:
+            return TraceWorker(rebuild_recipe(*spec))
+        except OSError as exc:
+            self._notes.append(f"trace worker: not started ({exc}); tracing in this process")
+            return None
 
     # ----- helpers -------------------------------------------------------------------------------
     def path(self, rel: str) -> str:
@@ -242,6 +268,9 @@ class RerunSink:
             ).partition([len(self.kinds)]),
         )
         self._text(0, f"{ev.algorithm} seed {ev.seed}: config {ev.config_hash}, world {ev.world_data_hash}")
+        for note in self._notes:
+            self._text(0, note)
+        self._notes.clear()
         self._regions(0)
 
     def _outline(self, s) -> np.ndarray:
@@ -291,13 +320,16 @@ class RerunSink:
         rows.values["positions"].append(self.xy(ev.value))
         rows.values["colors"].append(colour)
         rows.values["radii"].append(-1.0)
-        if self.trace == "all" or (
-            self._first_of_episode
-            and (self.trace == "first" or (self.trace == "sampled" and ev.index - self._traced_at >= TRACE_EVERY))
+        if not self._untraceable and (
+            self.trace == "all"
+            or (
+                self._first_of_episode
+                and (self.trace == "first" or (self.trace == "sampled" and ev.index - self._traced_at >= TRACE_EVERY))
+            )
         ):
             self._traced_at = ev.index
             self._draw_movement(ev, colour)
-        if self.animator.wants():
+        if self.animator.wants() and not self._untraceable:
             self._animate(ev)
         self._first_of_episode = False
 
@@ -426,6 +458,21 @@ class RerunSink:
         tr = trace_of(self.env, ev.policy, ev.index)
         if tr is not None:
             self._traces.append((ev.index, colour, *tr))
+            self._traced_any = True
+        else:
+            self._untraced(ev.index)
+
+    def _untraced(self, index: int) -> None:
+        """Movement ``index`` came back without a trace: if none ever had one, say so once and stop asking."""
+        if self._traced_any or self._untraceable:
+            return
+        self._untraceable = True
+        self._text(
+            index,
+            f"no traces: {getattr(self.env, 'name', type(self.env).__name__)}'s execute(policy, rng, trace=True) "
+            f"returned no Trace (movement {index}), so the table draws no arm or ball path and no episode is "
+            "animated; no movement is re-executed for them from now on",
+        )
 
     def _stop_worker(self, why: str) -> None:
         """The worker failed: say so in the log, reap it, trace in this process from now on."""
@@ -454,6 +501,9 @@ class RerunSink:
             colour = self._colour_of.pop(index, BLACK)
             if joints is not None:
                 self._traces.append((index, colour, joints, ball))
+                self._traced_any = True
+            else:
+                self._untraced(index)
 
     def _execute(self, env, policy, index: int):
         rng = None if env.deterministic else np.random.default_rng(index)
@@ -475,6 +525,7 @@ class RerunSink:
             self.animator.teacher_motion(self._execute(tenv, policy, ev.index) if tenv is not None else None)
         motion = self._execute(self.env, ev.policy, ev.index)
         if motion is None:
+            self._untraced(ev.index)
             return
         self._log_segment(self.animator.add(ev.index, motion))
 

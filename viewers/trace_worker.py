@@ -1,18 +1,21 @@
 """A child process that re-executes movements with drawing data, so a live Rerun view costs the run
 almost nothing on a machine with a second core.
 
-Started as ``python -P -m sgim_repro.viewers.trace_worker`` (-P: never the current folder; no multiprocessing: nothing of the parent's
-main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The first request is
-``(module, class, config)``: the environment to build (from its config, never a pickled Space); every
-next one ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``. A child that cannot build the
-environment (one that is not ``Class(config)``) answers ``("error", why)`` and exits; the parent then
-traces in its own process.
+Started as ``python -P -m sgim_repro.viewers.trace_worker`` (-P: never the current folder; no multiprocessing:
+nothing of the parent's main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The
+first request is the environment's :func:`~sgim_repro.env.registry.rebuild_recipe` (its name or import path,
+options, and the parent's ``sys.path`` and working folder): the child builds it with
+:func:`~sgim_repro.env.registry.rebuild_env`, as ``env check``'s fresh-process digest does (never a pickled
+environment). Every next request is ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``. A
+child that cannot build the environment answers ``("error", why)`` and exits; the parent then traces in its
+own process. The child's own stdout is its stderr: what an environment's module prints cannot corrupt the
+answers.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib
+import os
 import pickle
 import queue
 import struct
@@ -47,15 +50,21 @@ def trace_of(env, policy, index: int):
 
 
 class TraceWorker:
-    """Parent side: submit movements, collect their traces as they come back."""
+    """Parent side: submit movements, collect their traces as they come back.
 
-    def __init__(self, env) -> None:
+    Args:
+        recipe: the environment's :func:`~sgim_repro.env.registry.rebuild_recipe`.
+    """
+
+    def __init__(self, recipe: dict) -> None:
         self._proc = subprocess.Popen(
             [sys.executable, "-P", "-m", "sgim_repro.viewers.trace_worker"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            cwd=recipe["cwd"],
         )
-        _send(self._proc.stdin, (type(env).__module__, type(env).__name__, env.config))
+        self.spec = recipe["spec"]
+        _send(self._proc.stdin, recipe)
         self.results: queue.Queue = queue.Queue()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -121,15 +130,19 @@ class TraceWorker:
 
 def main() -> None:
     """Child side."""
-    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    inp = sys.stdin.buffer
+    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")  # the answers' own pipe ...
+    sys.stdout.flush()
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # ... and whatever else is printed goes to stderr
     first = _recv(inp)
     if first is None:  # the parent went away before asking anything
         return
-    module, name, config = first
+    from sgim_repro.env.registry import rebuild_env
+
     try:
-        env = getattr(importlib.import_module(module), name)(config)
-    except Exception as exc:  # noqa: BLE001 - any environment that cannot be rebuilt from its config
-        _send(out, (ERROR, f"{module}.{name} cannot be rebuilt from its config in the worker: {exc}"))
+        env = rebuild_env(first)
+    except Exception as exc:  # noqa: BLE001 - user code: whatever stops the rebuild is named, not a traceback
+        _send(out, (ERROR, f"environment {first.get('spec')!r} cannot be rebuilt in the worker: {exc}"))
         out.flush()
         return
     while (req := _recv(inp)) is not None:

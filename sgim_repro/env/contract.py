@@ -36,7 +36,7 @@ from ..config import Config, option, positive, to_dict
 from ..fingerprint import platform_fingerprint
 from ..seeding import generator
 from .base import Outcome, PolicyError, Request, Teacher, Trace, check_policy
-from .registry import EnvError, build_env, check_environment
+from .registry import EnvError, build_env, check_environment, rebuild_env, rebuild_recipe
 from .tabletop import TabletopConfig
 
 if TYPE_CHECKING:
@@ -110,7 +110,7 @@ def contract_digest(env: Any, policies: np.ndarray, seed: int) -> str:
 
 def _digest_in_child(payload: dict) -> None:
     """The fresh process's side of :func:`fresh_process_digest` (its ``sys.path`` is already the parent's)."""
-    env = build_env(payload["spec"], payload["options"])
+    env = rebuild_env(payload)
     sys.stdout.write(contract_digest(env, payload["policies"], payload["seed"]) + "\n")
 
 
@@ -130,7 +130,7 @@ def fresh_process_digest(spec: str, options: Mapping[str, Any], policies: np.nda
     Raises:
         RuntimeError: the process failed (its last line of stderr) or timed out.
     """
-    payload = {"path": list(sys.path), "spec": spec, "options": dict(options), "policies": policies, "seed": seed}
+    payload = {**rebuild_recipe(spec, options), "policies": policies, "seed": seed}
     try:
         out = subprocess.run(
             [sys.executable, "-P", "-c", _CHILD],

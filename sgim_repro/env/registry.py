@@ -20,6 +20,7 @@ without shadowing an installed package).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.metadata
@@ -27,6 +28,7 @@ import math
 import os
 import re
 import sys
+import weakref
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -142,9 +144,11 @@ def build_env(spec: str, options: Mapping[str, Any] | None = None) -> Any:
         return ReachingArm(from_dict(ReachConfig, options, source="reach"))
     factory = load_factory(spec)
     try:
-        return factory(**options)
+        env = factory(**dict(options))
     except Exception as exc:  # user code: any error is named
         raise EnvError(f"environment {spec!r}: the factory raised {type(exc).__name__}: {exc}") from exc
+    _remember(env, spec, options)
+    return env
 
 
 def make_env(spec: str, options: Mapping[str, Any] | None = None) -> Environment:
@@ -154,6 +158,60 @@ def make_env(spec: str, options: Mapping[str, Any] | None = None) -> Environment
         EnvError: see :func:`load_factory` and :func:`check_environment`; also a factory that raises.
     """
     return check_environment(build_env(spec, options), spec)
+
+
+# ----- rebuilding an environment in another process ---------------------------------------------------
+#: id(env) -> (a reference to env, spec, options) of every environment an import path built in this process
+_BUILT: dict[int, tuple[Callable[[], Any], str, dict[str, Any]]] = {}
+
+
+def _remember(env: Any, spec: str, options: dict[str, Any]) -> None:
+    key = id(env)
+    try:
+        ref: Callable[[], Any] = weakref.ref(env)
+        weakref.finalize(env, _BUILT.pop, key, None)
+    except TypeError:  # no weak references to it (__slots__): keep it alive, so that its id stays its own
+        ref = functools.partial(lambda e: e, env)
+    _BUILT[key] = (ref, spec, dict(options))
+
+
+def env_spec(env: Any) -> tuple[str, dict[str, Any]] | None:
+    """``(spec, options)`` that :func:`build_env` rebuilds ``env`` from, or None when nothing says.
+
+    Known for an environment built by :func:`build_env` from an import path in this process (remembered by
+    identity), and for the built-in arms (``tabletop``: a :class:`~.tabletop.TabletopArm` with the learner's
+    body; ``reach``: a :class:`~.reach.ReachingArm`; their options are their config's fields).
+    """
+    hit = _BUILT.get(id(env))
+    if hit is not None and hit[0]() is env:
+        return hit[1], dict(hit[2])
+    tabletop = sys.modules.get(__package__ + ".tabletop")  # never imported here: pymunk is slow to import
+    if tabletop is not None and type(env) is tabletop.TabletopArm and env.body == tabletop.LEARNER_BODY:
+        return "tabletop", to_dict(env.config)
+    reach = sys.modules.get(__package__ + ".reach")
+    if reach is not None and type(env) is reach.ReachingArm:
+        return "reach", to_dict(env.config)
+    return None
+
+
+def rebuild_recipe(spec: str, options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """What another process needs to build the same environment (:func:`rebuild_env` there): ``spec``,
+    ``options``, and this process's ``sys.path`` and working folder (so that a module found through them,
+    such as ``./toy_env.py``, is found there too). Picklable; every key is a builtin type."""
+    return {"spec": spec, "options": dict(options or {}), "path": list(sys.path), "cwd": os.getcwd()}
+
+
+def rebuild_env(recipe: Mapping[str, Any]) -> Any:
+    """The other process's side of :func:`rebuild_recipe`: take the parent's ``sys.path`` and working folder
+    (this process is the environment's from now on), then :func:`build_env`.
+
+    Raises:
+        EnvError, ConfigError: as :func:`build_env`; OSError: the working folder is gone.
+    """
+    sys.path[:] = list(recipe["path"])
+    if os.getcwd() != recipe["cwd"]:
+        os.chdir(recipe["cwd"])
+    return build_env(recipe["spec"], recipe["options"])
 
 
 def env_config(env: Any) -> dict | None:
@@ -166,6 +224,13 @@ def env_config(env: Any) -> dict | None:
     if isinstance(cfg, Mapping):
         return {str(k): v for k, v in cfg.items()}
     return {"repr": repr(cfg)}
+
+
+@functools.cache
+def _packages_distributions() -> Mapping[str, list[str]]:
+    """:func:`importlib.metadata.packages_distributions`, once per process (it reads every installed
+    distribution's file list: 0.1 to 0.7 s)."""
+    return importlib.metadata.packages_distributions()
 
 
 def provenance(spec: str, options: Mapping[str, Any], env: Any) -> dict[str, str]:
@@ -185,7 +250,7 @@ def provenance(spec: str, options: Mapping[str, Any], env: Any) -> dict[str, str
     except (OSError, TypeError):
         sha = "unknown"
     top = spec.partition(":")[0].split(".")[0]
-    dists = importlib.metadata.packages_distributions().get(top, [])
+    dists = _packages_distributions().get(top, [])
     if dists:
         dist, version = dists[0], importlib.metadata.version(dists[0])
     else:
