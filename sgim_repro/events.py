@@ -11,7 +11,15 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""The record's version, written by default. Version 2 changed only the MCAP clock (``log_time`` and
+``publish_time``: one movement = one millisecond, :data:`NS_PER_MOVEMENT`) and added ``schema_version`` and
+``clock`` to the ``run`` metadata; every message's fields are the same as in version 1."""
+READABLE_SCHEMA_VERSIONS = (1, 2)
+"""The versions this sgim-repro reads (and re-writes byte for byte, for ``verify``)."""
+NS_PER_MOVEMENT = {1: 1, 2: 1_000_000}
+"""``log_time`` units (nanoseconds) per movement, per schema version: version 1 wrote the bare movement index,
+which MCAP tools read as nanoseconds since 1970; version 2 writes one movement as one millisecond."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -214,15 +222,15 @@ def _json_type(tp: Any) -> dict[str, Any]:
     raise TypeError(f"no JSON Schema type for {tp!r}")
 
 
-def json_schema(cls: type[Event]) -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of one event type's messages."""
+def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one event type's messages, as written by schema ``version``."""
     import typing
 
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls)]
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "$id": f"sgim-repro/events/{cls.TOPIC}/v{SCHEMA_VERSION}",
+        "$id": f"sgim-repro/events/{cls.TOPIC}/v{version}",
         "title": f"sgim_repro.{cls.__name__}",
         "description": (cls.__doc__ or "").strip(),
         "type": "object",

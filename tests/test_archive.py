@@ -66,9 +66,51 @@ def test_reference_reader_with_crc_validation(recorded):
         msgs = list(reader.iter_messages(log_time_order=False))
     assert len(msgs) == len(events)
     moves = [(m.log_time, json.loads(m.data)["index"]) for _, c, m in msgs if c.topic == "movement"]
-    assert all(t == i for t, i in moves)  # logical clock: a movement's own index
+    assert all(t == i * 1_000_000 for t, i in moves)  # logical clock: a movement's own index, 1 ms each
     times = [m.log_time for _, _, m in msgs]
     assert times == sorted(times)
+    assert all(m.publish_time == m.log_time for _, _, m in msgs)
+
+
+def test_the_clock_is_stated_in_the_archive_and_reads_as_milliseconds(recorded):
+    """Schema 2: MCAP tools see a run of N movements last N ms from time 0, stated in the ``run`` metadata."""
+    path, events = recorded
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        stats = reader.get_summary().statistics
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    n = sum(isinstance(e, Movement) for e in events)
+    assert stats.message_start_time == 0
+    assert stats.message_end_time == n * 1_000_000  # the final evaluation, after the last movement
+    assert meta["run"]["schema_version"] == "2"
+    assert "1 ms" in meta["run"]["clock"]
+    assert read_archive(path).started().schema_version == 2
+
+
+def test_a_version_1_archive_is_rewritten_byte_for_byte_and_read_like_version_2(recorded, tmp_path):
+    """``McapSink(schema_version=1)`` writes what sgim-repro wrote before version 2 (bare movement index as
+    ``log_time``, no clock metadata, v1 schema ids); it reads back to the same events but the start event's
+    ``schema_version``."""
+    _, events = recorded
+    v1 = tmp_path / "v1.mcap"
+    sink = McapSink(v1, flush_every=500, schema_version=1)
+    for e in events:
+        sink.emit(e)
+    sink.close()
+    with open(v1, "rb") as f:
+        reader = make_reader(f)
+        msgs = list(reader.iter_messages(log_time_order=False))
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        ids = {json.loads(s.data)["$id"] for s in reader.get_summary().schemas.values()}
+    clock = [m.log_time for _, c, m in msgs if c.topic == "movement"]
+    assert clock == list(range(len(clock)))
+    assert set(meta["run"]) == {"algorithm", "seed", "config_hash"}
+    assert all(i.endswith("/v1") for i in ids)
+    back = read_archive(v1).events()
+    assert back[0].schema_version == 1
+    assert back[1:] == events[1:]
+    with pytest.raises(ValueError, match="schema_version = 3: expected one of 1, 2"):
+        McapSink(tmp_path / "v3.mcap", schema_version=3)
 
 
 def test_rerun_cli_reads_the_archive(recorded):
@@ -143,7 +185,9 @@ def test_tables_equal_what_the_run_logged(recorded):
 def test_every_event_type_has_a_json_schema():
     for cls in EVENT_TYPES:
         s = json_schema(cls)
-        assert s["$id"].endswith("/v1") and s["additionalProperties"] is False
+        assert s["$id"].endswith("/v2") and s["additionalProperties"] is False
+        old = json_schema(cls, 1)  # version 2 changed the clock alone: the same fields
+        assert old["$id"].endswith("/v1") and {**old, "$id": s["$id"]} == s
         assert set(s["required"]) == set(s["properties"])
 
 

@@ -250,18 +250,37 @@ def test_sgim_d_teacher_and_cycle_rules(world):
 # ----- the record -------------------------------------------------------------------------------------------
 #: sha256 of the archives of two built-in runs as made at commit 9d4f6b7, before environments, teachers and
 #: strategies became pluggable (seed 3, 300 movements, eval_every 100): the refactor must not change a byte.
+#: These are record schema version 1 archives; written with ``McapSink(schema_version=1)`` they still come out
+#: byte for byte (what ``verify`` of an old archive relies on).
 GOLDEN = {
     ("tabletop", "sgim-acts"): "4eaae45e27015ecb7c909b2dde605059accb075979354b5373ee11273ceeb0f0",
     ("reach", "sagg-riac"): "a14afec7897019ecf1616e92251d19097e8e2e07f56d26dbe2e3e35f4c7c427b",
+}
+#: The same runs in schema version 2 (the clock: one movement = 1 ms), as first written by the commit that
+#: introduced it. A change here is a change of the record: it needs a new schema version.
+GOLDEN_V2 = {
+    ("tabletop", "sgim-acts"): "240834bceec63d3cd9b51d6ecbd6bbec27507a2109bd1ca070348015578bca24",
+    ("reach", "sagg-riac"): "ce23428a8ce7c41e47171146bcf30a11d231c374a2aa382cfbfbba1551c8946d",
 }
 
 
 @pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN))
 def test_builtin_records_are_byte_identical_to_before_the_refactor(tmp_path, env, algorithm):
+    from sgim_repro.archive.writer import McapSink
+
+    cfg = RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100)
+    sink = McapSink(tmp_path / "v1.mcap", schema_version=1)
+    run(cfg, 3, sink)
+    sink.close()
+    assert hashlib.sha256((tmp_path / "v1.mcap").read_bytes()).hexdigest() == GOLDEN[(env, algorithm)]
+
+
+@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V2))
+def test_builtin_records_in_the_current_schema_are_pinned(tmp_path, env, algorithm):
     from sgim_repro.runner import run_to_dir
 
     s = run_to_dir(RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100), 3, tmp_path)
-    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN[(env, algorithm)]
+    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V2[(env, algorithm)]
 
 
 def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypatch):

@@ -8,6 +8,7 @@ reports its progress, and for an incomplete archive stops once it is past the ar
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import tempfile
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import ConfigError, from_nested, to_dict
-from ..events import Event, RunStarted
+from ..events import READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, Event, RunStarted
 from ..fingerprint import platform_fingerprint
 from ..sinks import Tee
 from .reader import Archive, ArchiveError, read_archive
@@ -100,12 +101,17 @@ class _Compare:
     ``prefix``: the archive is incomplete; stop the re-run (:class:`_PrefixDone`) once it is past its end.
     """
 
-    def __init__(self, old: list[Event], prefix: bool, added: dict | None = None) -> None:
+    def __init__(
+        self, old: list[Event], prefix: bool, added: dict | None = None, schema_version: int = SCHEMA_VERSION
+    ) -> None:
         self.old, self.n, self.first, self.prefix = old, 0, None, prefix
+        self.schema_version = schema_version  # the archive's: the re-run's start event is written in it
         self.added = added or {}  # config fields the archive predates, at their defaults
         self.start_config_only = False  # the start events differ in those fields (and the hash) alone
 
     def emit(self, event: Event) -> None:
+        if isinstance(event, RunStarted) and event.schema_version != self.schema_version:
+            event = dataclasses.replace(event, schema_version=self.schema_version)
         i, self.n = self.n, self.n + 1
         if self.first is None:
             if i >= len(self.old) and self.prefix:
@@ -203,10 +209,16 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
     except ConfigError as exc:
         raise ArchiveError(f"{path}: cannot rebuild the world this run used: {exc}") from None
     added = added_fields(arc.started().config, to_dict(cfg))
-    cmp = _Compare(old, prefix=not arc.complete, added=added)
+    version = arc.started().schema_version
+    if version not in READABLE_SCHEMA_VERSIONS:
+        raise ArchiveError(
+            f"{path}: written with record schema version {version!r}; this sgim-repro {__version__} writes versions "
+            f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))} (a newer sgim-repro made it?)"
+        )
+    cmp = _Compare(old, prefix=not arc.complete, added=added, schema_version=version)
     with tempfile.TemporaryDirectory() as tmp:
         new_path = Path(tmp) / "events.mcap"
-        sink = McapSink(new_path)
+        sink = McapSink(new_path, schema_version=version)  # an old archive is re-written in its own version
         try:
             run_experiment(cfg, seed, Tee(sink, cmp), world=world, progress=progress)
         except _PrefixDone:

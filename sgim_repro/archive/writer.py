@@ -3,8 +3,10 @@
 One channel per event topic, each with its JSON Schema (``jsonschema`` schema encoding, ``json``
 message encoding); zstd chunks; canonical (sorted-key) JSON; a logical clock: every message's
 ``log_time`` and ``publish_time`` is the movement index at which the event happened (the number of
-movements executed before it; a movement's own index for a movement event), and ``sequence`` is the
-event's position in the run. The resolved config, seed and package versions are MCAP metadata. The
+movements executed before it; a movement's own index for a movement event) as one millisecond per
+movement from time 0 (schema version 2; version 1 wrote the bare index, read by MCAP tools as
+nanoseconds), and ``sequence`` is the event's position in the run. The resolved config, seed and package
+versions are MCAP metadata; the ``run`` record also states the schema version and the clock (version 2). The
 writer flushes (closes the chunk in progress and flushes the file) every ``flush_every`` movements,
 never by time, so a killed run loses at most that many movements. Same config and seed: the same
 bytes. A run stopped by a signal or an error is closed with :meth:`McapSink.close_incomplete`: an
@@ -14,6 +16,7 @@ so far reads back (flagged incomplete: the run logged no end).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 from typing import IO
@@ -21,9 +24,19 @@ from typing import IO
 from mcap.writer import CompressionType, Writer
 
 from ..config import canonical_json
-from ..events import EVENT_TYPES, Event, Movement, RunStarted, json_schema
+from ..events import (
+    EVENT_TYPES,
+    NS_PER_MOVEMENT,
+    READABLE_SCHEMA_VERSIONS,
+    SCHEMA_VERSION,
+    Event,
+    Movement,
+    RunStarted,
+    json_schema,
+)
 
 PROFILE = "sgim-repro"
+CLOCK = "log_time = publish_time = movement index x 1 ms from time 0 (a logical clock, not wall-clock time)"
 
 
 def versions() -> dict[str, str]:
@@ -46,16 +59,26 @@ class McapSink:
         path: the archive to create (must not exist).
         flush_every: flush after this many movements.
         chunk_size: MCAP chunk size in bytes (a chunk is also closed at each flush).
+        schema_version: the record version to write (:data:`~sgim_repro.events.READABLE_SCHEMA_VERSIONS`);
+            an older one only to re-write an old archive byte for byte (``verify``).
     """
 
-    def __init__(self, path: Path, *, flush_every: int = 1000, chunk_size: int = 1 << 20) -> None:
+    def __init__(
+        self, path: Path, *, flush_every: int = 1000, chunk_size: int = 1 << 20, schema_version: int = SCHEMA_VERSION
+    ) -> None:
+        if schema_version not in READABLE_SCHEMA_VERSIONS:
+            raise ValueError(
+                f"schema_version = {schema_version!r}: expected one of {', '.join(map(str, READABLE_SCHEMA_VERSIONS))}"
+            )
+        self.schema_version = schema_version
+        self._scale = NS_PER_MOVEMENT[schema_version]
         self.path = Path(path)
         self._f: IO[bytes] = open(self.path, "xb")  # noqa: SIM115 - closed in close()
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
         self._w.start(profile=PROFILE, library=f"sgim-repro {versions()['sgim-repro']}")
         self._channels: dict[str, int] = {}
         for cls in EVENT_TYPES:
-            schema = json_schema(cls)
+            schema = json_schema(cls, schema_version)
             sid = self._w.register_schema(schema["title"], "jsonschema", canonical_json(schema).encode())
             self._channels[cls.TOPIC] = self._w.register_channel(cls.TOPIC, "json", sid)
         self.flush_every = flush_every
@@ -73,12 +96,15 @@ class McapSink:
         """Append one event."""
         self._busy = True
         if isinstance(event, RunStarted):
-            self._w.add_metadata(
-                "run", {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
-            )
+            if event.schema_version != self.schema_version:
+                event = dataclasses.replace(event, schema_version=self.schema_version)
+            run = {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
+            if self.schema_version >= 2:
+                run |= {"schema_version": str(self.schema_version), "clock": CLOCK}
+            self._w.add_metadata("run", run)
             self._w.add_metadata("config", {"json": canonical_json(event.config)})
             self._w.add_metadata("versions", versions())
-        clock = event.index if isinstance(event, Movement) else self._clock
+        clock = (event.index if isinstance(event, Movement) else self._clock) * self._scale
         data = canonical_json(event.fields()).encode()
         self._w.add_message(
             self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
