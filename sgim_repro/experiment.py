@@ -211,25 +211,12 @@ class _Episode:
         self.config = run.cfg.learner
         self.policy_dim = run.env.policy_dim
         self.n_teachers = len(run.world.teachers)
+        self.move = run.move  # EpisodeContext.move and .ask are the run's own methods (one signature each)
+        self.ask = run.ask
 
     @property
     def episode(self) -> int:
         return self._run.episode
-
-    def move(self, policy: np.ndarray) -> Outcome:
-        return self._run.move(policy)
-
-    def ask(
-        self,
-        teacher: int,
-        request: str,
-        space: OutcomeSpace,
-        goal: tuple[float, ...],
-        *,
-        rule: str | None = None,
-        turn: int = 0,
-    ) -> Demo:
-        return self._run.ask(teacher, request, space, goal, rule=rule, turn=turn)
 
 
 class _Run:
