@@ -800,18 +800,44 @@ def test_build_refuses_a_name_or_version_that_no_registry_would_take(run_folder,
     assert _tree(sandbox) == before
 
 
-@pytest.mark.parametrize("target", ["a-user-folder", "a-folder.tar", "a-file"])
+@pytest.mark.parametrize(
+    ("target", "fmt"),
+    [
+        ("a-folder.tar", "old form"),
+        ("a-file", "old form"),
+        ("out/mine-1.tar", "tar"),
+        ("out/mine-1", "folder"),
+    ],
+)
 @pytest.mark.fault("dataset: --force onto a user file")
-def test_build_force_replaces_only_a_dataset_never_another_folder_or_file(run_folder, sandbox, target):
+def test_build_force_replaces_only_a_dataset_never_another_folder_or_file(run_folder, sandbox, target, fmt):
     out = sandbox / target
     if target == "a-file":
         out.write_text("user data")
     else:
-        out.mkdir()
+        out.mkdir(parents=True)
         (out / "thesis.tex").write_text("user data")
     before = _tree(sandbox)
-    _cli_fails(["dataset", "build", run_folder, "--name", "mine", "--version", "1", "--out", out, "--force"], out)
+    where = ["--out", out] if fmt == "old form" else ["--out", out.parent, "--format", fmt]
+    _cli_fails(["dataset", "build", run_folder, "--name", "mine", "--version", "1", *where, "--force"], out)
     assert _tree(sandbox) == before
+
+
+def test_build_out_is_the_folder_written_into_and_the_old_tar_form_still_works(run_folder, tmp_path):
+    args = ["dataset", "build", str(run_folder), "--name", "mine", "--version", "1"]
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "new" / "place")])
+    assert res.exit_code == 0, res.output
+    tar = tmp_path / "new" / "place" / "mine-1.tar"
+    assert json.loads(res.stdout)["datasets"][0]["urls"][0] == str(tar.resolve()) and "deprecated" not in res.stderr
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "new" / "place"), "--format", "folder"])
+    assert res.exit_code == 0 and res.stdout == "" and load(tmp_path / "new" / "place" / "mine-1").name == "mine@1"
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "old.tar")])
+    assert res.exit_code == 0 and "deprecated" in res.stderr and "--out is now the folder" in res.stderr
+    assert (tmp_path / "old.tar").read_bytes() == tar.read_bytes()
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "old.tar")])  # the old form refuses as before
+    assert res.exit_code == 2 and res.output.splitlines() == [
+        f"error: {tmp_path / 'old.tar'} exists; pass --force to overwrite it"
+    ]
 
 
 def test_build_prints_a_registry_file_that_the_registry_reads_back(run_folder, sandbox, monkeypatch):
