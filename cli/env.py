@@ -11,7 +11,7 @@ import typer
 
 from sgim_repro.config import ConfigError
 
-from .common import build_config, fail, refuse_overwrite
+from .common import build_config, fail, refuse_overwrite, writable_folder
 
 app = typer.Typer(help="The environment: check its properties, draw it, rebuild the teachers.", no_args_is_help=True)
 
@@ -126,10 +126,15 @@ def show(
 @app.command()
 def build(
     out: Annotated[
-        Path | None, typer.Option("--out", help="Also write the world data here (JSON); without it nothing is written.")
+        Path | None,
+        typer.Option(
+            "--out",
+            help="Also write the world data into this folder, as world-<key>.json (the shipped file's name); "
+            "without it nothing is written. The old form --out FILE.json still writes that file (deprecated).",
+        ),
     ] = None,
     world_seed: Annotated[int, typer.Option(min=0, help="World seed (teachers' sets and benchmark).")] = 0,
-    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --out file.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing world file in --out.")] = False,
     env: Annotated[
         str, typer.Option("--env", help="The tabletop arm only (the only one with an oracle).")
     ] = "tabletop",
@@ -139,7 +144,7 @@ def build(
     The default world ships with the package; this rebuilds it (or one for another world seed) and says
     whether it matches the shipped data.
 
-    Example: sgim-repro env build --world-seed 3 --out world-3.json
+    Example: sgim-repro env build --world-seed 3 --out world/    # world/world-<key>.json
     """
     from sgim_repro.env.tabletop import TabletopConfig
     from sgim_repro.env.world import (
@@ -151,19 +156,31 @@ def build(
     )
 
     _tabletop_only("build", env)
-    refuse_overwrite([out] if out is not None else [], force)
     try:
         wcfg = WorldConfig(world_seed=world_seed)
     except ConfigError as exc:
         raise typer.BadParameter(str(exc)) from None
     tcfg = TabletopConfig()
+    target, old_form = None, False
+    if out is not None:
+        old_form = out.suffix == ".json" or (out.exists() and not out.is_dir())  # --out FILE: the old form
+        target = out if old_form else out / f"world-{tabletop_world_key(tcfg, wcfg)}.json"
+    refuse_overwrite([target] if target is not None else [], force)
+    if target is not None and not old_form:
+        writable_folder(out, "--out")
     t0 = time.perf_counter()
-    data = tabletop_world_data(tcfg, wcfg, rebuild=True, progress=typer.echo)
+    data = tabletop_world_data(tcfg, wcfg, rebuild=True, progress=lambda m: typer.echo(m, err=True))
     typer.echo(f"built in {time.perf_counter() - t0:.1f} s; key {data['key']}, data hash {data['data_hash']}")
     shipped = packaged_world_file(tabletop_world_key(tcfg, wcfg))
     if shipped is not None:
         same = json.loads(shipped.read_text())["data_hash"] == data["data_hash"]
         typer.echo("identical to the shipped data" if same else "DIFFERS from the shipped data")
-    if out is not None:
-        write_json_atomic(out, data)
-        typer.echo(f"wrote {out}")
+    if target is not None:
+        if old_form:
+            typer.echo(
+                f"note: --out {out} names the file itself, a deprecated form: --out is now the folder to write "
+                f"into (--out {out.parent} writes {out.parent / 'world-<key>.json'})",
+                err=True,
+            )
+        write_json_atomic(target, data)
+        typer.echo(f"wrote {target}")

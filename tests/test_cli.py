@@ -76,3 +76,18 @@ def test_help_explains_with_examples():
         res = runner.invoke(app, args)
         assert res.exit_code == 0
     assert "Example" in runner.invoke(app, ["env", "check", "--help"]).output
+
+
+def test_env_build_out_is_a_folder_and_the_old_file_form_still_works(tmp_path, monkeypatch):
+    import sgim_repro.env.world as world
+
+    monkeypatch.setattr(world, "tabletop_world_data", lambda *a, **k: {"key": "k", "data_hash": "h", "x": [1]})
+    res = runner.invoke(app, ["env", "build", "--out", str(tmp_path / "w")])
+    assert res.exit_code == 0, res.output
+    (written,) = (tmp_path / "w").iterdir()
+    assert written.name.startswith("world-") and written.suffix == ".json" and f"wrote {written}" in res.stdout
+    assert json.loads(written.read_text())["x"] == [1]
+    res = runner.invoke(app, ["env", "build", "--out", str(tmp_path / "w")])
+    assert res.exit_code == 2 and res.output.splitlines() == [f"error: {written} exists; pass --force to overwrite it"]
+    res = runner.invoke(app, ["env", "build", "--out", str(tmp_path / "old.json")])
+    assert res.exit_code == 0 and "deprecated" in res.stderr and (tmp_path / "old.json").is_file()
