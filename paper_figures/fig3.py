@@ -1,4 +1,5 @@
-"""Fig. 3: benchmark error against movements, one curve per algorithm (3a: both subspaces; 3b: each).
+"""Fig. 3: benchmark error against movements, one curve per algorithm (3a: the mean over the kinds of
+outcome; 3b: each kind, throw and place).
 
 Curves are the mean over runs with a 95% Student t band (mean +- t s / sqrt(n) over runs); the
 legend gives the final variance across runs (Delta), as the paper does.
@@ -13,12 +14,12 @@ from sgim_repro.experiment import algorithm_order
 
 from .style import ALGORITHM_MARKER, algorithm_style, caption, new_figure
 
-CAPTION = "Mean error over runs (fraction of the subspace diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
+CAPTION = "Mean error over runs (fraction of the kind's outcome-space diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
 
 
 def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) -> pl.DataFrame:
-    """Table of the curves: algorithm, subspace (both / throw / place), movement, mean, low, high, runs,
-    final_variance (of the last evaluation's errors across runs).
+    """Table of the curves: algorithm, kind (``mean``: the mean over the kinds, then ``place``, ``throw``, ...),
+    movement, mean, low, high, runs, final_variance (of the last evaluation's errors across runs).
 
     With ``groups`` (run -> label, e.g. ``learner.window=10``), one set of curves per label, in a first
     column ``group``.
@@ -30,7 +31,7 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
             sub = {k: v.filter(pl.col("run").is_in(runs)) if "run" in v.columns else v for k, v in tables.items()}
             parts.append(data(sub).select(pl.lit(label).alias("group"), pl.all()))
         return pl.concat(parts)
-    ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm"), on="run")
+    ev = tables["evaluations"]
     rows = []
     order = algorithm_order(ev["algorithm"].to_list())
     kinds = ["mean", *sorted(k for k in set(ev["kind"].to_list()) if k != "mean")]
@@ -43,12 +44,12 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
             for m in sorted(set(sub["movement"].to_list())):
                 x = sub.filter(pl.col("movement") == m)["error"].to_numpy()
                 mean, lo, hi = mean_t_interval(x)
-                rows.append((alg, "both" if kind == "mean" else kind, m, mean, lo, hi, len(x), var))
+                rows.append((alg, kind, m, mean, lo, hi, len(x), var))
     return pl.DataFrame(
         rows,
         schema={
             "algorithm": pl.String,
-            "subspace": pl.String,
+            "kind": pl.String,
             "movement": pl.Int64,
             "mean": pl.Float64,
             "low": pl.Float64,
@@ -60,9 +61,9 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
     )
 
 
-def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
+def _curves(ax, table: pl.DataFrame, kind: str) -> None:
     for alg in algorithm_order(table["algorithm"].to_list()):
-        sub = table.filter((pl.col("algorithm") == alg) & (pl.col("subspace") == subspace)).sort("movement")
+        sub = table.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("movement")
         if sub.height == 0:
             continue
         colour, style = algorithm_style(alg)
@@ -87,13 +88,13 @@ def _curves(ax, table: pl.DataFrame, subspace: str) -> None:
 
 
 def plot_a(table: pl.DataFrame):
-    """Fig. 3a: mean error over both subspaces (one panel per group, if grouped)."""
+    """Fig. 3a: the error's mean over the kinds (one panel per group, if grouped)."""
     groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
     fig, axes = new_figure(7.5 * len(groups), 5.0, ncols=len(groups))
     for ax, g in zip(axes, groups, strict=True):
-        _curves(ax, table if g is None else table.filter(pl.col("group") == g), "both")
-        ax.set_ylabel("mean error, both subspaces")
-        ax.set_title("Fig. 3a: error over both subspaces" + ("" if g is None else f"\n{g}"))
+        _curves(ax, table if g is None else table.filter(pl.col("group") == g), "mean")
+        ax.set_ylabel("error, mean over the kinds")
+        ax.set_title("Fig. 3a: error, mean over the kinds (throw, place)" + ("" if g is None else f"\n{g}"))
         ax.legend(fontsize=7, ncols=2, handlelength=4)
     caption(fig, CAPTION)
     return fig
@@ -101,15 +102,15 @@ def plot_a(table: pl.DataFrame):
 
 def plot_b(table: pl.DataFrame):
     """Fig. 3b: error for throwing and for placing separately (one row per group, if grouped); another
-    world's outcome types, one panel each, in their sorted order."""
+    world's kinds, one panel each, in their sorted order."""
     groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
-    present = set(table["subspace"].to_list()) - {"both"}
-    subspaces = [s for s in ("throw", "place") if s in present] or sorted(present)
-    fig, axes = new_figure(6.0 * len(subspaces), 5.0, ncols=len(subspaces), nrows=len(groups))
+    present = set(table["kind"].to_list()) - {"mean"}
+    kinds = [k for k in ("throw", "place") if k in present] or sorted(present)
+    fig, axes = new_figure(6.0 * len(kinds), 5.0, ncols=len(kinds), nrows=len(groups))
     for gi, g in enumerate(groups):
         sub = table if g is None else table.filter(pl.col("group") == g)
-        row = axes[gi * len(subspaces) : (gi + 1) * len(subspaces)]
-        for ax, s in zip(row, subspaces, strict=True):
+        row = axes[gi * len(kinds) : (gi + 1) * len(kinds)]
+        for ax, s in zip(row, kinds, strict=True):
             _curves(ax, sub, s)
             ax.set_title(f"Fig. 3b: {s}" + ("" if g is None else f" ({g})"))
             ax.set_ylabel(f"error, {s}")

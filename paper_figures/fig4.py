@@ -1,4 +1,5 @@
-"""Fig. 4: SGIM-ACTS's choices over time (4a: share of episodes per strategy; 4b: per chosen outcome type).
+"""Fig. 4: SGIM-ACTS's choices over time (4a: share of episodes per strategy; 4b: per chosen kind of
+outcome, throw or place).
 
 Episodes are binned by the movement at which they start (``bins`` equal bins over the budget); each
 run's share per bin is computed, then the mean over runs with a 95% Student t band.
@@ -14,7 +15,7 @@ from sgim_repro.analysis.stats import mean_t_interval
 from .style import KIND_COLOUR, STRATEGY_COLOUR, caption, new_figure
 
 BINS = 10
-CAPTION = "Share of SGIM-ACTS's episodes in each time bin: mean over runs, band: 95% Student t interval over runs; outcome type = the type the learner chose."
+CAPTION = "Share of SGIM-ACTS's episodes in each time bin: mean over runs, band: 95% Student t interval over runs; kind = the kind of outcome the learner chose."
 
 
 def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str], bins: int = BINS) -> pl.DataFrame:
@@ -47,12 +48,12 @@ def binned_shares(tables: dict[str, pl.DataFrame], column: str, labels: list[str
 
 
 def data(tables: dict[str, pl.DataFrame], bins: int = BINS) -> pl.DataFrame:
-    """Both panels in one table: panel (strategy / outcome_type), label, bin, bin_start, bin_end, share, low, high, runs."""
+    """Both panels in one table: panel (strategy / kind), label, bin, bin_start, bin_end, share, low, high, runs."""
     dec = decisions_of(tables, "sgim-acts")
     strategies = [s for s in STRATEGY_COLOUR if s in set(dec["strategy"].to_list())]
     kinds = sorted(set(dec["kind"].to_list()), key=lambda k: (k != "throw", k))
     a = binned_shares(tables, "strategy", strategies, bins).select(pl.lit("strategy").alias("panel"), pl.all())
-    b = binned_shares(tables, "kind", kinds, bins).select(pl.lit("outcome_type").alias("panel"), pl.all())
+    b = binned_shares(tables, "kind", kinds, bins).select(pl.lit("kind").alias("panel"), pl.all())
     return pl.concat([a, b])
 
 
@@ -71,11 +72,11 @@ def _panel(ax, table: pl.DataFrame, colours: dict[str, str]) -> None:
 
 
 def plot(table: pl.DataFrame) -> dict:
-    """{"fig4a": strategies over time, "fig4b": chosen outcome types over time}."""
+    """{"fig4a": strategies over time, "fig4b": chosen kinds over time}."""
     out = {}
     for stem, panel, colours, title in (
         ("fig4a", "strategy", STRATEGY_COLOUR, "Fig. 4a: strategy chosen by SGIM-ACTS over time"),
-        ("fig4b", "outcome_type", KIND_COLOUR, "Fig. 4b: outcome type chosen by SGIM-ACTS over time"),
+        ("fig4b", "kind", KIND_COLOUR, "Fig. 4b: kind of outcome chosen by SGIM-ACTS over time"),
     ):
         fig, (ax,) = new_figure(7.5, 4.5)
         _panel(ax, table.filter(pl.col("panel") == panel), colours)

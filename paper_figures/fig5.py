@@ -1,4 +1,4 @@
-"""Fig. 5: share of SGIM-ACTS's episodes over all runs for each (chosen outcome type, strategy, teacher)."""
+"""Fig. 5: share of SGIM-ACTS's episodes over all runs for each (chosen kind of outcome, strategy, teacher)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from sgim_repro.analysis.shares import decisions_of
 
 from .style import KIND_COLOUR, STRATEGY_COLOUR, caption, new_figure
 
-CAPTION = "Share of all SGIM-ACTS episodes (all runs pooled) by the outcome type the learner chose and the strategy (and teacher) it used."
+CAPTION = "Share of all SGIM-ACTS episodes (all runs pooled) by the kind of outcome the learner chose and the strategy (and teacher) it used."
 
 
 def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
@@ -43,7 +43,7 @@ def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
 
 
 def plot(table: pl.DataFrame) -> dict:
-    """{"fig5": grouped bars, one group per strategy, one bar per chosen outcome type}."""
+    """{"fig5": grouped bars, one group per strategy, one bar per chosen kind}."""
     fig, (ax,) = new_figure(8.0, 4.5)
     strategies = table["strategy"].unique(maintain_order=True).to_list()
     kinds = table["kind"].unique(maintain_order=True).to_list()
@@ -55,7 +55,7 @@ def plot(table: pl.DataFrame) -> dict:
         ax.bar(x + (i - (len(kinds) - 1) / 2) * w, shares, w, color=KIND_COLOUR.get(kind, "#333333"), label=kind)
     ax.set_xticks(x, strategies, rotation=30, ha="right")
     ax.set_ylabel("share of all episodes")
-    ax.set_title("Fig. 5: outcome type x strategy x teacher chosen by SGIM-ACTS")
+    ax.set_title("Fig. 5: kind x strategy x teacher chosen by SGIM-ACTS")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
     caption(fig, CAPTION)

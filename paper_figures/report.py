@@ -150,7 +150,12 @@ def markdown(points: list[Point], figures: dict[str, Path], command: str, files:
             "",
         ]
     fe = final_error_table(points)
-    lines += ["## Final errors", "", "Mean ± s.d. over each variant's own runs (fraction of the diagonal).", ""]
+    lines += [
+        "## Final errors",
+        "",
+        "Mean ± s.d. over each variant's own runs (fraction of the diagonal), per kind; `mean`: the mean over the kinds.",
+        "",
+    ]
     frows = []
     for lab in labels:
         sub = fe.filter(pl.col("variant") == lab)
@@ -161,7 +166,7 @@ def markdown(points: list[Point], figures: dict[str, Path], command: str, files:
                 cells.append(f"{x['mean'][0]:.4f} ± {x['sd'][0] or 0:.4f}" if x.height else "-")
             cells.append(str(sub.filter(pl.col("algorithm") == a)["runs"][0]))
             frows.append(cells)
-    lines += [_table(["variant", "algorithm", "both", "throw", "place", "runs"], frows), ""]
+    lines += [_table(["variant", "algorithm", "mean", "throw", "place", "runs"], frows), ""]
     meas = run_measures(base)
     stored = meas.filter(pl.col("measure").str.starts_with("stored "))
     if stored.height:

@@ -121,9 +121,9 @@ def record_page() -> str:
     out += [
         "## Tables (polars)",
         "",
-        "`sgim_repro.archive.tables.tables([read_archive(path), ...])` returns these DataFrames; every one has",
-        "a `run` column (`<algorithm>-s<seed>`). `evaluations` is long: one row per (evaluation, outcome",
-        "type), plus the type `mean`.",
+        "`sgim_repro.archive.tables.tables([read_archive(path), ...])` returns these DataFrames; every one starts",
+        "with `run` (`<algorithm>-s<seed>`), `algorithm` and `seed`, so no analysis needs a join (docs/analysis.md).",
+        "`kind` is the outcome type; `evaluations` is long: one row per (evaluation, kind), plus the kind `mean`.",
         "",
     ]
     for name, sch in schemas().items():

@@ -97,23 +97,36 @@ def _tables(final: dict[str, list[float]], early: dict[str, list[float]] | None 
             rid = f"{alg}-s{seed}"
             runs.append({"run": rid, "algorithm": alg, "seed": seed, "movements": budget})
             e0 = (early or {}).get(alg, [0.9] * len(vals))[seed]
+            key = {"run": rid, "algorithm": alg, "seed": seed}
             for kind in ("mean", "throw", "place"):
                 evs += [
-                    {"run": rid, "movement": 0, "episode": 0, "kind": kind, "error": 1.0},
-                    {"run": rid, "movement": budget // 10, "episode": 1, "kind": kind, "error": e0},
-                    {"run": rid, "movement": budget, "episode": 9, "kind": kind, "error": v},
+                    {**key, "movement": 0, "episode": 0, "kind": kind, "error": 1.0},
+                    {**key, "movement": budget // 10, "episode": 1, "kind": kind, "error": e0},
+                    {**key, "movement": budget, "episode": 9, "kind": kind, "error": v},
                 ]
-    dec = (
-        decisions
-        if decisions is not None
-        else pl.DataFrame(schema={"run": pl.String, "movement": pl.Int64, "strategy": pl.String, "kind": pl.String})
-    )
+    dec = decisions if decisions is not None else pl.DataFrame(schema=DECISIONS)
     return {"runs": pl.DataFrame(runs), "evaluations": pl.DataFrame(evs), "decisions": dec}
 
 
+DECISIONS = {
+    "run": pl.String,
+    "algorithm": pl.String,
+    "seed": pl.Int64,
+    "movement": pl.Int64,
+    "strategy": pl.String,
+    "kind": pl.String,
+}
+
+
 def _decisions(per_run: dict[str, list[tuple[int, str, str]]]) -> pl.DataFrame:
-    rows = [{"run": r, "movement": m, "strategy": s, "kind": k} for r, eps in per_run.items() for m, s, k in eps]
-    return pl.DataFrame(rows, schema={"run": pl.String, "movement": pl.Int64, "strategy": pl.String, "kind": pl.String})
+    """Decision rows of runs named ``<algorithm>-s<seed>``, with the algorithm and seed columns every table has."""
+    rows = []
+    for r, eps in per_run.items():
+        alg, _, seed = r.rpartition("-s")
+        rows += [
+            {"run": r, "algorithm": alg, "seed": int(seed), "movement": m, "strategy": s, "kind": k} for m, s, k in eps
+        ]
+    return pl.DataFrame(rows, schema=DECISIONS)
 
 
 def _good(n=10):

@@ -38,11 +38,9 @@ def test_fig3_table_matches_a_hand_check(tiny):
     assert set(tab["algorithm"].to_list()) == set(ALGORITHMS)
     start = tab.filter(pl.col("movement") == 0)
     assert start["mean"].to_list() == [1.0] * start.height and (start["low"] == start["high"]).all()
-    # final variance of sgim-acts over both subspaces, by hand from the archives
+    # final variance of sgim-acts's error, the mean over the kinds, by hand from the archives
     finals = [r.archive.events()[-1].final_mean_error for r in recs if r.algorithm == "sgim-acts"]
-    row = tab.filter(
-        (pl.col("algorithm") == "sgim-acts") & (pl.col("subspace") == "both") & (pl.col("movement") == 300)
-    )
+    row = tab.filter((pl.col("algorithm") == "sgim-acts") & (pl.col("kind") == "mean") & (pl.col("movement") == 300))
     assert row["mean"][0] == pytest.approx(np.mean(finals))
     assert row["final_variance"][0] == pytest.approx(np.var(finals, ddof=1))
     assert row["runs"][0] == 2
@@ -51,7 +49,7 @@ def test_fig3_table_matches_a_hand_check(tiny):
 def test_fig4_and_fig5_shares(tiny):
     _, recs, t = tiny
     tab = fig4.data(t)
-    for panel in ("strategy", "outcome_type"):
+    for panel in ("strategy", "kind"):
         sums = tab.filter(pl.col("panel") == panel).group_by("bin").agg(pl.col("share").sum())
         assert np.allclose(sums["share"].to_numpy(), 1.0)
     f5 = fig5.data(t)

@@ -339,7 +339,7 @@ def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
 
     table = pl.read_csv(tmp_path / "fig" / "fig3.csv")
     sagg = table.filter(pl.col("algorithm") == "sagg-riac")
-    assert set(sagg["subspace"]) == {"both", "final"}
-    assert sagg.filter(pl.col("subspace") == "both")["movement"].to_list() == [0, 250, 300]
-    final_error = sagg.filter((pl.col("subspace") == "both") & (pl.col("movement") == 300))["mean"][0]
+    assert set(sagg["kind"]) == {"mean", "final"}
+    assert sagg.filter(pl.col("kind") == "mean")["movement"].to_list() == [0, 250, 300]
+    final_error = sagg.filter((pl.col("kind") == "mean") & (pl.col("movement") == 300))["mean"][0]
     assert 0.0 < final_error < 1.0  # the learner reached into the benchmark's area

@@ -75,16 +75,22 @@ def old_tables(archives):
     parts = {n: [] for n in T.TABLE_NAMES}
     archives = list(archives)
     for arc, rid in zip(archives, T.run_ids(archives), strict=True):
+        st = arc.started()
+        key = [  # issue 15: every table has the run's algorithm and seed after its run column
+            pl.lit(rid, pl.String).alias("run"),
+            pl.lit(st.algorithm if st else None, pl.String).alias("algorithm"),
+            pl.lit(st.seed if st else None, pl.Int64).alias("seed"),
+        ]
         for name, cls in T.EVENT_TABLES.items():
             df = _old_event_frame(arc, cls)
-            parts[name].append(df.select(pl.lit(rid, pl.String).alias("run"), pl.all()))
+            parts[name].append(df.select(*key, pl.all()))
         rows = []
         for e in arc.messages("evaluation"):
+            k = (rid, st.algorithm if st else None, st.seed if st else None)
             for kind, err in sorted(e["errors"].items()):
-                rows.append((rid, e["movement"], e["episode"], kind, err))
-            rows.append((rid, e["movement"], e["episode"], "mean", e["mean_error"]))
+                rows.append((*k, e["movement"], e["episode"], kind, err))
+            rows.append((*k, e["movement"], e["episode"], "mean", e["mean_error"]))
         parts["evaluations"].append(pl.DataFrame(rows, schema=sch["evaluations"], orient="row"))
-        st = arc.started()
         fin = arc.message("run_finished", 0) if arc.raw.get("run_finished") else None
         parts["runs"].append(
             pl.DataFrame(

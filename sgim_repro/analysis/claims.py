@@ -351,18 +351,18 @@ def _decide(tests: list[Test], cfg: ClaimsConfig) -> list[Test]:
 
 # ----- per-run numbers ---------------------------------------------------------------------------------
 def final_errors(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
-    """Per run: run, algorithm, seed, kind (both subspaces as ``mean``), final error."""
+    """Per run and kind (``mean``: the mean over the kinds): the last evaluation's row of the evaluations
+    table (run, algorithm, seed, movement, episode, kind, error), sorted by algorithm, run and kind."""
     ev = tables["evaluations"]
-    last = ev.group_by("run").agg(pl.col("movement").max().alias("last"))
-    fin = ev.join(last, on="run").filter(pl.col("movement") == pl.col("last")).drop("last")
-    return fin.join(tables["runs"].select("run", "algorithm", "seed"), on="run").sort("algorithm", "run", "kind")
+    fin = ev.filter(pl.col("movement") == pl.col("movement").max().over("run"))
+    return fin.sort("algorithm", "run", "kind")
 
 
 class _Runs:
     """Per-run error numbers of every algorithm, keyed by run id (never by position)."""
 
     def __init__(self, tables: dict[str, pl.DataFrame], cfg: ClaimsConfig) -> None:
-        ev = tables["evaluations"].join(tables["runs"].select("run", "algorithm", "movements"), on="run")
+        ev = tables["evaluations"].join(tables["runs"].select("run", "movements"), on="run")  # the budget
         self.fin = final_errors(tables)
         early = ev.filter(pl.col("movement") >= cfg.early_fraction * pl.col("movements"))
         first = early.group_by("run").agg(pl.col("movement").min().alias("first"))
@@ -374,7 +374,7 @@ class _Runs:
         return df.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).select("run", "error").sort("run")
 
     def final(self, alg: str, kind: str) -> np.ndarray:
-        """Final errors of ``alg``'s runs for ``kind`` (``mean``: both subspaces)."""
+        """Final errors of ``alg``'s runs for ``kind`` (``mean``: the mean over the kinds)."""
         return self._of(self.fin, alg, kind)["error"].to_numpy()
 
     def mean_over_run(self, alg: str, kind: str) -> np.ndarray:

@@ -110,8 +110,8 @@ class PointSelection:
         return atlas(list(self.points))
 
     def final_errors(self) -> pl.DataFrame:
-        """Per point, algorithm (its own runs) and subspace: mean and s.d. of the final error, and the number
-        of runs (columns variant, algorithm, kind, mean, sd, runs)."""
+        """Per point, algorithm (its own runs) and kind (``mean``: the mean over the kinds): mean and s.d. of
+        the final error, and the number of runs (columns variant, algorithm, kind, mean, sd, runs)."""
         from .study import final_error_table
 
         return final_error_table(list(self.points))

@@ -98,7 +98,7 @@ def _budget(t: dict[str, pl.DataFrame]) -> int:
 
 # ----- per-run measures for the predictions ----------------------------------------------------------
 def run_measures(point: Point) -> pl.DataFrame:
-    """Per run of the point's own algorithms: final errors, stored movements per subspace and, for
+    """Per run of the point's own algorithms: final errors, stored movements per kind and, for
     SGIM-ACTS, its shares (autonomous, chosen places in the last 20%, |emulation-2 - emulation-3|).
 
     Columns: run, algorithm, seed, measure, value.
@@ -116,8 +116,8 @@ def run_measures(point: Point) -> pl.DataFrame:
         rows.append((rid, r.algorithm, r.seed, "final error", float(last["mean_error"])))
         for kind, n in last["stored"].items():
             rows.append((rid, r.algorithm, r.seed, f"stored {kind}s", float(n)))
-    dec = point.tables["decisions"].join(point.tables["runs"].select("run", "algorithm", "seed", "movements"), on="run")
-    dec = dec.filter(pl.col("algorithm") == "sgim-acts")
+    dec = point.tables["decisions"].filter(pl.col("algorithm") == "sgim-acts")
+    dec = dec.join(point.tables["runs"].select("run", "movements"), on="run")  # the budget
     own_ids = {ids[id(r)] for r in own}
     for (rid,), d in sorted(dec.group_by("run"), key=lambda kv: kv[0]):
         if rid not in own_ids:
@@ -203,7 +203,8 @@ def atlas(points: list[Point]) -> pl.DataFrame:
 
 
 def final_error_table(points: list[Point]) -> pl.DataFrame:
-    """Per variant and algorithm (its own runs): mean and s.d. of the final error, both / throw / place."""
+    """Per variant, algorithm (its own runs) and kind (``mean``, ``place``, ``throw``): mean and s.d. of the
+    final error, and the runs (columns variant, algorithm, kind, mean, sd, runs)."""
     from .claims import final_errors
 
     out = []

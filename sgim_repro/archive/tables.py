@@ -1,12 +1,15 @@
-"""Archives as polars tables (the eight tables of the record), with documented schemas.
+"""Archives as polars tables (the eight tables of the record), with documented schemas (docs/analysis.md).
 
-Every table has a ``run`` column (``<algorithm>-s<seed>``). Vector fields (policies, goals, outcome
-values) are ``List(Float64)``; ``teacher`` is null for non-social strategies. The ``evaluations`` table
-is long: one row per (evaluation, outcome type), plus the type ``"mean"`` for the mean over types.
+Every table starts with the columns :data:`KEY_COLUMNS`: ``run`` (``<algorithm>-s<seed>``, plus
+``-<config hash>`` where two runs share both), ``algorithm`` and ``seed`` (of the run's start event), so
+that no analysis needs a join with the runs table to group by algorithm or seed. Vector fields (policies,
+goals, outcome values) are ``List(Float64)``; ``teacher`` is null for non-social strategies. ``kind`` is the
+outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations`` table is long: one row per
+(evaluation, kind), plus the kind ``"mean"`` for the mean over the kinds.
 
 Built from columns: each table's messages are decoded in batches of about :data:`BATCH` bytes, many runs'
 messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
-inferred), and the ``run`` column is attached at the end; only the runs and evaluations tables (a row per run,
+inferred), and the key columns are attached at the end; only the runs and evaluations tables (a row per run,
 a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
 reads them lazily keeps one archive in memory besides the tables. A message that does not decode to its
 schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
@@ -35,7 +38,7 @@ from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
-TABLE_VERSION = 2
+TABLE_VERSION = 3
 #: Message bytes decoded per call (bounds the memory the decoding needs beside the tables).
 BATCH = 1 << 20
 
@@ -51,6 +54,9 @@ EVENT_TABLES: dict[str, type[Event]] = {
 TABLE_NAMES = ("runs", *EVENT_TABLES, "evaluations")
 #: Fields of a run's start event that identify it (the runs table's, and `sgim-repro inspect`'s).
 RUN_FIELDS = ("algorithm", "seed", "config_hash", "world_key", "world_data_hash", "package_version")
+#: The columns every table starts with: the run and, from its start event, its algorithm and seed (null for
+#: an archive without one).
+KEY_COLUMNS: dict[str, pl.DataType] = {"run": pl.String(), "algorithm": pl.String(), "seed": pl.Int64()}
 
 RUNS_SCHEMA = {
     "run": pl.String,
@@ -66,7 +72,7 @@ RUNS_SCHEMA = {
     "final_mean_error": pl.Float64,
 }
 EVALUATIONS_SCHEMA = {
-    "run": pl.String,
+    **KEY_COLUMNS,
     "movement": pl.Int64,
     "episode": pl.Int64,
     "kind": pl.String,
@@ -75,10 +81,10 @@ EVALUATIONS_SCHEMA = {
 
 
 def schemas() -> dict[str, dict[str, pl.DataType]]:
-    """Every table's schema, ``run`` column first."""
+    """Every table's schema, the :data:`KEY_COLUMNS` first (``run``, ``algorithm``, ``seed``)."""
     out = {"runs": dict(RUNS_SCHEMA)}
     for name, cls in EVENT_TABLES.items():
-        out[name] = {"run": pl.String(), **event_schema(cls)}
+        out[name] = {**KEY_COLUMNS, **event_schema(cls)}
     out["evaluations"] = dict(EVALUATIONS_SCHEMA)
     return out
 
@@ -116,6 +122,8 @@ class _Builder:
         self.parts: dict[str, list[tuple[pl.DataFrame, np.ndarray]]] = {n: [] for n in self.events}
         self.bases: list[str] = []
         self.hashes: list[str | None] = []
+        self.algorithms: list[str | None] = []
+        self.seeds: list[int | None] = []
         self.runs: list[dict] = []
         self.evals: list[tuple] = []
 
@@ -175,6 +183,8 @@ class _Builder:
         st = arc.started()
         self.bases.append(f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name)
         self.hashes.append(st.config_hash if st else None)
+        self.algorithms.append(st.algorithm if st else None)
+        self.seeds.append(st.seed if st else None)
         for e in arc.messages("evaluation"):
             for kind, err in sorted(e["errors"].items()):
                 self.evals.append((k, e["movement"], e["episode"], kind, err))
@@ -206,9 +216,12 @@ class _Builder:
         sch = schemas()
         for name in self.events:
             self._flush(name)
-        run = pl.Series("run", _names(self.bases, self.hashes), pl.String)
+        names = _names(self.bases, self.hashes)
+        keys = pl.DataFrame([names, self.algorithms, self.seeds], schema=KEY_COLUMNS, orient="col")
         out = {
-            "runs": pl.DataFrame([{"run": r, **row} for r, row in zip(run, self.runs, strict=True)], schema=sch["runs"])
+            "runs": pl.DataFrame(
+                [{"run": r, **row} for r, row in zip(names, self.runs, strict=True)], schema=sch["runs"]
+            )
         }
         for name in self.events:
             parts = self.parts[name]
@@ -216,11 +229,10 @@ class _Builder:
                 out[name] = pl.DataFrame(schema=sch[name])
                 continue
             df = pl.concat([p for p, _ in parts]) if len(parts) > 1 else parts[0][0]
-            out[name] = df.insert_column(0, run.gather(np.concatenate([c for _, c in parts])))
-        ev = pl.DataFrame(
-            self.evals, schema={"@arc": pl.Int64, **dict(list(sch["evaluations"].items())[1:])}, orient="row"
-        )
-        out["evaluations"] = ev.select(run.gather(ev["@arc"]), pl.exclude("@arc"))
+            out[name] = pl.concat([keys[np.concatenate([c for _, c in parts])], df], how="horizontal")
+        rest = {k: v for k, v in sch["evaluations"].items() if k not in KEY_COLUMNS}
+        ev = pl.DataFrame(self.evals, schema={"@arc": pl.Int64, **rest}, orient="row")
+        out["evaluations"] = pl.concat([keys[ev["@arc"].to_numpy()], ev.drop("@arc")], how="horizontal")
         return {n: out[n] for n in TABLE_NAMES if n in out}
 
 
