@@ -13,18 +13,19 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from sgim_repro.archive.reader import read_archive
 from sgim_repro.archive.tables import tables
 from sgim_repro.archive.writer import McapSink
-from sgim_repro.events import Movement, RunFinished, RunStarted
 from sgim_repro.experiment import RunConfig, load_world, run
 from sgim_repro.sinks import Tee
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
+from synthetic import synthetic_archive
 
 
 class _Null:
@@ -85,32 +86,9 @@ def main() -> None:
         )
 
         n = args.load
-        rng = np.random.default_rng(0)
-        pol = rng.uniform(-1, 1, (n, 10)).round(15)
-        val = np.c_[rng.uniform(-2.5, 2.5, n), rng.uniform(0, 8, n)]
         big = d / "big.mcap"
         t0 = time.perf_counter()
-        sink = McapSink(big, flush_every=10_000)
-        sink.emit(
-            RunStarted(
-                algorithm="sgim-acts",
-                seed=0,
-                strategies=("autonomous",),
-                config={},
-                config_hash="synthetic",
-                world_key="-",
-                world_data_hash="-",
-                package_version="0",
-            )
-        )
-        for i in range(n):
-            sink.emit(
-                Movement(
-                    index=i, episode=i // 10, policy=tuple(pol[i].tolist()), kind="throw", value=tuple(val[i].tolist())
-                )
-            )
-        sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
-        sink.close()
+        synthetic_archive(big, n)
         write = time.perf_counter() - t0
         rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         t0 = time.perf_counter()

@@ -34,7 +34,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
+from synthetic import synthetic_archive
 
 # VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec). Measured twice:
 # in a fresh process (polars' first query sets up its thread pool and allocator arenas, a fixed cost), and
@@ -89,40 +90,6 @@ def timed(fn) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0
-
-
-def synthetic_archive(path: Path, n: int) -> None:
-    """``n`` movement events (bench_logging's: random policies and outcomes) between a start and an end."""
-    from sgim_repro.archive.writer import McapSink
-    from sgim_repro.events import Movement, RunFinished, RunStarted
-
-    rng = np.random.default_rng(0)
-    pol = rng.uniform(-1, 1, (n, 10)).round(15)
-    val = np.c_[rng.uniform(-2.5, 2.5, n), rng.uniform(0, 8, n)]
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.unlink(missing_ok=True)
-    sink = McapSink(tmp, flush_every=10_000)
-    sink.emit(
-        RunStarted(
-            algorithm="sgim-acts",
-            seed=0,
-            strategies=("autonomous",),
-            config={},
-            config_hash="synthetic",
-            world_key="-",
-            world_data_hash="-",
-            package_version="0",
-        )
-    )
-    for i in range(n):
-        sink.emit(
-            Movement(
-                index=i, episode=i // 10, policy=tuple(pol[i].tolist()), kind="throw", value=tuple(val[i].tolist())
-            )
-        )
-    sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
-    sink.close()
-    os.replace(tmp, path)
 
 
 def peak_memory(what: str, arg: str) -> str:

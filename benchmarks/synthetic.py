@@ -1,0 +1,47 @@
+"""What several benchmarks share: a synthetic archive of random movements (not a benchmark itself).
+
+Imported by the benchmark scripts from their own folder (``sys.path`` gets the folder first, so this works
+under ``python -P`` too).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def synthetic_archive(path: Path, n: int) -> None:
+    """Write ``n`` movement events (random policies and outcomes, seed 0) between a start and an end event to
+    ``path`` (atomically), flushed every 10,000 movements as a long run would be."""
+    from sgim_repro.archive.writer import McapSink
+    from sgim_repro.events import Movement, RunFinished, RunStarted
+
+    rng = np.random.default_rng(0)
+    pol = rng.uniform(-1, 1, (n, 10)).round(15)
+    val = np.c_[rng.uniform(-2.5, 2.5, n), rng.uniform(0, 8, n)]
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    sink = McapSink(tmp, flush_every=10_000)
+    sink.emit(
+        RunStarted(
+            algorithm="sgim-acts",
+            seed=0,
+            strategies=("autonomous",),
+            config={},
+            config_hash="synthetic",
+            world_key="-",
+            world_data_hash="-",
+            package_version="0",
+        )
+    )
+    for i in range(n):
+        sink.emit(
+            Movement(
+                index=i, episode=i // 10, policy=tuple(pol[i].tolist()), kind="throw", value=tuple(val[i].tolist())
+            )
+        )
+    sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
+    sink.close()
+    os.replace(tmp, path)
