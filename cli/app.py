@@ -10,6 +10,7 @@ damaged file (a missing, unreadable or malformed path, a bad config or archive) 
 
 from __future__ import annotations
 
+import contextlib
 import os
 from typing import Annotated
 
@@ -45,6 +46,13 @@ class _App(TyperGroup):
 
                 signum = getattr(exc, "signum", signal.SIGINT)
                 fail(f"interrupted by {signal.Signals(signum).name}", 128 + signum)
+            except BrokenPipeError:  # stdout closed early (`sgim-repro ... | head`): stop quietly, as cat does
+                import signal
+                import sys
+
+                with contextlib.suppress(OSError):
+                    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+                raise typer.Exit(128 + signal.SIGPIPE) from None
             except Exception as exc:
                 if debug:
                     raise
@@ -108,6 +116,26 @@ app.command("report")(report_command)
 app.add_typer(cache_app, name="cache")
 app.add_typer(dataset.app, name="dataset")
 app.add_typer(sweep.app, name="sweep")
+
+
+#: the epilog of every command's --help (the top-level one says more)
+COMMAND_EXIT_CODES = (
+    "Exit codes: 0 ok; 1 a finding (a failing claim, check or verification); 2 an error in the input, one line "
+    "'error: ...'; 130/143 stopped by Ctrl-C/SIGTERM (sgim-repro --help). Results go to stdout, messages and "
+    "progress to stderr."
+)
+
+
+def _with_exit_codes(typer_app: typer.Typer) -> None:
+    """Give every leaf command of ``typer_app`` (and its groups) the exit-code epilog, unless it has its own."""
+    for info in typer_app.registered_commands:
+        if info.epilog is None:
+            info.epilog = COMMAND_EXIT_CODES
+    for group in typer_app.registered_groups:
+        _with_exit_codes(group.typer_instance)
+
+
+_with_exit_codes(app)
 
 
 def main() -> None:

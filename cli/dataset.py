@@ -115,7 +115,12 @@ def _remove_empty(folders: list[Path]) -> None:
 
 @app.command("list")
 def list_() -> None:
-    """List the datasets of the registry."""
+    """List the datasets of the registry: NAME@VERSION, size and description, one per line.
+
+    The registry is the one shipped with the package, then the files named in $SGIM_REPRO_REGISTRY.
+
+    Example: SGIM_REPRO_REGISTRY=$PWD/my-registry.json sgim-repro dataset list
+    """
     from sgim_repro.datasets import DatasetError, registry
 
     try:
@@ -130,7 +135,10 @@ def list_() -> None:
 
 @app.command()
 def info(spec: Annotated[str, typer.Argument(help="NAME or NAME@VERSION.")]) -> None:
-    """Show a dataset's registry entry."""
+    """Show a dataset's registry entry (JSON): sha256, size, URLs, licence, description.
+
+    Example: sgim-repro dataset info quick@1
+    """
     from sgim_repro.datasets import DatasetError, resolve
 
     try:

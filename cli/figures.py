@@ -397,6 +397,8 @@ def cache_list(cache: CacheOpt = None) -> None:
 
     Only manifests are read: archives are checked when a figure uses them (a bad entry is then moved
     aside to .damaged/ and recomputed).
+
+    Example: sgim-repro cache list --cache /scratch/sgim-runs
     """
     from sgim_repro.analysis.runs import DAMAGED, cache_root, list_cache, set_aside_entries
 
@@ -420,6 +422,8 @@ def cache_clear(cache: CacheOpt = None) -> None:
     Only what is recognisably the cache's own is deleted (entry folders named by their key holding only
     events.mcap and manifest.json, and our dot-named temporaries); anything else is left and named. A
     folder that is not a run cache (no CACHEDIR.TAG of sgim-repro, no run entries) is refused (exit 2).
+
+    Example: sgim-repro cache clear    # the default cache, $XDG_CACHE_HOME/sgim-repro/runs
     """
     from sgim_repro.analysis.runs import CacheError, cache_root, clear_cache
 

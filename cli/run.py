@@ -41,7 +41,9 @@ def run_command(
     ] = [],  # noqa: B006
     out: Annotated[
         Path,
-        typer.Option(help="The folder to write into: one run directory per run, <algorithm>-s<seed>[-<hash8>]/."),
+        typer.Option(
+            help="The folder to write into: one run directory per run, <algorithm>-s<seed>\\[-<hash8>]/ (below)."
+        ),
     ] = Path("runs"),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
     viewer: Annotated[

@@ -79,7 +79,10 @@ def run(
 
 @app.command("status")
 def status_command(sweep_file: SweepArg, cache: CacheOpt = None) -> None:
-    """Say how many runs of a sweep are done, and which are missing."""
+    """Say how many runs of a sweep are done, and which are missing (in the run cache).
+
+    Example: sgim-repro sweep status docs/study/paper.toml
+    """
     from sgim_repro.analysis.sweep import status
 
     sweep = _load(sweep_file)

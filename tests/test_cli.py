@@ -91,3 +91,118 @@ def test_env_build_out_is_a_folder_and_the_old_file_form_still_works(tmp_path, m
     assert res.exit_code == 2 and res.output.splitlines() == [f"error: {written} exists; pass --force to overwrite it"]
     res = runner.invoke(app, ["env", "build", "--out", str(tmp_path / "old.json")])
     assert res.exit_code == 0 and "deprecated" in res.stderr and (tmp_path / "old.json").is_file()
+
+
+def _leaf_commands():
+    """Every leaf command of the app, as its argument path (``["dataset", "build"]``, ...)."""
+    from typer.main import get_command
+
+    def walk(cmd, path):
+        if hasattr(cmd, "commands"):
+            for name, sub in sorted(cmd.commands.items()):
+                yield from walk(sub, [*path, name])
+        else:
+            yield path
+
+    return list(walk(get_command(app), []))
+
+
+def test_every_leaf_command_has_an_example_and_the_exit_codes_in_its_help():
+    leaves = _leaf_commands()
+    assert len(leaves) >= 19 and ["sweep", "status"] in leaves and ["cache", "clear"] in leaves
+    for path in leaves:
+        res = runner.invoke(app, [*path, "--help"], env={"COLUMNS": "200"})
+        assert res.exit_code == 0, (path, res.output)
+        assert "Example" in res.output, f"sgim-repro {' '.join(path)} --help has no example"
+        assert "Exit codes: 0 ok; 1 a finding" in res.output, path
+    top = runner.invoke(app, ["--help"], env={"COLUMNS": "200"}).output
+    assert "1 a finding" in top and "2 an error" in top
+
+
+def test_rich_keeps_bracketed_text_in_help():
+    out = runner.invoke(app, ["sweep", "run", "--help"], env={"COLUMNS": "200"}).output
+    assert "[set]" in out and "[grid]" in out and "[[variant]]" in out
+    out = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "200"}).output
+    assert "<algorithm>-s<seed>[-<hash8>]/" in out and "events.mcap" in out and "events.jsonl" not in out
+
+
+def test_figure_stdout_holds_results_only(tmp_path):
+    import subprocess
+    import sys
+
+    with open(tmp_path / "out.txt", "w") as stdout:
+        p = subprocess.run(
+            [
+                sys.executable,
+                "-P",
+                "-m",
+                "sgim_repro.cli",
+                "figure",
+                "3",
+                "--dataset",
+                "quick",
+                "--out",
+                str(tmp_path / "D"),
+            ],
+            stdout=stdout,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=600,
+        )
+    assert p.returncode == 0, p.stderr
+    lines = (tmp_path / "out.txt").read_text().splitlines()
+    assert lines and lines[0].startswith("wrote "), lines  # no blank first line, no progress
+    assert all(line.startswith(("wrote ", "from ")) for line in lines), lines
+    assert "\r" not in (tmp_path / "out.txt").read_text() and "\x1b" not in (tmp_path / "out.txt").read_text()
+
+
+def test_constrained_fields_set_together_are_checked_once(tmp_path):
+    from sgim_repro.config import ConfigError, apply_overrides
+    from sgim_repro.experiment import RunConfig
+
+    sets = ["learner.p1=0.5", "learner.p2=0.4", "learner.p3=0.1"]
+    for order in (sets, sets[::-1], [sets[1], sets[2], sets[0]]):
+        cfg = apply_overrides(RunConfig(), order)
+        assert (cfg.learner.p1, cfg.learner.p2, cfg.learner.p3) == (0.5, 0.4, 0.1)
+    with pytest.raises(ConfigError, match="p1 \\+ p2 \\+ p3"):
+        apply_overrides(RunConfig(), sets[:1])
+    args = ["--set", "learner.p1=0.5", "--set", "learner.p2=0.4", "--set", "learner.p3=0.1"]
+    res = runner.invoke(app, ["config", "show", *args])
+    assert res.exit_code == 0 and "p1 = 0.5" in res.stdout and "p2 = 0.4" in res.stdout, res.output
+    f = tmp_path / "c.toml"
+    f.write_text(res.stdout)  # a file of the new group, then changed again from the command line
+    again = ["--set", "p1=0.6", "--set", "p2=0.3"]  # bare unique names too
+    res = runner.invoke(
+        app, ["run", "--config", str(f), *again, "--movements", "20", "--out", str(tmp_path / "r"), "-q"]
+    )
+    assert res.exit_code == 0, res.output
+    (run,) = (tmp_path / "r").iterdir()
+    from sgim_repro.archive.reader import read_archive
+
+    learner = read_archive(run / "events.mcap").started().config["learner"]
+    assert (learner["p1"], learner["p2"], learner["p3"]) == (0.6, 0.3, 0.1)
+
+
+def test_run_folders_never_collide(tmp_path):
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_dir_name
+
+    assert run_dir_name(RunConfig(algorithm="random"), 3) == "random-s3"
+    small = run_dir_name(RunConfig(algorithm="random", movements=20), 3)
+    assert small.startswith("random-s3-") and len(small) == len("random-s3-") + 8
+    assert small != run_dir_name(RunConfig(algorithm="random", movements=20, env="reach"), 3)
+    out = tmp_path / "runs"
+    base = ["run", "-a", "random", "--movements", "20", "--out", str(out), "-q"]
+    res = runner.invoke(app, [*base, "-a", "random"])
+    assert res.exit_code == 0, res.output
+    assert "given more than once" in res.stderr and res.stdout.count("random-s0") == 1
+    assert runner.invoke(app, [*base, "--env", "reach"]).exit_code == 0
+    assert runner.invoke(app, [*base, "--set", "learner.window=10"]).exit_code == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert len(names) == 3 and all(n.startswith("random-s0-") for n in names), names
+    before = {n: (out / n / "events.mcap").read_bytes() for n in names}
+    res = runner.invoke(app, base)  # the same config and seed: the same folder, refused
+    assert res.exit_code == 2 and res.output.splitlines() == [
+        f"error: {out / small.replace('-s3-', '-s0-')} exists; pass --force to overwrite it"
+    ]
+    assert {n: (out / n / "events.mcap").read_bytes() for n in names} == before
