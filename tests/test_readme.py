@@ -6,9 +6,10 @@ runs its second line) and is not run here; blocks of another language (``python`
 
 Each command runs through ``bash`` (so ``>``, globs and ``$PWD`` work) with the ``sgim-repro`` script beside
 this Python first on ``PATH``, ``XDG_CACHE_HOME`` in the scratch folder, and budgets cut where the command
-states one (:func:`small`): ``--movements`` at most 200 (and 200 for a ``run`` that gives none), ``--seeds``
-at most two, ``--protocol paper`` or ``quick`` (and a ``figure``, ``claims`` or ``report`` of fresh runs) at
-``tiny``, the ablation study at two seeds and three variants. A run folder the README names
+states one (:func:`small`): ``--movements`` at most 200 (and 200 for a ``run`` that gives none); a
+``--seeds`` range at most four long (``0-9`` -> ``0-3``, so the README's ``--seeds 0,3`` stay covered), a
+list at most two; ``--protocol paper`` or ``quick`` (and a ``figure``, ``claims`` or ``report`` of fresh
+runs) at ``tiny``; the ablation study at two seeds and three variants. A run folder the README names
 (``runs/sgim-acts-s0``) that a cut budget renamed (``runs/sgim-acts-s0-<hash8>``: not the default config any
 more) is replaced by that one. The files the README takes from docs/extending.md (``toy_env.py``) are written
 first. Each command must exit 0, or the code its comment states as ``(exits N``; a command whose budget was
@@ -71,7 +72,7 @@ def small(cmd: str) -> str:
         return cmd
     cmd = re.sub(r"--movements (\d+)", lambda m: f"--movements {min(int(m.group(1)), 200)}", cmd)
     cmd = re.sub(
-        r"--seeds (\d+)-(\d+)", lambda m: f"--seeds {m.group(1)}-{min(int(m.group(2)), int(m.group(1)) + 1)}", cmd
+        r"--seeds (\d+)-(\d+)", lambda m: f"--seeds {m.group(1)}-{min(int(m.group(2)), int(m.group(1)) + 3)}", cmd
     )
     cmd = re.sub(r"--seeds (\d+(?:,\d+)+)", lambda m: "--seeds " + ",".join(m.group(1).split(",")[:2]), cmd)
     cmd = re.sub(r"--protocol (paper|quick)\b", "--protocol tiny", cmd)
@@ -169,7 +170,7 @@ def test_the_readme_convention():
 
 def test_the_budget_cuts():
     assert small("sgim-repro run --algorithm sgim-acts --seeds 0-9") == (
-        "sgim-repro run --algorithm sgim-acts --seeds 0-1 --movements 200"
+        "sgim-repro run --algorithm sgim-acts --seeds 0-3 --movements 200"
     )
     assert (
         small("sgim-repro run -a x --seeds 0,3,5 --movements 20000")
