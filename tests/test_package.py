@@ -2,7 +2,7 @@
 
 Modules are found in the source folders named by ``[tool.setuptools.package-dir]`` in pyproject.toml
 (``cli/`` is ``sgim_repro.cli``, and so on) and their imports read from the AST, so nothing here runs the
-code it checks except the fresh interpreters of the isolation test.
+code it checks except the interpreter of the isolation test (and the children it forks).
 """
 
 from __future__ import annotations
@@ -14,10 +14,11 @@ import re
 import subprocess
 import sys
 import tomllib
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
@@ -193,6 +194,21 @@ def test_imports_resolves_relative_imports_and_skips_type_checking_blocks():
     assert _own_module("sgim_repro.datasets.format.load") == "sgim_repro.datasets.format"
 
 
+def test_submodule_uses_finds_submodules_used_without_their_import():
+    src = (
+        "import importlib\nimport xml as x\nimport email.mime\nfrom json import decoder\n"
+        "A = importlib.util.find_spec\nB = x.dom.minidom.parseString\nC = email.mime.text\nD = decoder\n"
+        "E = x.__name__\ndef f(y=importlib.resources):\n    return importlib.machinery\n"
+    )
+    assert _submodule_uses_in(src) == {
+        ("importlib", "importlib.util", 5),
+        ("xml", "xml.dom", 6),
+        ("xml", "xml.dom.minidom", 6),
+        ("email.mime", "email.mime.text", 7),  # email.mime is imported, its text submodule is not
+        ("importlib", "importlib.resources", 10),  # a default value runs at import; a function body does not
+    }
+
+
 def test_module_names_follow_the_package_dir_mapping():
     assert MODULES["sgim_repro.cli.app"] == ROOT / "cli" / "app.py"
     assert MODULES["sgim_repro.datasets"] == ROOT / "datasets" / "__init__.py"
@@ -202,20 +218,251 @@ def test_module_names_follow_the_package_dir_mapping():
 # --- imports ---------------------------------------------------------------------------------------------------
 
 
-def _import_alone(name: str, cwd: Path) -> str | None:
-    """Why ``import name`` fails in a fresh interpreter, or None. ``-P`` and a neutral working folder: the
-    installed package is imported, never the checkout's folders."""
+#: Run by a fresh ``python -P`` (JSON job on stdin, JSON answer on stdout). First, for each module ``X`` of
+#: ``fresh``, a child forked from the bare interpreter imports it and says which of the names ``X.sub...`` listed
+#: for it are then missing (as a fresh interpreter would evaluate them). Then the interpreter imports ``preload`` (the
+#: third-party modules the package imports at module level: never any module of ours), and each module of
+#: ``modules`` is imported by a child forked from that state: a fresh interpreter for our code (no module of ours
+#: imported by another first), without importing numpy and the rest again for every module.
+_FORKSERVER = r"""
+import importlib, json, os, sys, traceback
+
+job = json.load(sys.stdin)
+answers = os.fdopen(os.dup(1), "w")
+os.dup2(2, 1)  # what the imported code prints goes to stderr
+
+
+def forked(names, work, parallel):
+    out, running = {}, {}
+
+    def reap():
+        pid, status = os.wait()
+        name, r = running.pop(pid)
+        with os.fdopen(r) as f:
+            text = f.read()
+        out[name] = json.loads(text) if text else {"error": f"the child died (wait status {status})"}
+
+    for name in names:
+        while len(running) >= parallel:
+            reap()
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            os.close(r)
+            try:
+                got = work(name)
+            except BaseException:  # noqa: BLE001 - any failure to import is the answer
+                got = {"error": traceback.format_exc()[-4000:]}
+            with os.fdopen(w, "w") as f:
+                f.write(json.dumps(got))
+            os._exit(0)
+        os.close(w)
+        running[pid] = (name, r)
+    while running:
+        reap()
+    return out
+
+
+def missing(base):
+    importlib.import_module(base)
+    out = []
+    for dotted in job["fresh"][base]:
+        obj = sys.modules[dotted.partition(".")[0]]
+        for part in dotted.split(".")[1:]:
+            if not hasattr(obj, part):
+                out.append(dotted)
+                break
+            obj = getattr(obj, part)
+    return {"missing": out}
+
+
+fresh = forked(sorted(job["fresh"]), missing, job["parallel"])
+for top in job["preload"]:
+    try:
+        importlib.import_module(top)
+    except ImportError:  # not installed: the modules that import it fail, as they would in a fresh interpreter
+        pass
+leaked = sorted(n for n in sys.modules if n.partition(".")[0] in job["own"])
+assert not leaked, f"preloading imported modules of ours: {leaked}"
+imported = forked(job["modules"], lambda name: importlib.import_module(name) and {}, job["parallel"])
+json.dump({"fresh": fresh, "imported": imported}, answers)
+"""
+
+
+def _own_tops() -> set[str]:
+    return {name.partition(".")[0] for name in MODULES}
+
+
+def _third_party_modules() -> set[str]:
+    """The third-party modules the package imports at module level (``from scipy.spatial import cKDTree``
+    gives ``scipy.spatial``)."""
+    own = _own_tops()
+    modules = set()
+    for name in MODULES:
+        for i in imports(name):
+            top = i.module.partition(".")[0]
+            if i.module_level and top not in own and top not in sys.stdlib_module_names:
+                dotted = i.module
+                while "." in dotted and not _is_module(dotted):
+                    dotted = dotted.rpartition(".")[0]
+                modules.add(dotted)
+    return modules
+
+
+def _fresh_job() -> dict[str, list[str]]:
+    job: dict[str, set[str]] = {}
+    for name in MODULES:
+        for base, dotted, _ in submodule_uses(name):
+            job.setdefault(base, set()).add(dotted)
+    return {base: sorted(v) for base, v in job.items()}
+
+
+#: ``__main__`` modules run the program when imported (``python -m sgim_repro.cli``): never imported here
+ENTRY_POINTS = {name for name in MODULES if name.rpartition(".")[2] == "__main__"}
+
+
+@cache
+def isolated_imports(cwd: Path) -> dict:
+    """Run :data:`_FORKSERVER` on every module of the package: ``{"imported": {module: {} or {"error": ...}},
+    "fresh": {X: {"missing": [X.sub, ...]} or {"error": ...}}}``. ``-P`` and a neutral working folder: the installed
+    package is imported, never the checkout's folders."""
+    import json
+
+    job = {
+        "fresh": _fresh_job(),
+        "preload": sorted(_third_party_modules()),
+        "own": sorted(_own_tops()),
+        "modules": sorted(set(MODULES) - ENTRY_POINTS),
+        "parallel": max(2, os.cpu_count() or 1),
+    }
     proc = subprocess.run(
-        [sys.executable, "-P", "-c", f"import {name}"], cwd=cwd, capture_output=True, text=True, timeout=300
+        [sys.executable, "-P", "-c", _FORKSERVER],
+        input=json.dumps(job),
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
-    return None if proc.returncode == 0 else f"import {name} fails on its own:\n{proc.stderr[-2000:]}"
+    assert proc.returncode == 0, f"the import checker failed:\n{proc.stderr[-3000:]}"
+    return json.loads(proc.stdout)
 
 
-def test_each_module_imports_alone_in_a_fresh_interpreter(tmp_path):
-    # one interpreter per module (so no module is imported first by another); several at a time
-    with ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1)) as pool:
-        failures = [f for f in pool.map(lambda n: _import_alone(n, tmp_path), sorted(MODULES)) if f]
-    assert not failures, f"{len(failures)} of {len(MODULES)} modules:\n" + "\n".join(failures)
+@pytest.fixture(scope="module")
+def isolated(tmp_path_factory):
+    return isolated_imports(tmp_path_factory.mktemp("neutral"))
+
+
+def test_each_module_imports_alone_in_a_fresh_interpreter(isolated):
+    """No module of ours imported first by another: each is imported by a child forked from an interpreter that
+    has imported only the third-party packages (which cannot depend on the order of our imports)."""
+    assert set(isolated["imported"]) == set(MODULES) - ENTRY_POINTS
+    failures = {n: r["error"] for n, r in sorted(isolated["imported"].items()) if "error" in r}
+    assert not failures, f"{len(failures)} of {len(MODULES)} modules fail to import on their own:\n" + "\n".join(
+        f"import {n}:\n{e}" for n, e in failures.items()
+    )
+
+
+def _module_level_nodes(body: list[ast.stmt]):
+    """Every node run when the module is imported: function bodies are skipped (their decorators and default
+    values are not), annotations too (``from __future__ import annotations``)."""
+    for node in body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            for sub in [*node.decorator_list, *node.args.defaults, *node.args.kw_defaults]:
+                if sub is not None:
+                    yield from ast.walk(sub)
+            continue
+        if isinstance(node, ast.AnnAssign):
+            if node.value is not None:
+                yield from ast.walk(node.value)
+            continue
+        if _type_checking(node):
+            yield from _module_level_nodes(node.orelse)
+            continue
+        yield node
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.stmt):
+                yield from _module_level_nodes([child])
+            elif isinstance(child, ast.ExceptHandler | ast.match_case):
+                yield from _module_level_nodes(child.body)
+            else:
+                yield from ast.walk(child)
+
+
+def _is_module(dotted: str) -> bool:
+    import importlib.util
+
+    if dotted in sys.modules:
+        return True
+    try:
+        return importlib.util.find_spec(dotted) is not None
+    except (ImportError, ValueError, AttributeError):
+        return False
+
+
+def _submodule_uses_in(source: str) -> set[tuple[str, int]]:
+    """``(X, X.sub, line)`` for every use, in module-level code of ``source``, of a submodule ``X.sub`` of a
+    module ``X`` it imports (``import X``, ``import X as x``, ``import X.y``: then ``X`` is ``X.y``) that it does
+    not import itself at module level (``import X.sub``, ``from X.sub import y``, ``from X import sub``).
+    Submodules are found on this process's path (``importlib.util.find_spec``)."""
+    tree = ast.parse(source)
+    alias: dict[str, str] = {}
+    explicit: set[str] = set()
+
+    def prefixes(dotted: str) -> set[str]:
+        parts = dotted.split(".")
+        return {".".join(parts[:k]) for k in range(1, len(parts) + 1)}
+
+    for node in _module_level_nodes(tree.body):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                alias[a.asname or a.name.partition(".")[0]] = a.name
+                explicit |= prefixes(a.name)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            explicit |= prefixes(node.module) | {f"{node.module}.{a.name}" for a in node.names}
+    found = set()
+    for node in _module_level_nodes(tree.body):
+        if not isinstance(node, ast.Attribute):  # a.b.c and its a.b: both looked at, found once
+            continue
+        chain = []
+        cur: ast.expr = node
+        while isinstance(cur, ast.Attribute):
+            chain.append(cur.attr)
+            cur = cur.value
+        if not isinstance(cur, ast.Name) or cur.id not in alias:
+            continue
+        base = alias[cur.id]
+        dotted = base.partition(".")[0] if cur.id == base.partition(".")[0] else base
+        for part in reversed(chain):
+            dotted = f"{dotted}.{part}"
+            if not _is_module(dotted):
+                break
+            if dotted not in explicit:
+                found.add((base, dotted, node.lineno))
+    return found
+
+
+@cache
+def submodule_uses(name: str) -> tuple[tuple[str, str, int], ...]:
+    """:func:`_submodule_uses_in` of module ``name``, sorted."""
+    return tuple(sorted(_submodule_uses_in(MODULES[name].read_text())))
+
+
+def unimported_submodules(name: str, fresh: dict) -> list[str]:
+    """The :func:`submodule_uses` of module ``name`` that are missing after a fresh ``import X`` (``fresh``, from
+    :func:`isolated_imports`; a package that loads its submodules on first use has none missing): they work only
+    if something else imported them first, which the forked children cannot see for modules that are not ours."""
+    return [
+        f"{name}:{line} uses {dotted} without importing it (a fresh `import {base}` does not load it)"
+        for base, dotted, line in submodule_uses(name)
+        if dotted in fresh.get(base, {}).get("missing", ())
+    ]
+
+
+def test_module_level_code_imports_the_submodules_it_uses(isolated):
+    """What the forked children cannot see: a module that uses ``numpy.x`` (or any package's submodule) which a
+    plain ``import numpy`` does not load works only after another module imported ``numpy.x``."""
+    found = [u for name in sorted(MODULES) for u in unimported_submodules(name, isolated["fresh"])]
+    assert not found, "submodules used but not imported: " + "; ".join(found)
 
 
 def test_no_import_cycle_among_module_level_imports():
