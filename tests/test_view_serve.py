@@ -164,3 +164,36 @@ def test_serve_options_are_checked(run_dir):
     assert res.exit_code == 2 and "choose one of --save, --serve and --connect" in res.output
     res = runner.invoke(app, ["view", str(run_dir), "--serve", "--port", "5000", "--web-port", "5000"])
     assert res.exit_code == 2 and "must differ" in res.output
+
+
+def test_a_live_view_takes_the_serve_options_of_view(world):
+    """What `run --viewer serve` uses: LiveView starts the server on the ports and address it is given, before
+    any run, gives each run a sink streaming to it, and stops it when the serve ends."""
+    import threading
+
+    from sgim_repro.experiment import run
+    from sgim_repro.viewers.live import LiveView
+
+    with pytest.raises(serve.ServeError, match="must differ"):
+        LiveView("serve", port=5000, web_port=5000)
+    with pytest.raises(ValueError, match="--animate: "):
+        LiveView("serve", port=0, web_port=0, animate="3,x")  # refused before any server starts
+    assert serve.current() is None
+    live = LiveView("serve", port=0, web_port=0, bind="127.0.0.1", animate="none", trace="first")
+    srv = live.server
+    try:
+        assert srv.alive() and serve.listening_pids(srv.grpc_port) == {srv.proc.pid}
+        with pytest.raises(serve.ServeError, match=f"port {srv.grpc_port} .*in use"):
+            LiveView("serve", port=srv.grpc_port, web_port=0)
+        sink = live.sink("live-serve", world)
+        assert sink.trace == "first"
+        run(RunConfig(movements=120), 0, sink, world=world)
+        sink.close()
+        said: list[str] = []
+        threading.Timer(1.0, srv.proc.terminate).start()  # as if the server went away while serving
+        live.finish(said.append)
+        assert said[0] == f"serving on loopback: open {srv.web_url} (Ctrl-C to stop)", said
+        assert said[-1].startswith("stopped the rerun server")
+    finally:
+        live.stop()
+    assert not srv.alive() and not answers(srv.grpc_port) and serve.current() is None
