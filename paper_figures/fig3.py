@@ -2,7 +2,8 @@
 outcome; 3b: each kind, throw and place).
 
 Curves are the mean over runs with a 95% Student t band (mean +- t s / sqrt(n) over runs); the
-legend gives the final variance across runs (Delta), as the paper does.
+legend gives the final variance across runs (Delta), as the paper does. Each algorithm has its own colour,
+dash pattern and marker (``style.algorithm_look``), the legend shows all three.
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ import polars as pl
 from sgim_repro.analysis.stats import mean_t_interval
 from sgim_repro.experiment import algorithm_order
 
-from .style import ALGORITHM_MARKER, algorithm_style, caption, new_figure
+from .style import algorithm_look, caption, legend_handle, markevery, new_figure
 
+#: Legend handle length, in font sizes (see :func:`_legend`).
+LEGEND_HANDLE = 7.0
 CAPTION = "Mean error over runs (fraction of the kind's outcome-space diagonal), band: 95% Student t interval of the mean over runs; Delta: final variance across runs."
 
 
@@ -61,30 +64,29 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None) 
     )
 
 
-def _curves(ax, table: pl.DataFrame, kind: str) -> None:
+def _curves(ax, table: pl.DataFrame, kind: str) -> list:
+    """Draw one kind's curves; their legend handles."""
+    handles = []
     for alg in algorithm_order(table["algorithm"].to_list()):
         sub = table.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("movement")
         if sub.height == 0:
             continue
-        colour, style = algorithm_style(alg)
+        look = algorithm_look(alg)
         m = sub["movement"].to_numpy()
-        ax.fill_between(m, sub["low"].to_numpy(), sub["high"].to_numpy(), color=colour, alpha=0.15, lw=0)
-        marker, first = ALGORITHM_MARKER.get(alg, ("", 0))
-        ax.plot(
-            m,
-            sub["mean"].to_numpy(),
-            linestyle=style,
-            color=colour,
-            lw=2.6 if alg == "sgim-acts" else 1.6,
-            marker=marker or None,
-            markevery=(first, 4),
-            markersize=4,
-            markerfacecolor="none",
-            label=f"{alg} (Δ={sub['final_variance'][0]:.1e})",
-        )
+        ax.fill_between(m, sub["low"].to_numpy(), sub["high"].to_numpy(), color=look.colour, alpha=0.15, lw=0)
+        label = f"{alg} (Δ={sub['final_variance'][0]:.1e})"
+        ax.plot(m, sub["mean"].to_numpy(), markevery=markevery(sub.height, look.phase), label=label, **look.line())
+        handles.append(legend_handle(alg, label))
     ax.set_yscale("log")
     ax.set_xlabel("movements")
     ax.grid(alpha=0.3, which="both")
+    return handles
+
+
+def _legend(ax, handles: list) -> None:
+    """Markers in the legend, and handles long enough to show each dash pattern whole (the longest, mimicry-2's,
+    is 18.5 line widths: 30 pt at 1.6 pt; 7 font sizes of 7 pt are 49 pt)."""
+    ax.legend(handles=handles, fontsize=7, ncols=2, handlelength=LEGEND_HANDLE)
 
 
 def plot_a(table: pl.DataFrame):
@@ -92,10 +94,10 @@ def plot_a(table: pl.DataFrame):
     groups = table["group"].unique(maintain_order=True).to_list() if "group" in table.columns else [None]
     fig, axes = new_figure(7.5 * len(groups), 5.0, ncols=len(groups))
     for ax, g in zip(axes, groups, strict=True):
-        _curves(ax, table if g is None else table.filter(pl.col("group") == g), "mean")
+        handles = _curves(ax, table if g is None else table.filter(pl.col("group") == g), "mean")
         ax.set_ylabel("error, mean over the kinds")
         ax.set_title("Fig. 3a: error, mean over the kinds (throw, place)" + ("" if g is None else f"\n{g}"))
-        ax.legend(fontsize=7, ncols=2, handlelength=4)
+        _legend(ax, handles)
     caption(fig, CAPTION)
     return fig
 
@@ -111,10 +113,10 @@ def plot_b(table: pl.DataFrame):
         sub = table if g is None else table.filter(pl.col("group") == g)
         row = axes[gi * len(kinds) : (gi + 1) * len(kinds)]
         for ax, s in zip(row, kinds, strict=True):
-            _curves(ax, sub, s)
+            handles = _curves(ax, sub, s)
             ax.set_title(f"Fig. 3b: {s}" + ("" if g is None else f" ({g})"))
             ax.set_ylabel(f"error, {s}")
-        row[-1].legend(fontsize=7, ncols=2, handlelength=4)
+        _legend(row[-1], handles)
     caption(fig, CAPTION)
     return fig
 

@@ -170,3 +170,65 @@ def test_claims_cli_on_tiny_runs(tiny):
     assert all(c["tests"] and c["verdict"] in ("holds", "fails", "undecided") for c in data)
     res = runner.invoke(app, ["claims", "--protocol", "tiny", "--cache", str(cache), "-q"])
     assert "final errors" in res.output and "sgim-acts" in res.output
+
+
+def _curve_table(points: int) -> pl.DataFrame:
+    """A fig3 table of every algorithm (and sgim-d), ``points`` evaluations each, emulation-2 and -3 equal."""
+    rows = []
+    algs = [*ALGORITHMS, "sgim-d"]
+    for i, alg in enumerate(algs):
+        same = "emulation-2" if alg == "emulation-3" else alg
+        for kind in ("mean", "place", "throw"):
+            for k in range(points):
+                v = 1.0 / (1 + k * (1 + algs.index(same) / 10))
+                rows.append((alg, kind, 250 * k, v, v * 0.9, v * 1.1, 8, 1e-4 * (i + 1)))
+    return pl.DataFrame(rows, schema=fig3.data(_empty()).schema, orient="row")
+
+
+def _empty() -> dict[str, pl.DataFrame]:
+    from sgim_repro.archive.tables import schemas
+
+    return {n: pl.DataFrame(schema=s) for n, s in schemas().items()}
+
+
+def test_every_algorithm_has_its_own_colour_line_style_and_marker():
+    from sgim_repro.paper_figures.style import KIND_COLOUR, STRATEGY_COLOUR, algorithm_look
+
+    algs = [*ALGORITHMS, "sgim-d"]
+    looks = {a: algorithm_look(a) for a in algs}
+    for part in ("colour", "linestyle", "marker"):
+        values = [str(getattr(lk, part)) for lk in looks.values()]
+        assert len(set(values)) == len(algs), part
+    colours = {lk.colour for lk in looks.values()} | set(STRATEGY_COLOUR.values())
+    assert not set(KIND_COLOUR.values()) & colours  # sgim-d's brown was the hand kind's
+
+
+@pytest.mark.parametrize("points", [9, 41])  # the quick and paper protocols' evaluations
+def test_fig3_curves_and_legend_show_line_style_and_marker(points):
+    import matplotlib.colors as mc
+
+    from sgim_repro.paper_figures.style import algorithm_look
+
+    figs = fig3.plot(_curve_table(points))
+    for fig in figs.values():
+        for ax in fig.axes:
+            lines = {ln.get_label().split(" ")[0]: ln for ln in ax.get_lines()}
+            assert set(lines) == {*ALGORITHMS, "sgim-d"}
+            marked = {}
+            for alg, ln in lines.items():
+                look = algorithm_look(alg)
+                assert ln.get_marker() == look.marker and mc.to_hex(ln.get_color()) == look.colour
+                start, step = ln.get_markevery()
+                marked[alg] = set(range(start, points, step))
+                assert 4 <= len(marked[alg]) <= 9  # markers along the whole curve, not a cloud of them
+            # the coinciding curves: marked at different evaluations, dashes of the same period interleaved
+            assert not marked["emulation-2"] & marked["emulation-3"]
+            legend = ax.get_legend()
+            if legend is None:
+                continue
+            assert legend.handlelength * 7 >= 1.6 * 18.5  # the longest dash pattern whole (font 7 pt, line 1.6 pt)
+            for h in legend.legend_handles:
+                alg = h.get_label().split(" ")[0]
+                look = algorithm_look(alg)
+                assert h.get_marker() == look.marker and h.get_markevery() == [1]  # one marker, in the middle
+                assert h.get_linestyle() == lines[alg].get_linestyle() and h.get_linewidth() == look.linewidth

@@ -41,7 +41,7 @@ ALGORITHM_HEX: dict[str, str] = {
     "sgim-d": "#8c564b",
 }
 #: ``paper_figures.style.KIND_COLOUR``, plus the mean of the outcome types (black, drawn thicker).
-KIND_HEX: dict[str, str] = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#8c564b", "mean": "#000000"}
+KIND_HEX: dict[str, str] = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#e7ba52", "mean": "#000000"}
 #: Teacher ``n`` (1-based) has the colour of mimicry of teacher ``n``.
 TEACHER_HEX: dict[int, str] = {1: "#d62728", 2: "#1f77b4", 3: "#2ca02c"}
 
