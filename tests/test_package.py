@@ -321,13 +321,32 @@ def _fresh_job() -> dict[str, list[str]]:
 ENTRY_POINTS = {name for name in MODULES if name.rpartition(".")[2] == "__main__"}
 
 
+def _import_alone(name: str, cwd: Path) -> str | None:
+    """Why ``import name`` fails in a fresh interpreter, or None."""
+    proc = subprocess.run(
+        [sys.executable, "-P", "-c", f"import {name}"], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
+    return None if proc.returncode == 0 else proc.stderr[-2000:]
+
+
 @cache
 def isolated_imports(cwd: Path) -> dict:
     """Run :data:`_FORKSERVER` on every module of the package: ``{"imported": {module: {} or {"error": ...}},
     "fresh": {X: {"missing": [X.sub, ...]} or {"error": ...}}}``. ``-P`` and a neutral working folder: the installed
-    package is imported, never the checkout's folders."""
+    package is imported, never the checkout's folders. Without ``os.fork`` (Windows): one fresh interpreter per
+    module, several at a time (then nothing is preloaded, and ``fresh`` is empty: nothing to miss)."""
     import json
 
+    if not hasattr(os, "fork"):
+        from concurrent.futures import ThreadPoolExecutor
+
+        names = sorted(set(MODULES) - ENTRY_POINTS)
+        with ThreadPoolExecutor(max_workers=min(8, os.cpu_count() or 1)) as pool:
+            errors = pool.map(lambda n: _import_alone(n, cwd), names)
+        return {
+            "imported": {n: {} if e is None else {"error": e} for n, e in zip(names, errors, strict=True)},
+            "fresh": {},
+        }
     job = {
         "fresh": _fresh_job(),
         "preload": sorted(_third_party_modules()),
