@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from .common import fail, refuse_overwrite
+from .common import fail, refuse_overwrite, writable_folder
 
 
 def view_command(
@@ -22,6 +22,12 @@ def view_command(
     ],
     save: Annotated[
         Path | None, typer.Option("--save", help="Write the recording to this .rrd file instead of opening a viewer.")
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", help="Write the recording into this folder as recording.rrd (the name run --viewer save gives it)."
+        ),
     ] = None,
     serve: Annotated[
         bool, typer.Option("--serve", help="Serve the web viewer (loopback unless --bind) until Ctrl-C or SIGTERM.")
@@ -63,7 +69,7 @@ def view_command(
         str,
         typer.Option(help="The timeline the viewer opens on: movement, or animation (paused at its start)."),
     ] = "movement",
-    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing --save file.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording (--save or --out).")] = False,
 ) -> None:
     """Turn runs' archives into a Rerun recording with the default blueprint, and open it.
 
@@ -71,10 +77,11 @@ def view_command(
     animated (choose the 'animation' timeline). Several runs: one recording, a tab comparing their curves,
     tables and choices side by side, and a tab per run. The .rrd is a view regenerated from the archives
     (Rerun files promise no compatibility across versions); the same archives give the same recording.
-    Without a display, use --save, --serve or --connect.
+    Without a display, use --save, --out, --serve or --connect.
 
     Examples:
       sgim-repro view runs/sgim-acts-s0 --save sgim-acts-s0.rrd
+      sgim-repro view runs/sgim-acts-s0 --out runs/sgim-acts-s0     # runs/sgim-acts-s0/recording.rrd
       sgim-repro view runs/sgim-acts-s0 --serve --port 9876 --web-port 9090
       sgim-repro view runs/sgim-acts-s0 runs/sagg-riac-s0 --serve
       sgim-repro view runs/sgim-acts-s0 --animate 508 --timeline animation --serve
@@ -95,23 +102,34 @@ def view_command(
         fail(f"--animate: {exc}")
     chosen = [
         name
-        for name, on in (("--save", save is not None), ("--serve", serve), ("--connect", connect is not None))
+        for name, on in (
+            ("--save", save is not None),
+            ("--out", out is not None),
+            ("--serve", serve),
+            ("--connect", connect is not None),
+        )
         if on
     ]
     if len(chosen) > 1:
-        fail(f"choose one of --save, --serve and --connect (got {' and '.join(chosen)})")
+        fail(f"choose one of --save, --out, --serve and --connect (got {' and '.join(chosen)})")
+    if out is not None:
+        if out.exists() and not out.is_dir():
+            fail(f"--out {out} is a file: --out is the folder to write recording.rrd into (--save names a file)")
+        save = out / "recording.rrd"
     if save is not None and save.is_dir():
         fail(f"--save {save} is a folder; give the .rrd file to write")
-    if save is not None and not save.parent.is_dir():
+    if save is not None and out is None and not save.parent.is_dir():
         what = "is not a folder" if save.parent.exists() else "does not exist"
         fail(f"--save {save}: its folder {save.parent} {what}")
     refuse_overwrite([save] if save is not None else [], force)
     mode = "save" if save is not None else "serve" if serve else "connect" if connect is not None else "spawn"
     if mode == "spawn" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        fail("no display for the native viewer: use --save FILE.rrd, --serve or --connect")
+        fail("no display for the native viewer: use --save FILE.rrd, --out DIR, --serve or --connect")
     for r in runs:
         if not r.exists():
             fail(f"{r} does not exist (give a run directory or its events.mcap)")
+    if out is not None:
+        writable_folder(out, "--out")
 
     server = url = None
     try:

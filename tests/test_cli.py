@@ -206,3 +206,20 @@ def test_run_folders_never_collide(tmp_path):
         f"error: {out / small.replace('-s3-', '-s0-')} exists; pass --force to overwrite it"
     ]
     assert {n: (out / n / "events.mcap").read_bytes() for n in names} == before
+
+
+def test_view_out_is_the_folder_the_recording_goes_into(tmp_path):
+    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path / "runs"), "-q"])
+    assert res.exit_code == 0, res.output
+    (run,) = (tmp_path / "runs").iterdir()
+    res = runner.invoke(app, ["view", str(run), "--out", str(run), "--trace", "none"])
+    assert res.exit_code == 0, res.output
+    assert (run / "recording.rrd").stat().st_size > 0 and f"wrote {run / 'recording.rrd'}" in res.stdout
+    res = runner.invoke(app, ["view", str(run), "--out", str(run)])
+    assert res.exit_code == 2 and res.output.splitlines() == [
+        f"error: {run / 'recording.rrd'} exists; pass --force to overwrite it"
+    ]
+    res = runner.invoke(app, ["view", str(run), "--out", str(run / "events.mcap")])
+    assert res.exit_code == 2 and "is a file" in res.output
+    res = runner.invoke(app, ["view", str(tmp_path / "nope"), "--out", str(tmp_path / "new")])
+    assert res.exit_code == 2 and not (tmp_path / "new").exists()
