@@ -151,15 +151,16 @@ def _run_all(
     from sgim_repro.experiment import world_id
     from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
+    console = Console(stderr=True)
     with Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
-        disable=quiet,
+        disable=quiet or not console.is_terminal,  # a bar drawn into a pipe or a log is noise (and a blank line)
         transient=True,
-        console=Console(stderr=True),
+        console=console,
     ) as bar:
         for cfg in cfgs:
             key = world_id(cfg)

@@ -223,3 +223,9 @@ def test_view_out_is_the_folder_the_recording_goes_into(tmp_path):
     assert res.exit_code == 2 and "is a file" in res.output
     res = runner.invoke(app, ["view", str(tmp_path / "nope"), "--out", str(tmp_path / "new")])
     assert res.exit_code == 2 and not (tmp_path / "new").exists()
+
+
+def test_run_without_a_terminal_draws_no_bar_and_no_blank_line(tmp_path):
+    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert res.stderr == "" and res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 1, res.output
