@@ -66,8 +66,8 @@ class _App(TyperGroup):
 
 
 EXIT_CODES = (
-    "Exit codes: 0 ok; 1 a finding (a claim that does not hold, a run that does not reproduce, an environment "
-    "check that fails); 2 an error in the input (a bad option, config, file or archive); 70 a bug; 128 + N "
+    "Exit codes: 0 ok; 1 a finding (a claim its protocol expects that fails: claims --protocol paper exits 1, "
+    "claims 3, 4, 7 and 8 failing; a run that does not reproduce; an environment check that fails); 2 an error in the input (a bad option, config, file or archive); 70 a bug; 128 + N "
     "stopped by signal N (130 Ctrl-C, 143 SIGTERM). Messages and progress go to stderr, results to stdout."
 )
 

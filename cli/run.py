@@ -69,9 +69,6 @@ def run_command(
       sgim-repro run -a sagg-riac --env reach --movements 5000  # runs/sagg-riac-s0-<hash8>
 
       sgim-repro run -a sagg-riac --env toy_env:make --movements 300
-
-    Exit codes: 0 ok; 2 an error (a bad option or config, a run directory that exists); 130/143 stopped by
-    a signal.
     """
     from sgim_repro.runner import RunInterrupted, parse_seeds, run_dir_name
 
