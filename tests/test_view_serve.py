@@ -161,7 +161,7 @@ def test_serve_options_are_checked(run_dir):
     res = runner.invoke(app, ["view", str(run_dir), "--serve", "--port", "70000"])
     assert res.exit_code == 2
     res = runner.invoke(app, ["view", str(run_dir), "--serve", "--connect", "9876"])
-    assert res.exit_code == 2 and "choose one of --save, --serve and --connect" in res.output
+    assert res.exit_code == 2 and "choose one of --save, " in res.output and "(got --serve and --connect)" in res.output
     res = runner.invoke(app, ["view", str(run_dir), "--serve", "--port", "5000", "--web-port", "5000"])
     assert res.exit_code == 2 and "must differ" in res.output
 
