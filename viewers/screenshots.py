@@ -259,7 +259,13 @@ def main() -> int:
     if args.runs:
         run_a, run_b = args.runs
     else:
-        run_a, run_b = args.work / "sgim-acts-s0", args.work / "sagg-riac-s0"
+        from sgim_repro.experiment import RunConfig
+        from sgim_repro.runner import run_dir_name
+
+        run_a, run_b = (
+            args.work / run_dir_name(RunConfig(algorithm=a, movements=args.movements), 0)
+            for a in ("sgim-acts", "sagg-riac")
+        )
         if not (run_a.is_dir() and run_b.is_dir()):
             print(f"making the runs in {args.work} ...", file=sys.stderr)
             subprocess.run(
