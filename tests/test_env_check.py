@@ -57,6 +57,8 @@ ENVS = textwrap.dedent(
                 x, y = x + float(dx), y + float(dy)
             if self.fault == "hidden-state":
                 x += 1e-9 * self.calls
+            if self.fault == "prints":  # chatty, but reproducible
+                print("executing", a, b)
             if self.fault == "pid":
                 x += 1e-12 * (os.getpid() % 997)
             if self.fault == "own-noise":
@@ -174,6 +176,13 @@ def test_the_failing_checks_say_what_went_wrong(envs):
 def test_state_that_differs_between_processes_is_caught_only_by_the_fresh_process(envs):
     res = check("chk_envs:make", subprocess_check=True, fault="pid")
     assert set(res.failures) == {"deterministic_across_processes"}
+
+
+def test_an_env_that_prints_is_still_reproducible_across_processes(envs):
+    """The fresh process's stdout carries the digest alone: what the env prints goes to its stderr."""
+    res = check("chk_envs:make", subprocess_check=True, fault="prints")
+    assert res.ok, res.failures
+    assert "deterministic_across_processes" in {x.name for x in res.lines}
 
 
 def test_a_noisy_env_states_its_noise_and_keeps_the_seeding_contract(envs):

@@ -109,9 +109,13 @@ def contract_digest(env: Any, policies: np.ndarray, seed: int) -> str:
 
 
 def _digest_in_child(payload: dict) -> None:
-    """The fresh process's side of :func:`fresh_process_digest` (its ``sys.path`` is already the parent's)."""
+    """The fresh process's side of :func:`fresh_process_digest` (its ``sys.path`` is already the parent's).
+
+    Whatever the environment's module prints goes to stderr: stdout carries the digest alone."""
+    answer, sys.stdout = sys.stdout, sys.stderr
     env = rebuild_env(payload)
-    sys.stdout.write(contract_digest(env, payload["policies"], payload["seed"]) + "\n")
+    digest = contract_digest(env, payload["policies"], payload["seed"])
+    answer.write(digest + "\n")
 
 
 _CHILD = (
