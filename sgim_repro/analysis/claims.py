@@ -443,7 +443,7 @@ def check_claims(
         1: (
             lambda: (
                 [
-                    _less(f"sgim-acts < {a} (both)", r.final("sgim-acts", "mean"), r.final(a, "mean"), "final error")
+                    _less(f"sgim-acts < {a} (mean)", r.final("sgim-acts", "mean"), r.final(a, "mean"), "final error")
                     for a in others
                 ]
                 + [
