@@ -229,3 +229,21 @@ def test_run_without_a_terminal_draws_no_bar_and_no_blank_line(tmp_path):
     res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
     assert res.stderr == "" and res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 1, res.output
+
+
+def test_no_bracketed_help_text_is_eaten_by_rich_markup():
+    """Any ``[word]`` in a command's help or its options' help (a TOML table, an optional part) is shown."""
+    import re
+
+    from typer.main import get_command
+
+    root = get_command(app)
+    for path in _leaf_commands():
+        cmd = root
+        for name in path:
+            cmd = cmd.commands[name]
+        texts = [cmd.help or "", *(getattr(p, "help", None) or "" for p in cmd.params)]
+        wanted = {m.replace("\\", "") for t in texts for m in re.findall(r"\\?\[[^\]\s]*\]+", t)}
+        out = runner.invoke(app, [*path, "--help"], env={"COLUMNS": "1000"}).output
+        for w in wanted:
+            assert w in out, (path, w)
