@@ -250,6 +250,11 @@ def claims_command(
     ] = False,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Also write the verdicts into this folder as claims.json (what --json prints)."),
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite claims.json in --out.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Decide the paper's eight claims on runs, each by its statistic (docs/claims.md), and print the final errors.
@@ -263,10 +268,16 @@ def claims_command(
       sgim-repro claims --dataset quick --json
       sgim-repro claims --protocol paper --jobs 2
       sgim-repro claims --runs docs/study/paper.toml --group-by variant
+      sgim-repro claims --dataset quick --out results/    # results/claims.json too
     """
     import polars as pl
 
     from sgim_repro.experiment import ALGORITHMS
+
+    from .common import writable_folder
+
+    if out is not None:
+        refuse_overwrite([out / "claims.json"], force)
 
     sel = _points(
         quiet,
@@ -282,16 +293,11 @@ def claims_command(
     )
     points, source, protocol = sel.points, sel.source, sel.protocol
     if group_by is not None:
+        payload = [
+            {"point": p.label, "borrowed": list(p.borrowed), "claims": [c.to_dict() for c in p.claims]} for p in points
+        ]
         if as_json:
-            typer.echo(
-                json.dumps(
-                    [
-                        {"point": p.label, "borrowed": list(p.borrowed), "claims": [c.to_dict() for c in p.claims]}
-                        for p in points
-                    ],
-                    indent=2,
-                )
-            )
+            typer.echo(json.dumps(payload, indent=2))
         else:
             at = sel.atlas()
             labels = [p.label for p in points]
@@ -308,8 +314,9 @@ def claims_command(
     else:
         results = points[0].claims
         failed = [r.claim for r in results if r.expected and r.verdict == "fails"]
+        payload = [r.to_dict() for r in results]
         if as_json:
-            typer.echo(json.dumps([r.to_dict() for r in results], indent=2))
+            typer.echo(json.dumps(payload, indent=2))
         else:
             _print_claims(results, protocol, source)
             summary = sel.final_errors()
@@ -322,6 +329,12 @@ def claims_command(
                     row = summary.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
                     cells.append(f"{row['mean'][0]:.4f} ± {row['sd'][0] or 0:.4f}" if row.height else "")
                 typer.echo(f"  {a:12s} " + " ".join(f"{c:>18s}" for c in cells))
+    if out is not None:
+        from sgim_repro.storage import write_bytes_atomic
+
+        writable_folder(out, "--out")
+        write_bytes_atomic(out / "claims.json", (json.dumps(payload, indent=2) + "\n").encode())
+        typer.echo(f"wrote {out / 'claims.json'}", err=True)
     if failed:
         typer.echo(
             f"claim(s) {failed}, expected on the {protocol} protocol, fail (a finding; see docs/reproduction.md)",

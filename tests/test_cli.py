@@ -247,3 +247,13 @@ def test_no_bracketed_help_text_is_eaten_by_rich_markup():
         out = runner.invoke(app, [*path, "--help"], env={"COLUMNS": "1000"}).output
         for w in wanted:
             assert w in out, (path, w)
+
+
+def test_claims_out_writes_what_json_prints(tmp_path):
+    res = runner.invoke(app, ["claims", "--dataset", "quick", "--json", "--out", str(tmp_path / "c")])
+    assert res.exit_code == 0, res.output
+    assert json.loads((tmp_path / "c" / "claims.json").read_text()) == json.loads(res.stdout)
+    res = runner.invoke(app, ["claims", "--dataset", "quick", "--out", str(tmp_path / "c")])
+    assert res.exit_code == 2 and res.output.splitlines() == [
+        f"error: {tmp_path / 'c' / 'claims.json'} exists; pass --force to overwrite it"
+    ]
