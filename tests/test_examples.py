@@ -55,7 +55,8 @@ def run_example(name: str, out: Path, cache: Path, *args: str) -> tuple[str, pl.
         timeout=300,
     )
     assert res.returncode == 0, res.stderr
-    assert res.stderr == "", res.stderr  # no warning either
+    noise = [line for line in res.stderr.splitlines() if "building the font cache" not in line]  # matplotlib's
+    assert not noise, res.stderr  # no warning either
     png = out / f"{name}.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5_000
     assert f"wrote {out / f'{name}.csv'}" in res.stdout

@@ -97,6 +97,13 @@ def test_report_is_byte_stable_and_never_overwrites_without_force(study, tmp_pat
     for n in range(1, 9):
         assert f"## Claim {n}: " in md_a
     assert "## The claims atlas" in md_a and "| claim | base | signed |" in md_a and "### signed" in md_a
+    # one vocabulary (issue 15): the kind, and mean for the mean over the kinds, in the tables and the CSVs
+    assert "| variant | algorithm | mean | throw | place | runs |" in md_a and "(both)" not in md_a
+    assert "sgim-acts < random (mean)" in md_a
+    files = tmp_path / "a" / "reproduction_files"
+    assert (files / "fig3.csv").read_text().startswith("algorithm,kind,movement,")
+    assert ",mean," in (files / "fig3.csv").read_text() and ",both," not in (files / "fig3.csv").read_text()
+    assert {line.split(",")[0] for line in (files / "fig4.csv").read_text().splitlines()[1:]} == {"strategy", "kind"}
     page = (tmp_path / "a" / "reproduction.html").read_text()
     assert page.count("data:image/png;base64,") >= 8 and "<table>" in page
     res = runner.invoke(app, [*args, "--out", str(tmp_path / "a")])
