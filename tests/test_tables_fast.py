@@ -210,6 +210,19 @@ def test_tables_equal_the_previous_builder_on_the_shipped_quick_dataset():
     same_tables(T.tables(arcs), old_tables([reference_read(a.path.read_bytes(), a.path) for a in arcs]))
 
 
+def test_every_table_carries_its_runs_algorithm_and_seed():
+    """Issue 15: no analysis needs a join with the runs table to group by algorithm or seed."""
+    t = load("quick", cache=False).tables()
+    runs = t["runs"].select("run", "algorithm", "seed")
+    for name, df in t.items():
+        assert df.columns[:3] == ["run", "algorithm", "seed"], name
+        keys = df.select(runs.columns).unique()
+        assert keys.join(runs, on=runs.columns, how="anti").height == 0, name  # each row: its run's own
+        if name not in ("demonstrations", "splits"):  # (runs without teachers, or without splits, have none)
+            assert keys.sort("run").equals(runs.sort("run")), name
+    assert t["movements"].group_by("algorithm").len()["len"].to_list() == [16_000] * 9
+
+
 def test_tiny_batches_give_the_same_tables(runs, monkeypatch):
     arcs = [R.read_archive(p) for p in runs.values()]
     want = T.tables(arcs)
