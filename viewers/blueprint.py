@@ -9,7 +9,7 @@ Entity paths, relative to a run's prefix (``""`` for one run, ``runs/<label>/`` 
 * ``animation/...``: chosen episodes played in the movement's own time on the ``animation`` timeline
   (seconds): ``learner/{arm,ball,ball_path,release}``, ``teacher/{arm,ball,ball_path,release}`` (the
   teacher's body executing its demonstration), ``goal``, ``demonstrated``.
-* ``lanes/{strategy,teacher,outcome_type}``: ``StateChange`` lanes of the choices.
+* ``lanes/{strategy,teacher,kind}``: ``StateChange`` lanes of the choices (``kind``: the outcome type chosen).
 * ``regions/<type>/boxes``, ``regions/<type>/labels``: the region tree's leaves, normalised.
 * ``error/<type>``, ``error/mean``: benchmark error; ``competence/<strategy>``;
   ``interest/strategy/<strategy>``: the largest interest of the strategy over the current regions;

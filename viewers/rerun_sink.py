@@ -299,7 +299,7 @@ class RerunSink:
         self._rows_of(f"{bp.LANES}/strategy", rr.StateChange).add(t, state=[ev.strategy])
         teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
         self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
-        self._rows_of(f"{bp.LANES}/outcome_type", rr.StateChange).add(t, state=[ev.kind])
+        self._rows_of(f"{bp.LANES}/kind", rr.StateChange).add(t, state=[ev.kind])
         self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=[colour], radii=[-5.0])
         self.animator.decision(ev.episode, ev.movement, ev.strategy, self.xy(ev.goal))
 
