@@ -50,6 +50,31 @@ def run_command(
         Literal["none", "save", "spawn", "serve"],
         typer.Option(help="Rerun view while running: none, save (<run dir>/recording.rrd), spawn, serve."),
     ] = "none",
+    port: Annotated[
+        int,
+        typer.Option(
+            "--port", min=0, max=65535, help="--viewer serve: the gRPC port recordings go to (0: any free one)."
+        ),
+    ] = 9876,
+    web_port: Annotated[
+        int,
+        typer.Option(
+            "--web-port", min=0, max=65535, help="--viewer serve: the port of the web viewer page (0: any free one)."
+        ),
+    ] = 9090,
+    bind: Annotated[
+        str,
+        typer.Option(
+            "--bind", help="--viewer serve: the address to listen on; 0.0.0.0 exposes the runs to the network."
+        ),
+    ] = "127.0.0.1",
+    animate: Annotated[
+        str,
+        typer.Option(
+            help="--viewer: episodes played on the 'animation' timeline: auto (the first of each strategy from "
+            "mid-run), none, or numbers such as 3,40,120."
+        ),
+    ] = "auto",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
@@ -58,7 +83,7 @@ def run_command(
     OUT/<algorithm>-s<seed>-<hash8>/, hash8 the first 8 hex digits of its config hash (the seed excluded;
     `sgim-repro inspect` shows it): so --env, --movements, --set or --config each get their own folder.
     Each holds events.mcap and manifest.json; an existing run directory (the same config and seed) is never
-    overwritten without --force. An algorithm given twice runs once. Prints final errors per subspace and
+    overwritten without --force. An algorithm given twice runs once. Prints final errors per kind and
     strategy shares on stdout, progress on stderr. Ctrl-C or SIGTERM stops the run in progress: its
     events.mcap keeps every event so far and is flagged incomplete (exit 130 or 143).
 
@@ -69,6 +94,8 @@ def run_command(
       sgim-repro run -a sagg-riac --env reach --movements 5000  # runs/sagg-riac-s0-<hash8>
 
       sgim-repro run -a sagg-riac --env toy_env:make --movements 300
+
+      sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0   # watch it live, any free ports
     """
     from sgim_repro.runner import RunInterrupted, parse_seeds, run_dir_name
 
@@ -79,22 +106,31 @@ def run_command(
     cfgs = _distinct([build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])])
     refuse_overwrite([out / run_dir_name(cfg, s) for cfg in cfgs for s in seed_list], force)
     state: dict = {"done": [], "current": None}
+    live = None
+    if viewer != "none":  # its options checked and (serve) the server started before anything runs
+        from sgim_repro.viewers.live import LiveView
+
+        try:
+            live = LiveView(viewer, port=port, web_port=web_port, bind=bind, animate=animate)
+        except ValueError as exc:  # ServeError too: a busy port, equal ports, a server that does not start
+            fail(str(exc))
     try:
-        worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
-        writable_folder(out, "--out")
-        _run_all(cfgs, seed_list, out, force, viewer, quiet, state, worlds)
-    except RunInterrupted as exc:
-        fail(exc.message(), exc.exit_code)
-    except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
-        n, left = len(state["done"]), len(cfgs) * len(seed_list) - len(state["done"])
-        now = state["current"]
-        where = f"{now / 'events.mcap'} is an incomplete prefix" if now else "no run was in progress"
-        fail(f"interrupted by {exc}: {n} run(s) complete, {left} not; {where}", 128 + exc.signum)
-
-    if viewer == "serve":
-        from sgim_repro.viewers.rerun_sink import serve_until_interrupted
-
-        serve_until_interrupted(typer.echo)
+        try:
+            worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
+            writable_folder(out, "--out")
+            _run_all(cfgs, seed_list, out, force, live, quiet, state, worlds)
+        except RunInterrupted as exc:
+            fail(exc.message(), exc.exit_code)
+        except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
+            n, left = len(state["done"]), len(cfgs) * len(seed_list) - len(state["done"])
+            now = state["current"]
+            where = f"{now / 'events.mcap'} is an incomplete prefix" if now else "no run was in progress"
+            fail(f"interrupted by {exc}: {n} run(s) complete, {left} not; {where}", 128 + exc.signum)
+        if live is not None:
+            live.finish(typer.echo)  # serve: until Ctrl-C or SIGTERM, then stops the server
+    finally:
+        if live is not None:
+            live.stop()  # an error or a signal: no server left behind
 
 
 def _distinct(cfgs: list) -> list:
@@ -128,9 +164,7 @@ def _worlds(cfgs) -> dict:
     return worlds
 
 
-def _run_all(
-    cfgs, seed_list: list[int], out: Path, force: bool, viewer: str, quiet: bool, state: dict, worlds: dict
-) -> None:
+def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bool, state: dict, worlds: dict) -> None:
     """Every (config, seed) run in turn, with a progress bar; signals are acted on between episodes.
 
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
@@ -163,7 +197,7 @@ def _run_all(
             key = world_id(cfg)
             for s in seed_list:
                 task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
-                extra = _viewer_sink(viewer, cfg, s, out, worlds[key])
+                extra = _viewer_sink(live, cfg, s, out, worlds[key])
                 state["current"] = out / run_dir_name(cfg, s)
                 try:
                     with deferred_signals():  # a signal stops the run at the end of an episode, never mid-event
@@ -192,21 +226,18 @@ def _run_all(
                 check_signals()  # a signal held since the run's last episode: stop before the next run
 
 
-def _viewer_sink(viewer: str, cfg, seed: int, out: Path, world):
-    """A Rerun sink for ``--viewer``, or None."""
-    if viewer == "none":
+def _viewer_sink(live, cfg, seed: int, out: Path, world):
+    """A Rerun sink for ``--viewer`` (``live``: a :class:`~sgim_repro.viewers.live.LiveView`), or None."""
+    if live is None:
         return None
     from sgim_repro.config import config_hash
     from sgim_repro.runner import run_dir_name
     from sgim_repro.viewers.replay import recording_id
-    from sgim_repro.viewers.rerun_sink import RerunSink, recording
 
     rid = recording_id(cfg.algorithm, seed, config_hash(cfg))
     name = run_dir_name(cfg, seed)
-    path = None
-    if viewer == "save":
-        path = out / f"{name}.rrd.tmp"  # moved into the run directory when done
-    return _SavedRecording(RerunSink(recording(rid, viewer, path), world), path, out / name)
+    path = out / f"{name}.rrd.tmp" if live.mode == "save" else None  # moved into the run directory when done
+    return _SavedRecording(live.sink(rid, world, path), path, out / name)
 
 
 class _SavedRecording:

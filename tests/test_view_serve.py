@@ -197,3 +197,59 @@ def test_a_live_view_takes_the_serve_options_of_view(world):
     finally:
         live.stop()
     assert not srv.alive() and not answers(srv.grpc_port) and serve.current() is None
+
+
+def test_run_viewer_serve_with_a_busy_port_is_one_line_and_writes_nothing(env, tmp_path):
+    holder = listen_on_free_port()
+    port = holder.getsockname()[1]
+    serve_ports = ["--port", str(port), "--web-port", "0"]
+    try:
+        res = subprocess.run(
+            [*CLI, "run", "--movements", "50", "--out", str(tmp_path / "runs"), "--viewer", "serve", *serve_ports],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env=env,
+        )
+    finally:
+        holder.close()
+    assert res.returncode == 2, res.stdout + res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: port ") and "in use" in lines[0], res.stderr
+    assert not (tmp_path / "runs").exists()  # the server is checked before any run
+
+
+FREE_PORTS = ("--port", "0", "--web-port", "0", "--animate", "none")
+
+
+def test_run_viewer_serve_serves_on_its_ports_and_sigterm_stops_the_server(env, tmp_path):
+    proc = subprocess.Popen(
+        [*CLI, "run", "--movements", "60", "--out", str(tmp_path / "runs"), "--viewer", "serve", "-q", *FREE_PORTS],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        seen, line = [], ""
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and "serving" not in line:
+            line = proc.stdout.readline()
+            seen.append(line)
+            assert line or proc.poll() is None, "".join(seen) + proc.stderr.read()
+        m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
+        assert m, "".join(seen)
+        web = int(m.group(1))
+        assert answers(web)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, out + err
+    assert "stopped the rerun server" in out
+    assert not answers(web) and serve.listening_pids(web) == set()
+    assert [p.name for p in (tmp_path / "runs").iterdir()] and all(
+        (p / "events.mcap").exists() for p in (tmp_path / "runs").iterdir()
+    )

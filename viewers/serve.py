@@ -343,8 +343,8 @@ def serve_until_interrupted(say, server: Server | None = None) -> None:
         return
     loopback = srv.bind in (LOOPBACK, "::1", "localhost")
     where = "on loopback" if loopback else f"on {srv.bind} (reachable from the network)"
-    say(f"serving {where}: open {srv.web_url} (Ctrl-C to stop)")
-    try:
+    try:  # the announcement inside: a signal sent as soon as it is read may arrive while it is still written
+        say(f"serving {where}: open {srv.web_url} (Ctrl-C to stop)")
         while srv.alive():
             time.sleep(0.2)
         say(f"the rerun server exited (code {srv.proc.returncode})")
