@@ -320,7 +320,7 @@ def claims_command(
         else:
             _print_claims(results, protocol, source)
             summary = sel.final_errors()
-            typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = both subspaces):")
+            typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = the mean over the kinds):")
             kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
             typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
             for a in [a for a in ALGORITHMS if a in set(summary["algorithm"].to_list())]:
