@@ -292,3 +292,18 @@ def test_the_selection_is_exported_and_runs_imports_nothing_built_on_it():
     assert not imported & {"sweep", "study", "selection"}, imported  # they import runs: no cycle
     lib = Path(selection.__file__).read_text()
     assert "typer" not in lib and "print(" not in lib and "rich" not in lib
+
+
+def test_a_missing_seed_is_suggested_with_its_own_algorithms_settings():
+    """The command an error suggests for an algorithm's missing seeds has that algorithm's settings, not those of
+    whichever run came first (another algorithm's, in a folder that mixes configs)."""
+    from sgim_repro.analysis.runs import RunRecord, check_selection
+    from sgim_repro.config import apply_values
+    from sgim_repro.experiment import RunConfig
+
+    other = apply_values(RunConfig(algorithm="random", movements=300), {"learner.window": 10})
+    own = RunConfig(algorithm="sgim-acts", movements=300)
+    runs = [RunRecord("random", s, other, None) for s in (0, 1)] + [RunRecord("sgim-acts", 0, own, None)]
+    with pytest.raises(RunSelectionError) as err:
+        check_selection(runs, ("random", "sgim-acts"))
+    assert "`sgim-repro run -a sgim-acts --seeds 1 --movements 300`" in str(err.value)

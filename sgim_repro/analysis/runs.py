@@ -444,8 +444,9 @@ def check_selection(
     for a in algorithms:
         lack = sorted(seeds - by_alg[a])
         if lack:
+            own = _settings([r for r in runs if r.algorithm == a]) + (f" --out {folder}" if folder else "")
             raise RunSelectionError(
-                f"{a} lacks seed(s) {seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {seed_text(set(lack))}{where}`"
+                f"{a} lacks seed(s) {seed_text(set(lack))}; make them with `sgim-repro run -a {a} --seeds {seed_text(set(lack))}{own}`"
             )
 
     def neutral(cfg: RunConfig) -> str:
