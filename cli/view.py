@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -52,7 +52,7 @@ def view_command(
         ),
     ] = None,
     trace: Annotated[
-        str,
+        Literal["sampled", "first", "all", "none"],
         typer.Option(
             help="Movements redrawn with arm and ball path on the table: sampled (an episode's first, one every "
             "50 movements at most), first (of each episode), all, none."
@@ -66,7 +66,7 @@ def view_command(
         ),
     ] = "auto",
     timeline: Annotated[
-        str,
+        Literal["movement", "animation"],
         typer.Option(help="The timeline the viewer opens on: movement, or animation (paused at its start)."),
     ] = "movement",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording (--save or --out).")] = False,
@@ -92,10 +92,6 @@ def view_command(
     from sgim_repro.viewers.replay import replay
     from sgim_repro.viewers.serve import ServeError
 
-    if trace not in ("sampled", "first", "all", "none"):
-        fail(f"--trace must be sampled, first, all or none, got {trace!r}")
-    if timeline not in ("movement", "animation"):
-        fail(f"--timeline must be movement or animation, got {timeline!r}")
     try:
         parse_episodes(animate)
     except ValueError as exc:

@@ -140,9 +140,9 @@ def test_several_runs_in_one_recording(run_dir, tmp_path):
 
 def test_view_mistakes_are_one_line(run_dir, tmp_path):
     for args, needle in (
-        (["--timeline", "log_time"], "--timeline must be movement or animation"),
+        (["--timeline", "log_time"], "'log_time' is not one of"),
         (["--animate", "3,x"], "--animate: episodes to animate"),
-        (["--trace", "some"], "--trace must be sampled, first, all or none"),
+        (["--trace", "some"], "'some' is not one of"),
         (["--save", str(tmp_path / "x.rrd"), "--serve"], "choose one of"),
     ):
         res = runner.invoke(app, ["view", str(run_dir), *args])
