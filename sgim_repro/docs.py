@@ -88,7 +88,7 @@ def record_page() -> str:
         "(`sgim-repro/events/<topic>/v<N>`) name the version. Version 2 (current) changed only the clock and",
         "added `schema_version` and `clock` to the `run` metadata; every message field is as in version 1. Version 1",
         "(sgim-repro before 2026-12-17, e.g. the shipped `quick` dataset) wrote the bare movement index as",
-        "`log_time`, which MCAP tools read as nanoseconds (runs that \"start in 1970 and last 0.0 s\"). Both versions",
+        '`log_time`, which MCAP tools read as nanoseconds (runs that "start in 1970 and last 0.0 s"). Both versions',
         "read alike; `verify` re-writes an archive in its own version, so an old archive is still compared byte",
         "for byte (`McapSink(schema_version=1)`).",
         "",

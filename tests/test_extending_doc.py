@@ -54,4 +54,3 @@ def test_the_extending_guide_runs_as_written(tmp_path):
         env=env,
     )
     assert refused.returncode == 2 and "needs teachers" in refused.stderr and not (tmp_path / "refused").exists()
-
