@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import NoReturn
+from typing import Annotated, NoReturn
 
 import typer
 
@@ -163,3 +163,23 @@ def describe_error(exc: BaseException) -> str | None:
     if isinstance(exc, ValueError):  # ConfigError, ArchiveError, DatasetError, ... name their file themselves
         return str(exc) or type(exc).__name__
     return None
+
+
+# ----- the options of serving a Rerun view, shared by ``view --serve`` and ``run --viewer serve`` ----------------
+PortOpt = Annotated[
+    int, typer.Option("--port", min=0, max=65535, help="Serving: the gRPC port recordings go to (0: any free one).")
+]
+WebPortOpt = Annotated[
+    int,
+    typer.Option("--web-port", min=0, max=65535, help="Serving: the port of the web viewer page (0: any free one)."),
+]
+BindOpt = Annotated[
+    str, typer.Option("--bind", help="Serving: the address to listen on; 0.0.0.0 exposes the runs to the network.")
+]
+AnimateOpt = Annotated[
+    str,
+    typer.Option(
+        help="Episodes played on the 'animation' timeline: auto (the first of each strategy from mid-run), none, "
+        "or numbers such as 3,40,120."
+    ),
+]

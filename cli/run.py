@@ -9,7 +9,19 @@ import typer
 
 from sgim_repro.config import MAX_MOVEMENTS
 
-from .common import Interrupted, build_config, check_signals, deferred_signals, fail, refuse_overwrite, writable_folder
+from .common import (
+    AnimateOpt,
+    BindOpt,
+    Interrupted,
+    PortOpt,
+    WebPortOpt,
+    build_config,
+    check_signals,
+    deferred_signals,
+    fail,
+    refuse_overwrite,
+    writable_folder,
+)
 
 ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d"
 
@@ -50,31 +62,10 @@ def run_command(
         Literal["none", "save", "spawn", "serve"],
         typer.Option(help="Rerun view while running: none, save (<run dir>/recording.rrd), spawn, serve."),
     ] = "none",
-    port: Annotated[
-        int,
-        typer.Option(
-            "--port", min=0, max=65535, help="--viewer serve: the gRPC port recordings go to (0: any free one)."
-        ),
-    ] = 9876,
-    web_port: Annotated[
-        int,
-        typer.Option(
-            "--web-port", min=0, max=65535, help="--viewer serve: the port of the web viewer page (0: any free one)."
-        ),
-    ] = 9090,
-    bind: Annotated[
-        str,
-        typer.Option(
-            "--bind", help="--viewer serve: the address to listen on; 0.0.0.0 exposes the runs to the network."
-        ),
-    ] = "127.0.0.1",
-    animate: Annotated[
-        str,
-        typer.Option(
-            help="--viewer: episodes played on the 'animation' timeline: auto (the first of each strategy from "
-            "mid-run), none, or numbers such as 3,40,120."
-        ),
-    ] = "auto",
+    port: PortOpt = 9876,
+    web_port: WebPortOpt = 9090,
+    bind: BindOpt = "127.0.0.1",
+    animate: AnimateOpt = "auto",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.

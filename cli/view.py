@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 import typer
 
-from .common import fail, refuse_overwrite, writable_folder
+from .common import AnimateOpt, BindOpt, PortOpt, WebPortOpt, fail, refuse_overwrite, writable_folder
 
 
 def view_command(
@@ -32,18 +32,9 @@ def view_command(
     serve: Annotated[
         bool, typer.Option("--serve", help="Serve the web viewer (loopback unless --bind) until Ctrl-C or SIGTERM.")
     ] = False,
-    port: Annotated[
-        int, typer.Option("--port", min=0, max=65535, help="--serve: the gRPC port recordings go to (0: any free one).")
-    ] = 9876,
-    web_port: Annotated[
-        int,
-        typer.Option(
-            "--web-port", min=0, max=65535, help="--serve: the port of the web viewer page (0: any free one)."
-        ),
-    ] = 9090,
-    bind: Annotated[
-        str, typer.Option("--bind", help="--serve: the address to listen on; 0.0.0.0 exposes the runs to the network.")
-    ] = "127.0.0.1",
+    port: PortOpt = 9876,
+    web_port: WebPortOpt = 9090,
+    bind: BindOpt = "127.0.0.1",
     connect: Annotated[
         str | None,
         typer.Option(
@@ -58,13 +49,7 @@ def view_command(
             "50 movements at most), first (of each episode), all, none."
         ),
     ] = "sampled",
-    animate: Annotated[
-        str,
-        typer.Option(
-            help="Episodes played on the 'animation' timeline: auto (the first of each strategy from mid-run), "
-            "none, or numbers such as 3,40,120."
-        ),
-    ] = "auto",
+    animate: AnimateOpt = "auto",
     timeline: Annotated[
         Literal["movement", "animation"],
         typer.Option(help="The timeline the viewer opens on: movement, or animation (paused at its start)."),

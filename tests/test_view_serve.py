@@ -53,14 +53,21 @@ def answers(port: int) -> bool:
         return s.connect_ex(("127.0.0.1", port)) == 0
 
 
+@pytest.mark.parametrize("command", ["view", "run"])
 @pytest.mark.parametrize("which", ["--port", "--web-port"])
-def test_a_busy_port_is_one_line_and_a_non_zero_exit(run_dir, env, which):
+def test_a_busy_port_is_one_line_and_a_non_zero_exit(run_dir, env, which, command, tmp_path):
+    """``view --serve`` and ``run --viewer serve`` alike; ``run`` checks the server before writing any run."""
     holder = listen_on_free_port()
     port = holder.getsockname()[1]
     other = "--web-port" if which == "--port" else "--port"
+    serving = (
+        ["view", str(run_dir), "--serve"]
+        if command == "view"
+        else ["run", "--movements", "50", "--out", str(tmp_path / "runs"), "--viewer", "serve"]
+    )
     try:
         res = subprocess.run(
-            [*CLI, "view", str(run_dir), "--serve", which, str(port), other, "0"],
+            [*CLI, *serving, which, str(port), other, "0"],
             capture_output=True,
             text=True,
             timeout=120,
@@ -73,6 +80,7 @@ def test_a_busy_port_is_one_line_and_a_non_zero_exit(run_dir, env, which):
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: port ") and f"{port}" in lines[0] and "in use" in lines[0]
     assert "Traceback" not in res.stderr and "serving" not in res.stdout
+    assert not (tmp_path / "runs").exists()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -197,26 +205,6 @@ def test_a_live_view_takes_the_serve_options_of_view(world):
     finally:
         live.stop()
     assert not srv.alive() and not answers(srv.grpc_port) and serve.current() is None
-
-
-def test_run_viewer_serve_with_a_busy_port_is_one_line_and_writes_nothing(env, tmp_path):
-    holder = listen_on_free_port()
-    port = holder.getsockname()[1]
-    serve_ports = ["--port", str(port), "--web-port", "0"]
-    try:
-        res = subprocess.run(
-            [*CLI, "run", "--movements", "50", "--out", str(tmp_path / "runs"), "--viewer", "serve", *serve_ports],
-            capture_output=True,
-            text=True,
-            timeout=120,
-            env=env,
-        )
-    finally:
-        holder.close()
-    assert res.returncode == 2, res.stdout + res.stderr
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: port ") and "in use" in lines[0], res.stderr
-    assert not (tmp_path / "runs").exists()  # the server is checked before any run
 
 
 FREE_PORTS = ("--port", "0", "--web-port", "0", "--animate", "none")
