@@ -6,7 +6,6 @@ A point that does not run every algorithm takes the missing ones from the study'
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,7 +109,7 @@ def run_measures(point: Point) -> pl.DataFrame:
     ids = dict(zip((id(r) for r in point.records), run_ids([r.archive for r in point.records]), strict=True))
     for r in own:
         rid = ids[id(r)]
-        last = json.loads(r.archive.raw["evaluation"][-1])
+        last = r.archive.message("evaluation", r.archive.count("evaluation") - 1)  # checked; no other topic built
         for kind, err in last["errors"].items():
             rows.append((rid, r.algorithm, r.seed, f"final {kind} error", float(err)))
         rows.append((rid, r.algorithm, r.seed, "final error", float(last["mean_error"])))
