@@ -1,0 +1,139 @@
+"""What a future record version could gain (issue 14, item 3): archive size per encoding lever, and the
+cost of decoding a policy column from its JSON text against base64 float64.
+
+1. Size: one real run (``--movements``, default 10,000; sgim-acts, seed 0) is archived as the writer does
+   today, then its messages are re-encoded under one lever at a time: the schema-1 clock, zstd levels,
+   chunk sizes, no message indexes, and the movement topic's ``policy``/``value`` as base64 float64.
+   mcap-python compresses every chunk with ``zstandard.compress`` at level 3; the levels are measured by
+   swapping that module attribute for this script's writer only (never done in sgim-repro itself).
+2. Decode: ``--decode`` policies of 10 random floats from their canonical JSON text (polars split and
+   cast, what ``archive/columns.py`` does) against base64 float64 (polars ``str.decode("base64")`` and
+   Python's ``b64decode``), each checked to round-trip exactly.
+
+    python -P benchmarks/bench_encodings.py [--movements 10000] [--decode 1000000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import io
+import json
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+
+def _messages(path: Path) -> list[tuple]:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return [(ch.topic, sch.name, sch.data, m) for sch, ch, m in make_reader(f).iter_messages(log_time_order=False)]
+
+
+def _b64_movement(data: bytes) -> bytes:
+    obj = json.loads(data)
+    for k in ("policy", "value"):
+        obj[k] = base64.b64encode(np.asarray(obj[k], dtype="<f8").tobytes()).decode()
+    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
+
+
+def encoded_size(msgs, *, level=3, flush=1000, chunk=1 << 20, message_index=True, clock=1, b64=False) -> tuple:
+    """Bytes of the archive re-encoded with one lever changed, and the CPU seconds the writing took."""
+    import mcap.writer as mw
+    import zstandard
+
+    kept = mw.zstandard
+    mw.zstandard = types.SimpleNamespace(compress=zstandard.ZstdCompressor(level=level).compress)
+    try:
+        buf = io.BytesIO()
+        index = mw.IndexType.ALL if message_index else mw.IndexType.CHUNK
+        w = mw.Writer(buf, chunk_size=chunk, compression=mw.CompressionType.ZSTD, index_types=index)
+        w.start("sgim-repro", "bench_encodings")
+        channels: dict[str, int] = {}
+        t0, n = time.process_time(), 0
+        for topic, name, schema, m in msgs:
+            if topic not in channels:
+                channels[topic] = w.register_channel(topic, "json", w.register_schema(name, "jsonschema", schema))
+            data = _b64_movement(m.data) if b64 and topic == "movement" else m.data
+            t = m.log_time // clock
+            w.add_message(channels[topic], log_time=t, publish_time=t, data=data, sequence=m.sequence)
+            if topic == "movement":
+                n += 1
+                if n % flush == 0:
+                    w.flush()
+        w.finish()
+        return len(buf.getvalue()), time.process_time() - t0
+    finally:
+        mw.zstandard = kept
+
+
+def decode_times(n: int) -> dict[str, float]:
+    import polars as pl
+
+    pol = np.random.default_rng(0).uniform(-1, 1, (n, 10))
+    texts = ["[" + ",".join(map(repr, row)) + "]" for row in pol.tolist()]
+    packed = [base64.b64encode(row.tobytes()).decode() for row in pol]
+    out = {}
+    t = time.perf_counter()
+    got = pl.Series(texts).str.strip_chars("[]").str.split(",").explode().cast(pl.Float64).to_numpy()
+    out["JSON text, polars split + cast"] = time.perf_counter() - t
+    assert (got.reshape(n, 10) == pol).all()
+    t = time.perf_counter()
+    got = np.frombuffer(b"".join(pl.Series(packed).str.decode("base64").to_list()), dtype="<f8")
+    out["base64 float64, polars str.decode"] = time.perf_counter() - t
+    assert (got.reshape(n, 10) == pol).all()
+    t = time.perf_counter()
+    got = np.frombuffer(b"".join(map(base64.b64decode, packed)), dtype="<f8")
+    out["base64 float64, Python b64decode"] = time.perf_counter() - t
+    assert (got.reshape(n, 10) == pol).all()
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--movements", type=int, default=10_000, help="the run's budget (sizes are per 10,000)")
+    ap.add_argument("--decode", type=int, default=1_000_000, help="policies decoded (0: skip)")
+    args = ap.parse_args()
+
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    with tempfile.TemporaryDirectory() as tmp:
+        s = run_to_dir(RunConfig(movements=args.movements), 0, Path(tmp))
+        written = (s.path / "events.mcap").stat().st_size
+        msgs = _messages(s.path / "events.mcap")
+    per10k = 10_000 / args.movements
+    print(f"sgim-acts seed 0, {args.movements} movements: as written {written * per10k / 1e6:.3f} MB per 10k")
+    levers = {
+        "re-encoded as written (zstd 3, flush 1000, indexes)": {},
+        "schema-1 clock (bare movement index)": {"clock": 1_000_000},
+        "zstd level 6": {"level": 6},
+        "zstd level 9": {"level": 9},
+        "zstd level 19": {"level": 19},
+        "flush every 2000 movements": {"flush": 2000},
+        "one flush, 4 MiB chunks": {"flush": 10**9, "chunk": 1 << 22},
+        "no message indexes": {"message_index": False},
+        "policy, value as base64 float64": {"b64": True},
+        "base64 + zstd level 9": {"b64": True, "level": 9},
+        "base64 + zstd 9 + no message indexes": {"b64": True, "level": 9, "message_index": False},
+    }
+    base = None
+    print(f"  {'lever':52s} {'MB/10k':>8s} {'x now':>7s} {'write CPU s':>12s}")
+    for name, kw in levers.items():
+        size, cpu = encoded_size(msgs, **kw)
+        base = base or size
+        print(f"  {name:52s} {size * per10k / 1e6:8.3f} {size / base:7.3f} {cpu:12.2f}")
+    if args.decode:
+        print(f"decoding {args.decode} policies of 10 floats (each checked to round-trip):")
+        times = decode_times(args.decode)
+        ref = times["JSON text, polars split + cast"]
+        for name, t in times.items():
+            print(f"  {name:40s} {t:6.2f} s  x{t / ref:.2f}")
+
+
+if __name__ == "__main__":
+    main()
