@@ -26,9 +26,7 @@ import argparse
 import importlib.util
 import math
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -40,7 +38,8 @@ from sgim_repro.env.tabletop import N_JOINTS, TabletopArm, TabletopConfig
 from sgim_repro.env.world import WorldConfig, build_tabletop_data, tabletop_world
 from sgim_repro.seeding import generator
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
+from shared import tabletop_source
 
 
 class BareLoop:
@@ -118,11 +117,7 @@ def steps_of(env: TabletopArm, policy) -> int:
 
 def arm_at(rev: str) -> type:
     """``TabletopArm`` as it was at git revision ``rev`` (its module loaded under a private name)."""
-    src = subprocess.run(
-        ["git", "show", f"{rev}:sgim_repro/env/tabletop.py"], cwd=ROOT, capture_output=True, check=True
-    ).stdout
-    path = Path(tempfile.mkdtemp(prefix="bench-env-")) / "tabletop_ref.py"
-    path.write_bytes(src)
+    path = tabletop_source(rev, "bench-env-")
     name = f"sgim_repro.env._tabletop_at_{rev.replace('-', '_').replace('~', '_').replace('^', '_')}"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)

@@ -25,7 +25,7 @@ from sgim_repro.experiment import RunConfig, load_world, run
 from sgim_repro.sinks import Tee
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
-from synthetic import synthetic_archive
+from shared import synthetic_archive
 
 
 class _Null:

@@ -20,7 +20,6 @@ import argparse
 import hashlib
 import importlib.util
 import multiprocessing
-import subprocess
 import sys
 import tempfile
 import time
@@ -29,16 +28,13 @@ from pathlib import Path
 # Nothing of sgim_repro is imported at module level: a worker may first have to install another revision's
 # tabletop module (``_use_arm``) before anything imports today's.
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))  # the benchmarks' shared helpers (also under -P)
+from shared import tabletop_source  # noqa: E402
 
 
 def arm_source(rev: str) -> Path:
     """``sgim_repro/env/tabletop.py`` at git revision ``rev``, written to a temporary file."""
-    src = subprocess.run(
-        ["git", "show", f"{rev}:sgim_repro/env/tabletop.py"], cwd=ROOT, capture_output=True, check=True
-    ).stdout
-    path = Path(tempfile.mkdtemp(prefix="bench-protocol-")) / "tabletop.py"
-    path.write_bytes(src)
-    return path
+    return tabletop_source(rev, "bench-protocol-")
 
 
 def _use_arm(path: str | None) -> None:

@@ -35,7 +35,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
-from synthetic import synthetic_archive
+from shared import synthetic_archive
 
 # VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec). Measured twice:
 # in a fresh process (polars' first query sets up its thread pool and allocator arenas, a fixed cost), and

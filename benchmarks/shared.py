@@ -1,4 +1,5 @@
-"""What several benchmarks share: a synthetic archive of random movements (not a benchmark itself).
+"""What several benchmarks share (not a benchmark itself): a synthetic archive of random movements, and the
+tabletop arm's source at a git revision.
 
 Imported by the benchmark scripts from their own folder (``sys.path`` gets the folder first, so this works
 under ``python -P`` too).
@@ -7,6 +8,8 @@ under ``python -P`` too).
 from __future__ import annotations
 
 import os
+import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,3 +48,17 @@ def synthetic_archive(path: Path, n: int) -> None:
     sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
     sink.close()
     os.replace(tmp, path)
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def tabletop_source(rev: str, prefix: str) -> Path:
+    """``sgim_repro/env/tabletop.py`` as it was at git revision ``rev``, written to a fresh temporary folder
+    (named with ``prefix``) as ``tabletop.py``."""
+    src = subprocess.run(
+        ["git", "show", f"{rev}:sgim_repro/env/tabletop.py"], cwd=ROOT, capture_output=True, check=True
+    ).stdout
+    path = Path(tempfile.mkdtemp(prefix=prefix)) / "tabletop.py"
+    path.write_bytes(src)
+    return path
