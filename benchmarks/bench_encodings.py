@@ -3,7 +3,8 @@ cost of decoding a policy column from its JSON text against base64 float64.
 
 1. Size: one real run (``--movements``, default 10,000; sgim-acts, seed 0) is archived as the writer does
    today, then its messages are re-encoded under one lever at a time: the schema-1 clock, zstd levels,
-   chunk sizes, no message indexes, and the movement topic's ``policy``/``value`` as base64 float64.
+   chunk sizes, no message indexes, the movement topic's ``policy``/``value`` as base64 float64, and every
+   float vector of every topic as base64 float64, its bytes as written or in byte planes (record version 3).
    mcap-python compresses every chunk with ``zstandard.compress`` at level 3; the levels are measured by
    swapping that module attribute for this script's writer only (never done in sgim-repro itself).
 2. Decode: ``--decode`` policies of 10 random floats from their canonical JSON text (polars split and
@@ -34,14 +35,25 @@ def _messages(path: Path) -> list[tuple]:
         return [(ch.topic, sch.name, sch.data, m) for sch, ch, m in make_reader(f).iter_messages(log_time_order=False)]
 
 
-def _b64_movement(data: bytes) -> bytes:
+def _b64(data: bytes, topic: str, how: str) -> bytes:
+    """A message with float vectors as base64 float64: ``movement`` (its policy and value only), ``all`` (every
+    vector of every topic) or ``shuffled`` (every vector, its bytes in planes: every element's first byte,
+    then every element's second byte, ...)."""
     obj = json.loads(data)
-    for k in ("policy", "value"):
-        obj[k] = base64.b64encode(np.asarray(obj[k], dtype="<f8").tobytes()).decode()
+    keys = ("policy", "value") if how == "movement" else [k for k, v in obj.items() if _vector(v)]
+    if how == "movement" and topic != "movement":
+        return data
+    for k in keys:
+        raw = np.asarray(obj[k], dtype="<f8").view(np.uint8).reshape(-1, 8)
+        obj[k] = base64.b64encode((raw.T if how == "shuffled" else raw).tobytes()).decode()
     return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
 
 
-def encoded_size(msgs, *, level=3, flush=1000, chunk=1 << 20, message_index=True, clock=1, b64=False) -> tuple:
+def _vector(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(type(x) in (int, float) for x in v)
+
+
+def encoded_size(msgs, *, level=3, flush=1000, chunk=1 << 20, message_index=True, clock=1, b64="") -> tuple:
     """Bytes of the archive re-encoded with one lever changed, and the CPU seconds the writing took."""
     import mcap.writer as mw
     import zstandard
@@ -58,7 +70,7 @@ def encoded_size(msgs, *, level=3, flush=1000, chunk=1 << 20, message_index=True
         for topic, name, schema, m in msgs:
             if topic not in channels:
                 channels[topic] = w.register_channel(topic, "json", w.register_schema(name, "jsonschema", schema))
-            data = _b64_movement(m.data) if b64 and topic == "movement" else m.data
+            data = _b64(m.data, topic, b64) if b64 else m.data
             t = m.log_time // clock
             w.add_message(channels[topic], log_time=t, publish_time=t, data=data, sequence=m.sequence)
             if topic == "movement":
@@ -97,17 +109,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--movements", type=int, default=10_000, help="the run's budget (sizes are per 10,000)")
     ap.add_argument("--decode", type=int, default=1_000_000, help="policies decoded (0: skip)")
+    ap.add_argument("--algorithm", default="sgim-acts", help="the run's algorithm")
     args = ap.parse_args()
 
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
 
     with tempfile.TemporaryDirectory() as tmp:
-        s = run_to_dir(RunConfig(movements=args.movements), 0, Path(tmp))
+        s = run_to_dir(RunConfig(algorithm=args.algorithm, movements=args.movements), 0, Path(tmp))
         written = (s.path / "events.mcap").stat().st_size
         msgs = _messages(s.path / "events.mcap")
     per10k = 10_000 / args.movements
-    print(f"sgim-acts seed 0, {args.movements} movements: as written {written * per10k / 1e6:.3f} MB per 10k")
+    print(f"{args.algorithm} seed 0, {args.movements} movements: as written {written * per10k / 1e6:.3f} MB per 10k")
     levers = {
         "re-encoded as written (zstd 3, flush 1000, indexes)": {},
         "schema-1 clock (bare movement index)": {"clock": 1_000_000},
@@ -117,9 +130,13 @@ def main() -> None:
         "flush every 2000 movements": {"flush": 2000},
         "one flush, 4 MiB chunks": {"flush": 10**9, "chunk": 1 << 22},
         "no message indexes": {"message_index": False},
-        "policy, value as base64 float64": {"b64": True},
-        "base64 + zstd level 9": {"b64": True, "level": 9},
-        "base64 + zstd 9 + no message indexes": {"b64": True, "level": 9, "message_index": False},
+        "policy, value as base64 float64": {"b64": "movement"},
+        "base64 + zstd level 9": {"b64": "movement", "level": 9},
+        "base64 + zstd 9 + no message indexes": {"b64": "movement", "level": 9, "message_index": False},
+        "every vector as base64 float64": {"b64": "all"},
+        "every vector base64, zstd level 9": {"b64": "all", "level": 9},
+        "every vector base64, byte planes": {"b64": "shuffled"},
+        "every vector base64, byte planes, zstd 9": {"b64": "shuffled", "level": 9},
     }
     base = None
     print(f"  {'lever':52s} {'MB/10k':>8s} {'x now':>7s} {'write CPU s':>12s}")
