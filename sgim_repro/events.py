@@ -7,19 +7,77 @@ floats for vectors, ``None`` where a field does not apply. No wall-clock time ev
 
 from __future__ import annotations
 
+import base64
+import binascii
 import dataclasses
+import math
+import struct
 from dataclasses import dataclass
+from functools import cache
 from typing import Any, ClassVar
 
-SCHEMA_VERSION = 2
-"""The record's version, written by default. Version 2 changed only the MCAP clock (``log_time`` and
-``publish_time``: one movement = one millisecond, :data:`NS_PER_MOVEMENT`) and added ``schema_version`` and
-``clock`` to the ``run`` metadata; every message's fields are the same as in version 1."""
-READABLE_SCHEMA_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+"""The record's version, written by default.
+
+Version 2 changed only the MCAP clock (``log_time`` and ``publish_time``: one movement = one millisecond,
+:data:`NS_PER_MOVEMENT`) and added ``schema_version`` and ``clock`` to the ``run`` metadata; every message's
+fields are the same as in version 1. Version 3 keeps version 2's clock and writes every float vector field
+(``tuple[float, ...]``: policies, outcomes, goals, region bounds) as a JSON string, :func:`pack_vector`'s
+base64 of its float64 bytes in byte planes, instead of an array of numbers; every other field is as in
+version 2."""
+READABLE_SCHEMA_VERSIONS = (1, 2, 3)
 """The versions this sgim-repro reads (and re-writes byte for byte, for ``verify``)."""
-NS_PER_MOVEMENT = {1: 1, 2: 1_000_000}
+NS_PER_MOVEMENT = {1: 1, 2: 1_000_000, 3: 1_000_000}
 """``log_time`` units (nanoseconds) per movement, per schema version: version 1 wrote the bare movement index,
-which MCAP tools read as nanoseconds since 1970; version 2 writes one movement as one millisecond."""
+which MCAP tools read as nanoseconds since 1970; versions 2 and 3 write one movement as one millisecond."""
+PACKED_VECTORS = 3
+"""The first schema version whose float vectors are packed (:func:`pack_vector`)."""
+VECTOR_ENCODING = (
+    "base64 (RFC 4648, padded) of the vector's float64 little-endian bytes in byte planes: byte 0 of every "
+    "element, then byte 1 of every element, ..., byte 7 (8 x n bytes for n elements; the empty vector is '')"
+)
+
+
+def pack_vector(values: tuple[float, ...]) -> str:
+    """A float vector as written by schema version 3: :data:`VECTOR_ENCODING`. Exact (every bit of every
+    float64 is kept, ``-0.0`` included); the byte planes group the elements' sign and exponent bytes, which
+    compress better than interleaved float64s.
+
+    Raises:
+        ValueError: a value that is not finite (the record holds finite numbers only, as JSON does).
+
+    >>> pack_vector((1.0, -2.0))
+    'AAAAAAAAAAAAAAAA8AA/wA=='
+    """
+    raw = struct.pack(f"<{len(values)}d", *values)
+    if len(values) and not all(map(math.isfinite, values)):
+        raise ValueError(f"a vector holds a non-finite value: {values!r}")
+    return base64.b64encode(b"".join(raw[j::8] for j in range(8))).decode("ascii")
+
+
+def unpack_vector(text: str) -> list[float]:
+    """The floats of a :func:`pack_vector` string.
+
+    Raises:
+        ValueError: not strict base64, not a whole number of float64s, or a value that is not finite.
+
+    >>> unpack_vector("AAAAAAAAAAAAAAAA8AA/wA==")
+    [1.0, -2.0]
+    """
+    try:
+        planes = base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise ValueError("not base64") from None
+    if len(planes) % 8:
+        raise ValueError(f"{len(planes)} bytes, not a whole number of float64s (8 bytes each)")
+    n = len(planes) // 8
+    raw = bytearray(len(planes))
+    for j in range(8):
+        raw[j::8] = planes[j * n : (j + 1) * n]
+    out = list(struct.unpack(f"<{n}d", raw))
+    if not all(map(math.isfinite, out)):
+        raise ValueError("a value is not finite")
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,19 +280,55 @@ def _json_type(tp: Any) -> dict[str, Any]:
     raise TypeError(f"no JSON Schema type for {tp!r}")
 
 
+@cache
+def vector_fields(cls: type[Event]) -> tuple[str, ...]:
+    """The names of ``cls``'s float vector fields (``tuple[float, ...]``), in field order: the fields schema
+    version 3 packs (:func:`pack_vector`)."""
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    return tuple(
+        f.name
+        for f in dataclasses.fields(cls)
+        if typing.get_origin(hints[f.name]) is tuple and typing.get_args(hints[f.name])[0] is float
+    )
+
+
+def message_fields(event: Event, version: int = SCHEMA_VERSION) -> dict[str, Any]:
+    """An event's message as schema ``version`` writes it (before JSON): its fields, the float vectors packed
+    from version 3 on (:func:`pack_vector`).
+
+    Raises:
+        ValueError: a float vector holding a non-finite value (version 3; earlier versions' JSON refuses it).
+    """
+    out = event.fields()
+    if version >= PACKED_VECTORS:
+        for name in vector_fields(type(event)):
+            out[name] = pack_vector(out[name])
+    return out
+
+
 def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of one event type's messages, as written by schema ``version``."""
     import typing
 
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls)]
+    packed = vector_fields(cls) if version >= PACKED_VECTORS else ()
+    props = {f.name: _json_type(hints[f.name]) for f in fields}
+    for name in packed:
+        props[name] = {
+            "type": "string",
+            "contentEncoding": "base64",
+            "description": f"float64 vector: {VECTOR_ENCODING}",
+        }
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "$id": f"sgim-repro/events/{cls.TOPIC}/v{version}",
         "title": f"sgim_repro.{cls.__name__}",
         "description": (cls.__doc__ or "").strip(),
         "type": "object",
-        "properties": {f.name: _json_type(hints[f.name]) for f in fields},
+        "properties": props,
         "required": [f.name for f in fields],
         "additionalProperties": False,
     }

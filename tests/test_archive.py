@@ -1,5 +1,6 @@
 import hashlib
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -13,7 +14,17 @@ from sgim_repro.archive.reader import ArchiveError, read_archive
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.archive.verify import verify
 from sgim_repro.archive.writer import McapSink
-from sgim_repro.events import EVENT_TYPES, Movement, RunFinished, json_schema
+from sgim_repro.events import (
+    EVENT_TYPES,
+    SCHEMA_VERSION,
+    Evaluation,
+    Movement,
+    RunFinished,
+    json_schema,
+    pack_vector,
+    unpack_vector,
+    vector_fields,
+)
 from sgim_repro.experiment import RunConfig, run
 from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 from sgim_repro.sinks import MemorySink, Tee
@@ -73,7 +84,7 @@ def test_reference_reader_with_crc_validation(recorded):
 
 
 def test_the_clock_is_stated_in_the_archive_and_reads_as_milliseconds(recorded):
-    """Schema 2: MCAP tools see a run of N movements last N ms from time 0, stated in the ``run`` metadata."""
+    """Schema 2 on: MCAP tools see a run of N movements last N ms from time 0, stated in the ``run`` metadata."""
     path, events = recorded
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -82,9 +93,10 @@ def test_the_clock_is_stated_in_the_archive_and_reads_as_milliseconds(recorded):
     n = sum(isinstance(e, Movement) for e in events)
     assert stats.message_start_time == 0
     assert stats.message_end_time == n * 1_000_000  # the final evaluation, after the last movement
-    assert meta["run"]["schema_version"] == "2"
+    assert meta["run"]["schema_version"] == str(SCHEMA_VERSION) == "3"
     assert "1 ms" in meta["run"]["clock"]
-    assert read_archive(path).started().schema_version == 2
+    assert "byte planes" in meta["run"]["vectors"]
+    assert read_archive(path).started().schema_version == 3
 
 
 def test_a_version_1_archive_is_rewritten_byte_for_byte_and_read_like_version_2(recorded, tmp_path):
@@ -109,8 +121,55 @@ def test_a_version_1_archive_is_rewritten_byte_for_byte_and_read_like_version_2(
     back = read_archive(v1).events()
     assert back[0].schema_version == 1
     assert back[1:] == events[1:]
-    with pytest.raises(ValueError, match="schema_version = 3: expected one of 1, 2"):
-        McapSink(tmp_path / "v3.mcap", schema_version=3)
+    with pytest.raises(ValueError, match="schema_version = 4: expected one of 1, 2, 3"):
+        McapSink(tmp_path / "v4.mcap", schema_version=4)
+    assert not (tmp_path / "v4.mcap").exists()
+
+
+def test_packed_vectors_are_exact_and_hand_computed():
+    """Schema 3's float vectors: base64 of the float64 little-endian bytes in byte planes."""
+    # 1.0 = 00 00 00 00 00 00 f0 3f, -2.0 = 00 00 00 00 00 00 00 c0: planes 0-5 are zeros, plane 6 is f0 00,
+    # plane 7 is 3f c0; base64 of twelve zero bytes then f0 00 3f c0
+    assert pack_vector((1.0, -2.0)) == "AAAAAAAAAAAAAAAA8AA/wA=="
+    assert pack_vector((1.0,)) == "AAAAAAAA8D8=" and pack_vector(()) == ""
+    for v in [(-0.0, 5e-324, 1.7976931348623157e308, 0.1), (0.3,) * 7, ()]:
+        back = unpack_vector(pack_vector(v))
+        assert back == list(v) and [math.copysign(1, x) for x in back] == [math.copysign(1, x) for x in v]
+    for bad, why in [("AAAAAAAA8D8", "not base64"), ("AAAA", "not a whole number"), ("!!!!", "not base64")]:
+        with pytest.raises(ValueError, match=why):
+            unpack_vector(bad)
+    with pytest.raises(ValueError, match="not finite"):
+        unpack_vector(pack_vector((1.0,))[:-4] + "+H8=")  # 7ff0...: infinity
+    with pytest.raises(ValueError, match="non-finite"):
+        pack_vector((1.0, float("nan")))
+
+
+def test_a_version_3_archive_packs_its_vectors_and_reads_like_version_2(recorded, tmp_path):
+    """The same events in versions 2 and 3: version 3's vectors are strings, every other field the same; both
+    read back to the same events (but the start event's version) and the same tables, also read together."""
+    path, events = recorded
+    v2 = tmp_path / "v2" / "events.mcap"
+    v2.parent.mkdir()
+    sink = McapSink(v2, flush_every=500, schema_version=2)
+    for e in events:
+        sink.emit(e)
+    sink.close()
+    a3, a2 = read_archive(path), read_archive(v2)
+    assert a3.packed == {"decision", "demonstration", "movement", "episode", "split"} and a2.packed == set()
+    m3, m2 = json.loads(a3.raw["movement"][4]), json.loads(a2.raw["movement"][4])
+    assert m3["policy"] == pack_vector(tuple(m2["policy"])) and type(m2["policy"]) is list
+    assert {k: v for k, v in m3.items() if k not in ("policy", "value")} == {
+        k: v for k, v in m2.items() if k not in ("policy", "value")
+    }
+    assert a3.message("movement", 4) == m2
+    assert a2.events()[1:] == a3.events()[1:] == events[1:]
+    assert (a2.started().schema_version, a3.started().schema_version) == (2, 3)
+    t3, t2, both = tables([path]), tables([a2]), tables([a2, path])
+    for name in TABLE_NAMES:
+        assert t3[name].equals(t2[name]), name
+        # one call, two encodings (batches never mix them); the run names carry the config hash (a clash)
+        assert both[name].drop("run").equals(pl.concat([t2[name], t3[name]]).drop("run")), name
+    assert path.stat().st_size < 0.9 * v2.stat().st_size
 
 
 def test_rerun_cli_reads_the_archive(recorded):
@@ -185,10 +244,19 @@ def test_tables_equal_what_the_run_logged(recorded):
 def test_every_event_type_has_a_json_schema():
     for cls in EVENT_TYPES:
         s = json_schema(cls)
-        assert s["$id"].endswith("/v2") and s["additionalProperties"] is False
-        old = json_schema(cls, 1)  # version 2 changed the clock alone: the same fields
-        assert old["$id"].endswith("/v1") and {**old, "$id": s["$id"]} == s
+        assert s["$id"].endswith("/v3") and s["additionalProperties"] is False
+        v2, v1 = json_schema(cls, 2), json_schema(cls, 1)  # version 2 changed the clock alone: the same fields
+        assert v1["$id"].endswith("/v1") and {**v1, "$id": v2["$id"]} == v2
         assert set(s["required"]) == set(s["properties"])
+        # version 3 changed the float vectors alone: strings (packed), every other field as before
+        vec = set(vector_fields(cls))
+        assert {k: v for k, v in s["properties"].items() if k not in vec} == {
+            k: v for k, v in v2["properties"].items() if k not in vec
+        }
+        for name in vec:
+            assert v2["properties"][name] == {"type": "array", "items": {"type": "number"}}
+            assert s["properties"][name]["type"] == "string" and s["properties"][name]["contentEncoding"] == "base64"
+    assert vector_fields(Movement) == ("policy", "value") and vector_fields(Evaluation) == ()
 
 
 def test_run_dir_never_overwritten_and_killed_run_is_incomplete(world, tmp_path):

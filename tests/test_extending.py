@@ -257,30 +257,37 @@ GOLDEN = {
     ("reach", "sagg-riac"): "a14afec7897019ecf1616e92251d19097e8e2e07f56d26dbe2e3e35f4c7c427b",
 }
 #: The same runs in schema version 2 (the clock: one movement = 1 ms), as first written by the commit that
-#: introduced it. A change here is a change of the record: it needs a new schema version.
+#: introduced it (by ``run_to_dir`` then; by ``McapSink(schema_version=2)`` since version 3).
 GOLDEN_V2 = {
     ("tabletop", "sgim-acts"): "240834bceec63d3cd9b51d6ecbd6bbec27507a2109bd1ca070348015578bca24",
     ("reach", "sagg-riac"): "ce23428a8ce7c41e47171146bcf30a11d231c374a2aa382cfbfbba1551c8946d",
 }
+#: The same runs in schema version 3 (float vectors packed), as ``run_to_dir`` first wrote them. A change here
+#: is a change of the record: it needs a new schema version.
+GOLDEN_V3 = {
+    ("tabletop", "sgim-acts"): "22a7bc68dfad5f25f6a2d7b8e21aaa40b809ee555dfee252f30fb65326f48875",
+    ("reach", "sagg-riac"): "d5845153533fe9502496d70492190237403b65753634cb7e9f28917112be66d7",
+}
 
 
+@pytest.mark.parametrize(("version", "golden"), [(1, GOLDEN), (2, GOLDEN_V2)])
 @pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN))
-def test_builtin_records_are_byte_identical_to_before_the_refactor(tmp_path, env, algorithm):
+def test_builtin_records_of_an_older_schema_are_byte_identical(tmp_path, env, algorithm, version, golden):
     from sgim_repro.archive.writer import McapSink
 
     cfg = RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100)
-    sink = McapSink(tmp_path / "v1.mcap", schema_version=1)
+    sink = McapSink(tmp_path / "old.mcap", schema_version=version)
     run(cfg, 3, sink)
     sink.close()
-    assert hashlib.sha256((tmp_path / "v1.mcap").read_bytes()).hexdigest() == GOLDEN[(env, algorithm)]
+    assert hashlib.sha256((tmp_path / "old.mcap").read_bytes()).hexdigest() == golden[(env, algorithm)]
 
 
-@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V2))
+@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V3))
 def test_builtin_records_in_the_current_schema_are_pinned(tmp_path, env, algorithm):
     from sgim_repro.runner import run_to_dir
 
     s = run_to_dir(RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100), 3, tmp_path)
-    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V2[(env, algorithm)]
+    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V3[(env, algorithm)]
 
 
 def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypatch):

@@ -128,6 +128,18 @@ def same_tables(got: dict, want: dict) -> None:
         assert got[name].equals(want[name]), name
 
 
+def as_version(path: Path, version: int, root: Path) -> Path:
+    """The archive's events re-written in schema ``version`` to ``root/<its folder>/events.mcap`` (what the
+    previous builder, which knows no packed vectors, reads as the reference)."""
+    out = root / path.parent.name / "events.mcap"
+    out.parent.mkdir(parents=True)
+    sink = McapSink(out, flush_every=50, schema_version=version)
+    for e in R.read_archive(path).events():
+        sink.emit(e)
+    sink.close()
+    return out
+
+
 # ----- fixtures -------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def runs(world, tmp_path_factory):
@@ -196,12 +208,14 @@ def test_tables_equal_the_previous_builder_on_tabletop_reach_cut_and_sweep_archi
     cut.write_bytes(blob[: int(len(blob) * 0.6)])
     paths = [runs["sgim-acts"], runs["reach"], cut, runs["sweep-a"], runs["sweep-b"]]
     new = T.tables([R.read_archive(p) for p in paths])
-    old = old_tables([reference_read(p.read_bytes(), p) for p in paths])
+    v2 = [as_version(p, 2, tmp_path / "v2") for p in paths]  # the previous builder reads unpacked vectors
+    old = old_tables([reference_read(p.read_bytes(), p) for p in v2])
     same_tables(new, old)
+    same_tables(T.tables([R.read_archive(p) for p in v2]), old)
     assert new["runs"]["complete"].to_list() == [True, True, False, True, True]
     assert new["runs"]["run"].n_unique() == 4  # the sweep pair named apart by config hash (the cut run twice)
-    for p in paths:  # one at a time too
-        same_tables(T.tables([R.read_archive(p)]), old_tables([reference_read(p.read_bytes(), p)]))
+    for p, q in zip(paths, v2, strict=True):  # one at a time too
+        same_tables(T.tables([R.read_archive(p)]), old_tables([reference_read(q.read_bytes(), q)]))
 
 
 def test_tables_equal_the_previous_builder_on_the_shipped_quick_dataset():
@@ -223,8 +237,9 @@ def test_every_table_carries_its_runs_algorithm_and_seed():
     assert t["movements"].group_by("algorithm").len()["len"].to_list() == [16_000] * 9
 
 
-def test_tiny_batches_give_the_same_tables(runs, monkeypatch):
+def test_tiny_batches_give_the_same_tables(runs, monkeypatch, tmp_path):
     arcs = [R.read_archive(p) for p in runs.values()]
+    arcs.insert(2, R.read_archive(as_version(runs["sgim-acts"], 2, tmp_path)))  # encodings alternate
     want = T.tables(arcs)
     monkeypatch.setattr(T, "BATCH", 700)  # a few messages per call, batches across and within archives
     same_tables(T.tables(arcs), want)
@@ -278,7 +293,7 @@ def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, 
         for seq, (_, topic, i) in enumerate(src._order):
             data = src.raw[topic][i]
             if topic == "movement" and i == 7:
-                data = data.replace(b'"policy":[', b'"policy":"x","y":[')
+                data = data.replace(b'"policy":', b'"policy":"x","y":')
             w.add_message(ch[topic], log_time=seq, publish_time=seq, data=data, sequence=seq)
         for name, meta in src.metadata.items():
             w.add_metadata(name, meta)
@@ -457,3 +472,56 @@ def test_a_cache_that_cannot_be_written_warns_and_the_tables_come_from_memory(da
         got = ds.tables()
     same_tables(got, want)
     assert isinstance(ds.table("movements", lazy=True), pl.LazyFrame)
+
+
+# ----- schema version 3: packed float vectors -------------------------------------------------------------------
+def _packed_movement(i: int, policy: tuple[float, ...], value: tuple[float, ...] = (0.5, -1.0)) -> bytes:
+    from sgim_repro.config import canonical_json
+    from sgim_repro.events import message_fields
+
+    e = Movement(index=i, episode=i // 10, policy=policy, kind="throw", value=value)
+    return canonical_json(message_fields(e, 3)).encode()
+
+
+def test_packed_vectors_decode_in_bulk_as_the_general_decoder_and_the_archive_do():
+    """Mixed lengths (two envs in one batch), the empty vector, -0.0 and extremes: the canonical decoder, the
+    general one and the per-message path give the same column."""
+    vecs = [(0.1, -0.0, 5e-324), (), (1.7976931348623157e308,), (0.25, 0.5, -3.0), (7.0,) * 12]
+    msgs = [_packed_movement(i, v, v[:2]) for i, v in enumerate(vecs)]
+    fast = columns.decode_canonical(msgs, Movement, packed=True)
+    general = columns.checked_ndjson(msgs, Movement, Path("x"), packed=True)
+    assert fast is not None and fast.equals(general)
+    assert fast["policy"].to_list() == [list(v) for v in vecs]
+    assert fast["value"].to_list() == [list(v[:2]) for v in vecs]
+    assert fast["policy"].list.get(0, null_on_oob=True).to_list()[0] == 0.1
+    assert columns.decode_canonical(msgs, Movement) is None  # read as unpacked, they are not canonical
+
+
+@pytest.mark.parametrize(
+    ("edit", "why"),
+    [
+        (lambda m: m.replace(b'"policy":"', b'"policy":"!'), "policy is not a packed float64 vector"),
+        (lambda m: m.replace(b'"policy":"', b'"policy":"AAAA'), "policy is not a packed float64 vector"),
+        (lambda m: m.replace(b'"policy":"AAAAAAAA8D8="', b'"policy":[1.0]'), "policy is not a string"),
+        (lambda m: m.replace(b'"value":"AAAAAAAA8D8="', b'"value":"AAAAAAAA8H8="'), "value is not a packed"),  # +inf
+        (lambda m: m.replace(b',"value":"AAAAAAAA8D8="', b""), "value missing or null"),
+    ],
+)
+def test_a_damaged_packed_vector_is_named(edit, why):
+    good = [_packed_movement(i, (1.0,), (1.0,)) for i in range(4)]
+    bad = [*good[:2], edit(good[2]), good[3]]
+    assert bad[2] != good[2]
+    assert columns.decode_canonical(bad, Movement, packed=True) is None
+    with pytest.raises(R.ArchiveError, match=f"x: its movement messages do not match their schema: {why}"):
+        columns.decode(bad, Movement, Path("x"), packed=True)
+
+
+def test_the_archive_names_a_damaged_packed_vector():
+    obj = {"index": 0, "episode": 0, "kind": "throw", "policy": "AAAA", "value": [1.0]}
+    assert (
+        R._unpack("movement", dict(obj))
+        == "policy = 'AAAA' is not a packed float64 vector (3 bytes, not a whole number of float64s (8 bytes each))"
+    )
+    assert "value = [1.0] is not a string" in R._unpack("movement", {**obj, "policy": "AAAAAAAA8D8="})
+    ok = {**obj, "policy": "AAAAAAAA8D8=", "value": ""}
+    assert R._unpack("movement", ok) is None and ok["policy"] == [1.0] and ok["value"] == []

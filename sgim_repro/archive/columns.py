@@ -21,9 +21,10 @@ import typing
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 
-from ..events import Event
+from ..events import Event, vector_fields
 from .reader import ArchiveError
 
 _INT = r"-?(?:0|[1-9][0-9]*)"
@@ -35,6 +36,7 @@ _TOKENS = {
     "bool": "(?:true|false)",
     "int?": rf"(?:{_INT}|null)",
     "vec": rf"\[(?:{_NUM}(?:,{_NUM})*)?\]",
+    "packed": r'"[A-Za-z0-9+/]*={0,2}"',  # schema version 3's float vectors (events.pack_vector)
 }
 
 
@@ -78,13 +80,15 @@ def _kind(tp: typing.Any) -> str | None:
 
 
 @cache
-def _canonical_form(cls: type[Event]) -> tuple[str, tuple[tuple[str, str, str], ...]] | None:
-    """The full-message pattern of ``cls``'s canonical messages and, per field in key order: name, kind, and
-    the text before its value; None if a field has no canonical token."""
+def _canonical_form(cls: type[Event], packed: bool = False) -> tuple[str, tuple[tuple[str, str, str], ...]] | None:
+    """The full-message pattern of ``cls``'s canonical messages (``packed``: float vectors as schema version 3
+    writes them) and, per field in key order: name, kind, and the text before its value; None if a field has
+    no canonical token."""
     hints = typing.get_type_hints(cls)
     fields = []
     for i, name in enumerate(sorted(f.name for f in dataclasses.fields(cls))):
         kind = _kind(hints[name])
+        kind = "packed" if kind == "vec" and packed else kind
         if kind is None or not re.fullmatch(r"[a-z_][a-z0-9_]*", name):
             return None
         fields.append((name, kind, ("{" if i == 0 else ",") + f'"{name}":'))
@@ -108,23 +112,59 @@ def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr
     return text
 
 
-def decode_canonical(msgs: list[bytes], cls: type[Event]) -> pl.DataFrame | None:
-    """The canonical decoder: the frame, or None if a message is not in canonical form.
+def unpack_column(texts: pl.Series) -> pl.Series | None:
+    """Packed float vectors (:func:`~sgim_repro.events.pack_vector`'s strings) as a ``List(Float64)`` column,
+    or None if one is not strict base64 of whole float64s, all finite (then the caller's slower path says
+    which). Decoded in bulk: per byte length, the rows' bytes as a matrix, their planes put back in numpy."""
+    try:
+        raw = texts.str.decode("base64")
+    except pl.exceptions.PolarsError:
+        return None
+    if raw.null_count() != texts.null_count() or raw.null_count():
+        return None
+    size = raw.bin.size()
+    lengths = size.unique().sort().to_list()
+    if any(n % 8 for n in lengths):
+        return None
+    parts = []
+    for n in lengths:
+        rows = raw if len(lengths) == 1 else raw.filter(size == n)
+        k = n // 8
+        if k == 0:
+            vec = pl.Series(texts.name, [[]] * len(rows), pl.List(pl.Float64))
+        else:
+            planes = rows.bin.reinterpret(dtype=pl.Array(pl.UInt8, n)).to_numpy()
+            values = np.ascontiguousarray(planes.reshape(-1, 8, k).transpose(0, 2, 1)).view("<f8").reshape(-1, k)
+            if not np.isfinite(values).all():
+                return None
+            vec = pl.Series(texts.name, values).cast(pl.List(pl.Float64))
+        parts.append(vec)
+    if len(parts) == 1:
+        return parts[0]
+    at = np.concatenate([np.flatnonzero((size == n).to_numpy()) for n in lengths])
+    return pl.concat(parts)[np.argsort(at, kind="stable")]
+
+
+def decode_canonical(msgs: list[bytes], cls: type[Event], packed: bool = False) -> pl.DataFrame | None:
+    """The canonical decoder: the frame, or None if a message is not in canonical form (``packed``: its float
+    vectors as schema version 3 writes them).
 
     A canonical message split at its double quotes has fixed pieces (strings hold none): ``{``, then per field
-    its name and either ``:value,`` (the last field's ends with ``}``) or, for a string, ``:``, the string and
-    ``,``. A value is its piece without the punctuation around it (``:``, ``,``, ``}`` and an array's brackets).
+    its name and either ``:value,`` (the last field's ends with ``}``) or, for a string (and a packed vector),
+    ``:``, the string and ``,``. A value is its piece without the punctuation around it (``:``, ``,``, ``}``
+    and an array's brackets).
     """
-    form = _canonical_form(cls)
+    form = _canonical_form(cls, packed)
     if form is None:
         return None
     pattern, fields = form
     schema = event_schema(cls)
     pieces, at = [], 1
     for name, kind, _ in fields:
-        piece = pl.col("m").struct.field(f"field_{at + (2 if kind == 'str' else 1)}")
-        pieces.append((piece if kind == "str" else piece.str.strip_chars(":,[]}")).alias(name))
-        at += 4 if kind == "str" else 2
+        quoted = kind in ("str", "packed")
+        piece = pl.col("m").struct.field(f"field_{at + (2 if quoted else 1)}")
+        pieces.append((piece if quoted else piece.str.strip_chars(":,[]}")).alias(name))
+        at += 4 if quoted else 2
     try:
         lines = pl.Series("m", msgs, dtype=pl.Binary).cast(pl.String)  # fails on invalid UTF-8
         got = (
@@ -137,16 +177,23 @@ def decode_canonical(msgs: list[bytes], cls: type[Event]) -> pl.DataFrame | None
             return None
         vecs = [name for name, kind, _ in fields if kind == "vec"]
         empty = dict(zip(vecs, got.select((pl.col(v) == "").any() for v in vecs).row(0), strict=True)) if vecs else {}
-        cols = [_value(k, pl.col(n), schema[n], empty.get(n, False)) for n, k, _ in fields]
-        return got.lazy().select(cols).select(list(schema)).collect()
+        cols = [_value(k, pl.col(n), schema[n], empty.get(n, False)) for n, k, _ in fields if k != "packed"]
+        out = got.lazy().select(cols).collect()
+        for name, kind, _ in fields:
+            if kind == "packed":
+                vec = unpack_column(got[name])
+                if vec is None:
+                    return None
+                out = out.with_columns(vec)
+        return out.select(list(schema))
     except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
         return None
 
 
-def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataFrame:
+def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
     """The general decoder: ``polars.read_ndjson`` with the event's schema, then checked: one row per message,
     no null where the schema has none (a missing field), strings where it has strings (polars would cast a
-    number).
+    number); ``packed``: the float vectors are schema version 3's strings, unpacked and checked.
 
     Raises:
         ArchiveError: a message that does not match, naming ``where``.
@@ -154,9 +201,10 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataF
     schema = event_schema(cls)
     if not msgs:
         return pl.DataFrame(schema=schema)
+    vectors = vector_fields(cls) if packed else ()
     blob = b"\n".join(msgs)
     try:
-        df = pl.read_ndjson(io.BytesIO(blob), schema=schema)
+        df = pl.read_ndjson(io.BytesIO(blob), schema={n: pl.String() if n in vectors else t for n, t in schema.items()})
     except pl.exceptions.PolarsError as exc:
         why = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         raise ArchiveError(f"{where}: its {cls.TOPIC} messages do not match their schema: {why}") from None
@@ -164,10 +212,20 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataF
         n for n, tp in typing.get_type_hints(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
     }
     bad = [] if df.height == len(msgs) else [f"{len(msgs)} messages but {df.height} rows"]
+    unpacked = []
+    for name in vectors:
+        vec = None if df[name].null_count() else unpack_column(df[name])  # a missing one: said below
+        if vec is not None:
+            df = df.with_columns(vec)
+            unpacked.append(name)
     for name, dtype in schema.items():
         col = df[name]
         if name not in nullable and col.null_count():
             bad.append(f"{name} missing or null in {col.null_count()} message(s)")
+        elif name in vectors and blob.count(f'"{name}":"'.encode()) != len(msgs):
+            bad.append(f"{name} is not a string in every message")
+        elif name in vectors and name not in unpacked:
+            bad.append(f"{name} is not a packed float64 vector (base64 of whole float64s, all finite) in every message")
         elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
             bad.append(f"{name} holds a non-number")
         elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
@@ -177,16 +235,17 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataF
     return df
 
 
-def decode(msgs: list[bytes], cls: type[Event], where: Path) -> pl.DataFrame:
-    """``cls``'s messages as a frame with :func:`event_schema`'s columns, one row per message, in order.
+def decode(msgs: list[bytes], cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
+    """``cls``'s messages as a frame with :func:`event_schema`'s columns, one row per message, in order
+    (``packed``: the messages' float vectors are schema version 3's strings, :func:`unpack_column`).
 
     Raises:
         ArchiveError: a message that does not match the event's schema, naming ``where``.
     """
     if not msgs:
         return pl.DataFrame(schema=event_schema(cls))
-    df = decode_canonical(msgs, cls)
-    return df if df is not None else checked_ndjson(msgs, cls, where)
+    df = decode_canonical(msgs, cls, packed)
+    return df if df is not None else checked_ndjson(msgs, cls, where, packed)
 
 
-__all__ = ["checked_ndjson", "decode", "decode_canonical", "event_schema"]
+__all__ = ["checked_ndjson", "decode", "decode_canonical", "event_schema", "unpack_column"]

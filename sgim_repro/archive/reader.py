@@ -45,7 +45,7 @@ from mcap.exceptions import EndOfFile
 from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from ..events import TOPICS, Event, RunFinished, RunStarted, json_schema
+from ..events import PACKED_VECTORS, TOPICS, Event, RunFinished, RunStarted, json_schema, unpack_vector, vector_fields
 from .walk import walk
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -129,6 +129,8 @@ class Archive:
     _raw: dict[str, list[bytes]] | None = field(default=None, repr=False, compare=False)
     #: topics handed out while read (read_archive_streaming): their count and last message, nothing else
     _streamed: dict[str, tuple[int, bytes]] = field(default_factory=dict, repr=False, compare=False)
+    #: topics whose channel schema packs the float vectors (schema version 3, :func:`~sgim_repro.events.pack_vector`)
+    packed: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
 
     @property
     def raw(self) -> dict[str, list[bytes]]:
@@ -214,7 +216,8 @@ class Archive:
             obj = json.loads(raw)
         except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
             raise ArchiveError(f"{self.path}: {topic} message {i} is not JSON ({exc})") from None
-        why = _mismatch(topic, obj)
+        why = _unpack(topic, obj) if topic in self.packed and type(obj) is dict else None
+        why = why or _mismatch(topic, obj)
         if why:
             raise ArchiveError(f"{self.path}: {topic} message {i} does not match the {topic} schema: {why}")
         return obj
@@ -296,42 +299,65 @@ def _mismatch(topic: str, obj: Any) -> str | None:
     return None
 
 
+def _unpack(topic: str, obj: dict[str, Any]) -> str | None:
+    """Unpack a schema-3 message's float vectors in place (lists of floats); why one does not unpack, or None
+    (a missing field is left to :func:`_mismatch`)."""
+    for name in vector_fields(TOPICS[topic]):
+        if name not in obj:
+            continue
+        v = obj[name]
+        if type(v) is not str:
+            return f"{name} = {_short(v)} is not a string (a packed float64 vector, schema version {PACKED_VECTORS})"
+        try:
+            obj[name] = unpack_vector(v)
+        except ValueError as exc:
+            return f"{name} = {_short(v)} is not a packed float64 vector ({exc})"
+    return None
+
+
 def _short(v: Any, n: int = 60) -> str:
     text = repr(v)
     return text if len(text) <= n else text[: n - 3] + "..."
 
 
-_SCHEMA_FIELDS: dict[str, tuple[dict, list]] = {}
-_SAME_SCHEMA: dict[tuple[str, bytes], bool] = {}  # (topic, schema bytes) -> its fields are ours
+_SCHEMA_FIELDS: dict[str, dict[bool, tuple[dict, list]]] = {}  # topic -> packed -> (properties, required)
+_SAME_SCHEMA: dict[tuple[str, bytes], bool | None] = {}  # (topic, schema bytes) -> packed, or None: not ours
 
 
-def _foreign_channel(ch: Channel, sch: Schema | None) -> str | None:
-    """Why a channel is not one of an sgim-repro archive's, or None."""
+def _foreign_channel(ch: Channel, sch: Schema | None) -> tuple[str | None, bool]:
+    """Why a channel is not one of an sgim-repro archive's (or None), and whether its schema packs the float
+    vectors (schema version 3 on)."""
     cls = TOPICS.get(ch.topic)
     if cls is None:
-        return f"its channel {ch.topic!r} is not an sgim-repro event topic (expected {', '.join(TOPICS)})"
+        return f"its channel {ch.topic!r} is not an sgim-repro event topic (expected {', '.join(TOPICS)})", False
     if ch.message_encoding != "json":
-        return f"its channel {ch.topic!r} has message encoding {ch.message_encoding!r} (expected 'json')"
+        return f"its channel {ch.topic!r} has message encoding {ch.message_encoding!r} (expected 'json')", False
     if sch is None:
-        return f"its channel {ch.topic!r} has no schema (schema id {ch.schema_id})"
+        return f"its channel {ch.topic!r} has no schema (schema id {ch.schema_id})", False
     if sch.encoding != "jsonschema":
-        return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')"
+        return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')", False
     if ch.topic not in _SCHEMA_FIELDS:
-        ours = json_schema(cls)
-        _SCHEMA_FIELDS[ch.topic] = (ours["properties"], ours["required"])
+        shapes = {}
+        for packed, version in ((False, PACKED_VECTORS - 1), (True, PACKED_VECTORS)):
+            ours = json_schema(cls, version)
+            shapes[packed] = (ours["properties"], ours["required"])
+        _SCHEMA_FIELDS[ch.topic] = shapes
     key = (ch.topic, bytes(sch.data))
     if key not in _SAME_SCHEMA:
         try:
             theirs = json.loads(sch.data)
-            _SAME_SCHEMA[key] = (theirs["properties"], theirs["required"]) == _SCHEMA_FIELDS[ch.topic]
+            fields = (theirs["properties"], theirs["required"])
         except (ValueError, TypeError, KeyError, RecursionError):
-            _SAME_SCHEMA[key] = False
+            fields = None
+        shapes = _SCHEMA_FIELDS[ch.topic]
+        # a topic without vectors has one shape for every version: unpacked
+        _SAME_SCHEMA[key] = False if fields == shapes[False] else True if fields == shapes[True] else None
         if len(_SAME_SCHEMA) > 256:  # another tool's schemas are not kept without bound
             _SAME_SCHEMA.pop(next(iter(_SAME_SCHEMA)))
-    same = _SAME_SCHEMA[key]
-    if sch.name != f"sgim_repro.{cls.__name__}" or not same:
-        return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema"
-    return None
+    packed = _SAME_SCHEMA[key]
+    if sch.name != f"sgim_repro.{cls.__name__}" or packed is None:
+        return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema", False
+    return None, packed
 
 
 # ----- the walk --------------------------------------------------------------------------------------------------
@@ -377,11 +403,11 @@ def read_archive_bytes(blob: bytes, p: Path) -> Archive:
 
 
 def read_archive_streaming(
-    path: str | Path, topics: Iterable[str], take: Callable[[str, bytes, np.ndarray, np.ndarray], None]
+    path: str | Path, topics: Iterable[str], take: Callable[[str, bytes, np.ndarray, np.ndarray, bool], None]
 ) -> Archive | None:
     """:func:`read_archive` of a file that hands the messages of ``topics`` to ``take(topic, data, start,
-    end)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order) instead of keeping
-    them. The archive returned holds the other topics; of these, only their counts and last messages. The
+    end, packed)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order; ``packed``:
+    their float vectors are schema version 3's strings, :attr:`Archive.packed`) instead of keeping them. The archive returned holds the other topics; of these, only their counts and last messages. The
     file is mapped and its pages released as the walk passes them: one chunk at a time is in memory.
 
     Returns None if the file cannot be read that way (the fast walk does not vouch for it, or its messages
@@ -478,7 +504,7 @@ class _Walk:
         self._one: list[tuple[int, int, bytes]] = []  # (sequence, topic code, data) of Message records
         self._lut: np.ndarray | None = None  # channel id -> topic code, -2 foreign, -1 unknown
         self.n_messages = 0
-        self.stream: Callable[[str, bytes, np.ndarray, np.ndarray], None] | None = None  # see read_archive_streaming
+        self.stream: Callable[[str, bytes, np.ndarray, np.ndarray, bool], None] | None = None  # read_archive_streaming
         self.streamed_topics: frozenset[str] = frozenset()
         self.streamed: dict[int, tuple[int, bytes]] = {}  # topic code -> (count, last message)
         self.in_order, self._last_seq = True, -1
@@ -533,7 +559,8 @@ class _Walk:
         for c in np.unique(code[out]).tolist():
             sel = code == c
             s, e = start[sel], end[sel]
-            self.stream(self.names[c], data, s, e)
+            topic = self.names[c]
+            self.stream(topic, data, s, e, topic in self.arc.packed)
             n = self.streamed.get(c, (0, b""))[0] + len(s)
             self.streamed[c] = (n, data[int(s[-1]) : int(e[-1])])
         self.n_messages += int(out.sum())
@@ -550,12 +577,14 @@ class _Walk:
                 self.not_ours(f"a message on channel {rec.channel_id}, which has no channel record", corrupt=True)
         elif isinstance(rec, Channel):
             self._lut = None
-            why = _foreign_channel(rec, self.schemas.get(rec.schema_id))
+            why, packed = _foreign_channel(rec, self.schemas.get(rec.schema_id))
             if why:
                 self.not_ours(why)
                 self.foreign_ids.add(rec.id)
             elif rec.id not in self.foreign_ids:
                 self.channels[rec.id] = rec.topic
+                if packed:
+                    self.arc.packed = self.arc.packed | {rec.topic}
         elif isinstance(rec, Schema):
             self.schemas[rec.id] = rec
         elif isinstance(rec, Metadata):

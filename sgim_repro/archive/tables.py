@@ -119,6 +119,7 @@ class _Builder:
         self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
         self.pending: dict[str, list[tuple[int, Path, list[bytes]]]] = {n: [] for n in self.events}
         self.size = dict.fromkeys(self.events, 0)
+        self.packed = dict.fromkeys(self.events, False)  # the pending batch's vectors are packed (schema 3)
         self.parts: dict[str, list[tuple[pl.DataFrame, np.ndarray]]] = {n: [] for n in self.events}
         self.bases: list[str] = []
         self.hashes: list[str | None] = []
@@ -131,6 +132,7 @@ class _Builder:
         k = len(self.bases)
         arc.started()  # a start event that does not decode is the first error, as it always was
         for name, cls in self.events.items():
+            self._encoding(name, cls.TOPIC in arc.packed)
             cum = np.cumsum(arc.message_sizes(cls.TOPIC))
             lo = 0
             while lo < len(cum):  # slices of about BATCH bytes (the messages' bytes, not the archive, are kept)
@@ -153,9 +155,14 @@ class _Builder:
         by_topic = {cls.TOPIC: n for n, cls in EVENT_TABLES.items()}
         failed: list[ArchiveError] = []  # a message that does not decode: raised once the file has been read
 
-        def take(topic: str, data: bytes, start: np.ndarray, end: np.ndarray) -> None:
+        def take(topic: str, data: bytes, start: np.ndarray, end: np.ndarray, packed: bool) -> None:
             name = by_topic[topic]
             if name not in self.events or failed:
+                return
+            try:
+                self._encoding(name, packed)
+            except ArchiveError as exc:
+                failed.append(exc)
                 return
             self.pending[name].append((k, path, [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]))
             self.size[name] += int((end - start).sum())
@@ -200,14 +207,20 @@ class _Builder:
             }
         )
 
+    def _encoding(self, name: str, packed: bool) -> None:
+        """The next messages of table ``name`` have packed vectors or not: a batch holds one encoding."""
+        if packed != self.packed[name]:
+            self._flush(name)
+            self.packed[name] = packed
+
     def _flush(self, name: str) -> None:
-        cls, batch = self.events[name], self.pending[name]
+        cls, batch, packed = self.events[name], self.pending[name], self.packed[name]
         if not batch:
             return
         lists = [ms for _, _, ms in batch]
-        df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls)
+        df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
         if df is None:  # the general decoder, archive by archive: an error names the first that fails
-            df = pl.concat([checked_ndjson(ms, cls, where) for _, where, ms in batch])
+            df = pl.concat([checked_ndjson(ms, cls, where, packed) for _, where, ms in batch])
         codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for ms in lists])
         self.parts[name].append((df, codes))
         self.pending[name], self.size[name] = [], 0

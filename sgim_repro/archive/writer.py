@@ -5,7 +5,8 @@ message encoding); zstd chunks; canonical (sorted-key) JSON; a logical clock: ev
 ``log_time`` and ``publish_time`` is the movement index at which the event happened (the number of
 movements executed before it; a movement's own index for a movement event) as one millisecond per
 movement from time 0 (schema version 2; version 1 wrote the bare index, read by MCAP tools as
-nanoseconds), and ``sequence`` is the event's position in the run. The resolved config, seed and package
+nanoseconds), and ``sequence`` is the event's position in the run. From schema version 3 every float vector
+field is a base64 string (:func:`~sgim_repro.events.pack_vector`: float64 bytes in byte planes). The resolved config, seed and package
 versions are MCAP metadata; the ``run`` record also states the schema version and the clock (version 2). The
 writer flushes (closes the chunk in progress and flushes the file) every ``flush_every`` movements,
 never by time, so a killed run loses at most that many movements. Same config and seed: the same
@@ -27,12 +28,15 @@ from ..config import canonical_json
 from ..events import (
     EVENT_TYPES,
     NS_PER_MOVEMENT,
+    PACKED_VECTORS,
     READABLE_SCHEMA_VERSIONS,
     SCHEMA_VERSION,
+    VECTOR_ENCODING,
     Event,
     Movement,
     RunStarted,
     json_schema,
+    message_fields,
 )
 
 PROFILE = "sgim-repro"
@@ -101,11 +105,13 @@ class McapSink:
             run = {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
             if self.schema_version >= 2:
                 run |= {"schema_version": str(self.schema_version), "clock": CLOCK}
+            if self.schema_version >= PACKED_VECTORS:
+                run["vectors"] = VECTOR_ENCODING
             self._w.add_metadata("run", run)
             self._w.add_metadata("config", {"json": canonical_json(event.config)})
             self._w.add_metadata("versions", versions())
         clock = (event.index if isinstance(event, Movement) else self._clock) * self._scale
-        data = canonical_json(event.fields()).encode()
+        data = canonical_json(message_fields(event, self.schema_version)).encode()
         self._w.add_message(
             self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
         )
