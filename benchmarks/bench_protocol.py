@@ -2,7 +2,7 @@
 
 Each run is recorded to a temporary folder (as `sgim-repro run` does) and deleted afterwards. Prints
 the wall time, the summed run time and CPU time and their ratio to the wall time (the parallel speed-up),
-and the nine final errors.
+the nine final errors, and the archives' size per 10,000 movements.
 
 ``--arm-at REV`` runs the protocol with the tabletop arm as it was at git revision ``REV`` (only
 ``sgim_repro/env/tabletop.py`` is taken from there, everything else is today's). ``--against REV`` times
@@ -51,7 +51,7 @@ def _use_arm(path: str | None) -> None:
     sgim_repro.env.tabletop = module
 
 
-def _job(args: tuple[str, int, int, str]) -> tuple[str, int, dict, float, float, str, str]:
+def _job(args: tuple[str, int, int, str]) -> tuple[str, int, dict, float, float, str, str, int]:
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
 
@@ -59,9 +59,9 @@ def _job(args: tuple[str, int, int, str]) -> tuple[str, int, dict, float, float,
     c0 = time.process_time()
     r = run_to_dir(RunConfig(algorithm=algorithm, movements=movements), seed, Path(out))
     cpu = time.process_time() - c0
-    digest = hashlib.sha256((r.path / "events.mcap").read_bytes()).hexdigest()
+    data = (r.path / "events.mcap").read_bytes()
     arm_file = sys.modules["sgim_repro.env.tabletop"].__file__
-    return algorithm, seed, r.final.final_errors, r.seconds, cpu, digest, arm_file
+    return algorithm, seed, r.final.final_errors, r.seconds, cpu, hashlib.sha256(data).hexdigest(), arm_file, len(data)
 
 
 def run_pass(algorithms, seeds, movements: int, jobs: int, arm: Path | None) -> tuple[float, list]:
@@ -85,16 +85,25 @@ def _noop(_: int) -> None:
     import sgim_repro.runner  # noqa: F401
 
 
-def print_errors(algorithms, results) -> None:
+def print_errors(algorithms, results, movements: int) -> None:
+    """The final errors per algorithm, and its archives' size per 10,000 movements (mean and largest)."""
     import numpy as np
 
-    print(f"{'algorithm':12s} {'mean':>16s} {'throw':>16s} {'place':>16s}")
+    from sgim_repro.events import SCHEMA_VERSION
+
+    print(
+        f"{'algorithm':12s} {'mean':>16s} {'throw':>16s} {'place':>16s}   archive MB/10k (schema {SCHEMA_VERSION}) mean, max"
+    )
+    per10k = 1e4 / movements / 1e6
     for a in algorithms:
         errs = [r[2] for r in results if r[0] == a]
         th = np.array([e["throw"] for e in errs])
         pl = np.array([e["place"] for e in errs])
+        mb = np.array([r[7] for r in results if r[0] == a]) * per10k
         f = lambda v: f"{v.mean():.4f} ± {v.std(ddof=1) if len(v) > 1 else 0.0:.4f}"  # noqa: E731
-        print(f"{a:12s} {f((th + pl) / 2):>16s} {f(th):>16s} {f(pl):>16s}")
+        print(f"{a:12s} {f((th + pl) / 2):>16s} {f(th):>16s} {f(pl):>16s}   {mb.mean():.3f}, {mb.max():.3f}")
+    mb = np.array([r[7] for r in results]) * per10k
+    print(f"archives: {mb.mean():.3f} MB per 10,000 movements on average, largest {mb.max():.3f}")
 
 
 def main() -> None:
@@ -119,7 +128,7 @@ def main() -> None:
             f"{n_runs} runs of {args.movements} movements, {args.jobs} processes, {which}: wall {wall:.0f} s, "
             f"summed run time {busy:.0f} s (cpu {cpu:.0f} s), speed-up {busy / wall:.2f}"
         )
-        print_errors(algorithms, results)
+        print_errors(algorithms, results, args.movements)
         return
     ref = arm_source(args.against)
     walls = {"today": 0.0, args.against: 0.0}
@@ -141,7 +150,7 @@ def main() -> None:
     c = sum(r[4] for r in results["today"]) / sum(r[4] for r in results[args.against])
     print(f"  today / {args.against}: wall {w:.3f}, cpu {c:.3f}")
     print(f"  archives byte-identical between the two arms: {'yes' if same else 'NO'}")
-    print_errors(algorithms, results["today"])
+    print_errors(algorithms, results["today"], args.movements)
     if not same:
         sys.exit(1)
 
