@@ -59,7 +59,8 @@ def unpack_vector(text: str) -> list[float]:
     """The floats of a :func:`pack_vector` string.
 
     Raises:
-        ValueError: not strict base64, not a whole number of float64s, or a value that is not finite.
+        ValueError: not canonical base64 (the alphabet, padded, zero padding bits: what :func:`pack_vector`
+            writes), not a whole number of float64s, or a value that is not finite.
 
     >>> unpack_vector("AAAAAAAAAAAAAAAA8AA/wA==")
     [1.0, -2.0]
@@ -68,6 +69,8 @@ def unpack_vector(text: str) -> list[float]:
         planes = base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError):
         raise ValueError("not base64") from None
+    if base64.b64encode(planes).decode("ascii") != text:
+        raise ValueError("not canonical base64 (its padding bits are not zero)")
     if len(planes) % 8:
         raise ValueError(f"{len(planes)} bytes, not a whole number of float64s (8 bytes each)")
     n = len(planes) // 8

@@ -135,7 +135,12 @@ def test_packed_vectors_are_exact_and_hand_computed():
     for v in [(-0.0, 5e-324, 1.7976931348623157e308, 0.1), (0.3,) * 7, ()]:
         back = unpack_vector(pack_vector(v))
         assert back == list(v) and [math.copysign(1, x) for x in back] == [math.copysign(1, x) for x in v]
-    for bad, why in [("AAAAAAAA8D8", "not base64"), ("AAAA", "not a whole number"), ("!!!!", "not base64")]:
+    for bad, why in [
+        ("AAAAAAAA8D8", "not base64"),
+        ("AAAA", "not a whole number"),
+        ("!!!!", "not base64"),
+        ("AAAAAAAA8D9=", "not canonical base64"),
+    ]:
         with pytest.raises(ValueError, match=why):
             unpack_vector(bad)
     with pytest.raises(ValueError, match="not finite"):
