@@ -60,7 +60,8 @@ def unpack_vector(text: str) -> list[float]:
 
     Raises:
         ValueError: not canonical base64 (the alphabet, padded, zero padding bits: what :func:`pack_vector`
-            writes), not a whole number of float64s, or a value that is not finite.
+            writes, and all polars' decoder reads), not a whole number of float64s, or a value that is not
+            finite.
 
     >>> unpack_vector("AAAAAAAAAAAAAAAA8AA/wA==")
     [1.0, -2.0]

@@ -139,7 +139,7 @@ def test_packed_vectors_are_exact_and_hand_computed():
         ("AAAAAAAA8D8", "not base64"),
         ("AAAA", "not a whole number"),
         ("!!!!", "not base64"),
-        ("AAAAAAAA8D9=", "not canonical base64"),
+        ("AAAAAAAA8D9=", "not canonical base64"),  # padding bits not zero: polars' decoder refuses it too
     ]:
         with pytest.raises(ValueError, match=why):
             unpack_vector(bad)

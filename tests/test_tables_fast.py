@@ -504,6 +504,7 @@ def test_packed_vectors_decode_in_bulk_as_the_general_decoder_and_the_archive_do
         (lambda m: m.replace(b'"policy":"', b'"policy":"AAAA'), "policy is not a packed float64 vector"),
         (lambda m: m.replace(b'"policy":"AAAAAAAA8D8="', b'"policy":[1.0]'), "policy is not a string"),
         (lambda m: m.replace(b'"value":"AAAAAAAA8D8="', b'"value":"AAAAAAAA8H8="'), "value is not a packed"),  # +inf
+        (lambda m: m.replace(b'"value":"AAAAAAAA8D8="', b'"value":"AAAAAAAA8D9="'), "value is not a packed"),  # bits
         (lambda m: m.replace(b',"value":"AAAAAAAA8D8="', b""), "value missing or null"),
     ],
 )

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import itertools
 import json
 import math
 import mmap
@@ -161,19 +160,6 @@ class Archive:
         """Messages ``lo`` to ``hi`` (default: every one) of ``topic`` as bytes (from :attr:`raw` if it is built,
         else a fresh list, not kept)."""
         return self._raw.get(topic, [])[lo:hi] if self._raw is not None else self._msgs.datas(topic, lo, hi)
-
-    def message_spans(
-        self, topic: str, lo: int = 0, hi: int | None = None
-    ) -> list[tuple[bytes, np.ndarray, np.ndarray]]:
-        """Messages ``lo`` to ``hi`` of ``topic`` where they lie: runs of ``(chunk, start, end)``, in order, message
-        ``i`` of a run ``chunk[start[i]:end[i]]`` (no copy)."""
-        m = self._msgs
-        ix = m.index.get(topic, np.zeros(0, np.int64))[lo:hi]
-        if not len(ix):
-            return []
-        b = m.buf[ix]
-        cuts = [0, *(np.flatnonzero(b[1:] != b[:-1]) + 1).tolist(), len(ix)]
-        return [(m.bufs[int(b[i])], m.start[ix[i:j]], m.end[ix[i:j]]) for i, j in itertools.pairwise(cuts)]
 
     def message_sizes(self, topic: str) -> np.ndarray:
         """The size in bytes of each message of ``topic`` (int64), in order."""

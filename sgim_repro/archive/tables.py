@@ -33,7 +33,6 @@ from ..events import (
     Movement,
     RegionSplit,
 )
-from . import spans
 from .columns import checked_ndjson, decode_canonical, event_schema
 from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 
@@ -42,13 +41,6 @@ from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 TABLE_VERSION = 3
 #: Message bytes decoded per call (bounds the memory the decoding needs beside the tables).
 BATCH = 1 << 20
-#: Decompressed chunk bytes a table's pending batch may hold on to (its messages decoded in place,
-#: :mod:`~sgim_repro.archive.spans`) before it is decoded, whatever its messages' size.
-HELD = 8 * BATCH
-
-#: A batch's messages: their bytes, or (a decompressed chunk as spans.padded gives it, its quotes, the messages'
-#: start and end offsets)
-_Payload = list[bytes] | tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
@@ -125,10 +117,8 @@ class _Builder:
 
     def __init__(self, want: set[str]) -> None:
         self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
-        self.pending: dict[str, list[tuple[int, Path, _Payload]]] = {n: [] for n in self.events}
+        self.pending: dict[str, list[tuple[int, Path, list[bytes]]]] = {n: [] for n in self.events}
         self.size = dict.fromkeys(self.events, 0)
-        self.held = dict.fromkeys(self.events, 0)  # chunk bytes the pending batch refers to
-        self._chunk: tuple = (None, None, None)  # the last chunk: its bytes, padded, its quotes
         self.packed = dict.fromkeys(self.events, False)  # the pending batch's vectors are packed (schema 3)
         self.parts: dict[str, list[tuple[pl.DataFrame, np.ndarray]]] = {n: [] for n in self.events}
         self.bases: list[str] = []
@@ -149,24 +139,12 @@ class _Builder:
                 done = int(cum[lo - 1]) if lo else 0
                 room = BATCH - self.size[name]
                 hi = len(cum) if cum[-1] - done <= room else max(lo + 1, int(np.searchsorted(cum, done + room)))
-                if arc._raw is None and spans.supported(cls, self.packed[name]):
-                    for data, start, end in arc.message_spans(cls.TOPIC, lo, hi):
-                        self.pending[name].append((k, arc.path, (*self._padded(data), start, end)))
-                else:
-                    self.pending[name].append((k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)))
+                self.pending[name].append((k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)))
                 self.size[name] += int(cum[hi - 1]) - done
                 if self.size[name] >= BATCH:
                     self._flush(name)
                 lo = hi
         self._rest(k, arc)
-
-    def _padded(self, data: bytes) -> tuple[np.ndarray, np.ndarray]:
-        """A chunk as :func:`~sgim_repro.archive.spans.decode_spans` reads it, and its quotes (kept for the next
-        topic of the same chunk, which the walk hands out next)."""
-        if self._chunk[0] is not data:
-            buf = spans.padded(data)
-            self._chunk = (data, buf, spans.quotes(buf))
-        return self._chunk[1], self._chunk[2]
 
     def add_file(self, path: Path) -> None:
         """An archive read from its file chunk by chunk, its event tables' messages decoded as they come
@@ -186,16 +164,9 @@ class _Builder:
             except ArchiveError as exc:
                 failed.append(exc)
                 return
-            if spans.supported(self.events[name], packed):  # decoded in place, later
-                buf, q = self._padded(data)
-                self.pending[name].append((k, path, (buf, q, start, end)))
-                self.held[name] += len(buf)
-            else:
-                self.pending[name].append(
-                    (k, path, [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)])
-                )
+            self.pending[name].append((k, path, [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]))
             self.size[name] += int((end - start).sum())
-            if self.size[name] >= BATCH or self.held[name] >= HELD:
+            if self.size[name] >= BATCH:
                 try:
                     self._flush(name)
                 except ArchiveError as exc:
@@ -246,17 +217,13 @@ class _Builder:
         cls, batch, packed = self.events[name], self.pending[name], self.packed[name]
         if not batch:
             return
-        df = _in_place(batch, cls, packed)
-        if df is None:
-            lists = [_bytes(p) for _, _, p in batch]
-            df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
+        lists = [ms for _, _, ms in batch]
+        df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
         if df is None:  # the general decoder, archive by archive: an error names the first that fails
-            df = pl.concat(
-                [checked_ndjson(ms, cls, where, packed) for (_, where, _), ms in zip(batch, lists, strict=True)]
-            )
-        codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [_count(p) for _, _, p in batch])
+            df = pl.concat([checked_ndjson(ms, cls, where, packed) for _, where, ms in batch])
+        codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for ms in lists])
         self.parts[name].append((df, codes))
-        self.pending[name], self.size[name], self.held[name] = [], 0, 0
+        self.pending[name], self.size[name] = [], 0
 
     def finish(self) -> dict[str, pl.DataFrame]:
         sch = schemas()
@@ -280,31 +247,6 @@ class _Builder:
         ev = pl.DataFrame(self.evals, schema={"@arc": pl.Int64, **rest}, orient="row")
         out["evaluations"] = pl.concat([keys[ev["@arc"].to_numpy()], ev.drop("@arc")], how="horizontal")
         return {n: out[n] for n in TABLE_NAMES if n in out}
-
-
-def _bytes(payload: _Payload) -> list[bytes]:
-    if isinstance(payload, list):
-        return payload
-    buf, _, start, end = payload
-    return [buf[a:b].tobytes() for a, b in zip(start.tolist(), end.tolist(), strict=True)]
-
-
-def _count(payload: _Payload) -> int:
-    return len(payload) if isinstance(payload, list) else len(payload[2])
-
-
-def _in_place(batch: list[tuple[int, Path, _Payload]], cls: type[Event], packed: bool) -> pl.DataFrame | None:
-    """A batch decoded where its messages lie (:func:`~sgim_repro.archive.spans.decode_spans`), or None: some
-    are bytes already, or not canonical."""
-    if not spans.supported(cls, packed) or any(isinstance(p, list) for _, _, p in batch):
-        return None
-    parts = []
-    for _, _, (buf, q, start, end) in batch:
-        part = spans.decode_spans(buf, start, end, cls, packed, q)
-        if part is None:
-            return None
-        parts.append(part)
-    return pl.concat(parts, rechunk=False) if len(parts) > 1 else parts[0]
 
 
 def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
