@@ -15,6 +15,8 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
 4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
    before, polars and the package imported, against the tables' in-memory size; target: at most twice).
 5. Archive size per 10,000 movements (the dataset's archives, and the synthetic one).
+6. The dataset's runs re-written in the current record schema (the same events; the shipped ``quick`` is
+   schema 1, whose float vectors are JSON numbers): cold tables against the walk, and their size.
 
     python benchmarks/bench_tables.py [--dataset quick] [--repeat 5] [--million 1000000]
 
@@ -82,8 +84,25 @@ def previous(blobs: list[tuple[bytes, Path]]) -> None:
     for blob, p in blobs:
         arc = reader._finish(blob, p, reader._reference_walk(blob, p))
         for cls in EVENT_TABLES.values():
-            checked_ndjson(arc.raw.get(cls.TOPIC, []), cls, p)
+            checked_ndjson(arc.raw.get(cls.TOPIC, []), cls, p, cls.TOPIC in arc.packed)
         arc.messages("evaluation")
+
+
+def rewrite(paths: list[Path], root: Path) -> list[Path]:
+    """Each archive's events written again by today's writer (the current schema) under ``root``."""
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.writer import McapSink
+
+    out = []
+    for p in paths:
+        q = root / p.parent.name / "events.mcap"
+        q.parent.mkdir(parents=True)
+        sink = McapSink(q)
+        for e in read_archive(p).events():
+            sink.emit(e)
+        sink.close()
+        out.append(q)
+    return out
 
 
 def timed(fn) -> float:
@@ -179,6 +198,26 @@ def run(args: argparse.Namespace) -> None:
     )
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
     print(f"  peak memory of the cold tables {peak_memory('dataset', str(ds.path))}")
+
+    from sgim_repro.events import SCHEMA_VERSION
+
+    with tempfile.TemporaryDirectory(prefix="sgim-bench-rewrite-") as tmp:
+        again = rewrite(paths, Path(tmp))
+        now: dict[str, list[float]] = {"walk": [], "cold": []}
+        for _ in range(args.repeat):
+            now["walk"].append(timed(lambda: walk(again)))
+            now["cold"].append(timed(lambda: tables(again)))
+        med2 = {k: statistics.median(v) for k, v in now.items()}
+        size2 = sum(p.stat().st_size for p in again)
+        print(f"the same runs written in record schema {SCHEMA_VERSION}, archives {size2 / 1e6:.1f} MB:")
+        for k, label in (("walk", labels["walk"]), ("cold", "eight tables, cold (tables(paths))")):
+            print(
+                f"  {label:44s} {med2[k]:9.3f} {med2[k] / med2['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in now[k])})"
+            )
+        print(
+            f"  cold / walk = {med2['cold'] / med2['walk']:.2f}; archive size per 10,000 movements: "
+            f"{size2 / n_moves * 1e4 / 1e6:.2f} MB"
+        )
 
     if args.million:
         big = args.million_archive
