@@ -139,7 +139,7 @@ def main() -> None:
         "--million-archive",
         type=Path,
         default=Path(tempfile.gettempdir()) / "sgim-repro-bench-1m.mcap",
-        help="the synthetic archive (written once, reused while its movement count matches)",
+        help="the synthetic archive (written once, reused while its movement count and schema match)",
     )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="sgim-bench-cache-") as cache:
@@ -222,9 +222,12 @@ def run(args: argparse.Namespace) -> None:
     if args.million:
         big = args.million_archive
         mark = big.with_name(big.name + ".movements")  # written after the archive: it is whole
-        if not big.is_file() or not mark.is_file() or mark.read_text().strip() != str(args.million):
+        from sgim_repro.events import SCHEMA_VERSION
+
+        key = f"{args.million} movements, schema {SCHEMA_VERSION}"  # another schema's archive is written again
+        if not big.is_file() or not mark.is_file() or mark.read_text().strip() != key:
             t = timed(lambda: synthetic_archive(big, args.million))
-            mark.write_text(f"{args.million}\n")
+            mark.write_text(f"{key}\n")
             print(f"wrote {big} ({args.million} movements) in {t:.0f} s")
         from sgim_repro.archive.columns import checked_ndjson
         from sgim_repro.events import Movement
