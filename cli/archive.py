@@ -59,8 +59,11 @@ def inspect_command(
     for k in ("archive", "sha256", "bytes", "complete", *RUN_FIELDS):
         typer.echo(f"{k:16s} {info[k]}")
     if info["schema_version"] is not None:
-        clock = {1: "log_time = movement index (read as ns by MCAP tools)", 2: "log_time = movement index x 1 ms"}
-        said = clock.get(info["schema_version"], "unknown to this sgim-repro")
+        said = {
+            1: "log_time = movement index (read as ns by MCAP tools)",
+            2: "log_time = movement index x 1 ms",
+            3: "log_time = movement index x 1 ms; float vectors packed: base64 float64 in byte planes",
+        }.get(info["schema_version"], "unknown to this sgim-repro")
         typer.echo(f"{'schema':16s} {info['schema_version']} ({said}; docs/record.md)")
     env = info["environment"]
     if env is not None:

@@ -260,7 +260,7 @@ def test_claims_out_writes_what_json_prints(tmp_path):
 
 
 def test_inspect_names_the_record_schema_and_its_clock(tmp_path):
-    """A schema-2 run and a schema-1 archive (the shipped quick dataset's) each say their version and clock."""
+    """A schema-3 run and a schema-1 archive (the shipped quick dataset's) each say their version and clock."""
     from sgim_repro.datasets import load
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
@@ -269,7 +269,7 @@ def test_inspect_names_the_record_schema_and_its_clock(tmp_path):
     old = load("quick").path / "random-s0"
     res = runner.invoke(app, ["inspect", str(new)])
     assert res.exit_code == 0, res.output
-    assert "schema           2 (log_time = movement index x 1 ms" in res.output
+    assert "schema           3 (log_time = movement index x 1 ms; float vectors packed: base64" in res.output
     res = runner.invoke(app, ["inspect", str(old)])
     assert res.exit_code == 0, res.output
     assert "schema           1 (log_time = movement index (read as ns" in res.output

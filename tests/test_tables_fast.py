@@ -272,6 +272,42 @@ def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_p
         assert str(got.value) == str(want.value)
 
 
+def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs, tmp_path, monkeypatch):
+    """Small files share decoding batches; a file found, late, not to stream (two messages out of sequence
+    order near its end) has its rows taken out of the batches and parts decoded so far, then is read whole."""
+    from mcap.writer import CompressionType, Writer
+
+    from sgim_repro.config import canonical_json
+    from sgim_repro.events import EVENT_TYPES, json_schema
+
+    src = R.read_archive(runs["sgim-acts"])
+    order = list(src._order)
+    order[-3], order[-2] = order[-2], order[-3]  # the file order; the sequences stay
+    out = tmp_path / "swapped" / "events.mcap"
+    out.parent.mkdir()
+    with open(out, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD, chunk_size=4096)
+        w.start(profile="sgim-repro", library="test")
+        ch = {}
+        for cls in EVENT_TYPES:
+            sch = json_schema(cls)
+            ch[cls.TOPIC] = w.register_channel(
+                cls.TOPIC, "json", w.register_schema(sch["title"], "jsonschema", canonical_json(sch).encode())
+            )
+        for name, meta in src.metadata.items():
+            w.add_metadata(name, meta)
+        for seq, topic, i in order:
+            w.add_message(ch[topic], log_time=seq, publish_time=seq, data=src.raw[topic][i], sequence=seq)
+        w.finish()
+    streamed = []
+    real = R.read_archive_streaming
+    monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
+    monkeypatch.setattr(T, "BATCH", 3000)  # batches flushed inside the swapped file, holding its neighbours' rows
+    paths = [runs["reach"], out, runs["sweep-a"]]
+    same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
+    assert [a is None for a in streamed] == [False, True, False]
+
+
 def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, tmp_path):
     from mcap.writer import CompressionType, Writer
 

@@ -148,9 +148,10 @@ class _Builder:
 
     def add_file(self, path: Path) -> None:
         """An archive read from its file chunk by chunk, its event tables' messages decoded as they come
-        (:func:`~sgim_repro.archive.reader.read_archive_streaming`), or, if it cannot be, read whole."""
-        for name in self.events:  # this file's batches are its own: they can be dropped if it must be read whole
-            self._flush(name)
+        (:func:`~sgim_repro.archive.reader.read_archive_streaming`), or, if it cannot be, read whole.
+
+        Its messages join the pending batches, as an archive's do in :meth:`add` (small files share batches);
+        if the file must be read whole after all, its rows are taken out of the batches and parts again."""
         k, marks = len(self.bases), {n: len(self.parts[n]) for n in self.events}
         by_topic = {cls.TOPIC: n for n, cls in EVENT_TABLES.items()}
         failed: list[ArchiveError] = []  # a message that does not decode: raised once the file has been read
@@ -174,15 +175,16 @@ class _Builder:
 
         arc = read_archive_streaming(path, by_topic, take)
         if arc is None:
-            for n in self.events:
-                del self.parts[n][marks[n] :]
-                self.pending[n], self.size[n] = [], 0
+            for n in self.events:  # this file's rows out again (those of earlier files stay)
+                for i in range(marks[n], len(self.parts[n])):
+                    df, codes = self.parts[n][i]
+                    self.parts[n][i] = (df.filter(codes != k), codes[codes != k])
+                self.pending[n] = [e for e in self.pending[n] if e[0] != k]
+                self.size[n] = sum(len(m) for _, _, ms in self.pending[n] for m in ms)
             self.add(read_archive(path))
             return
         if failed:
             raise failed[0]
-        for name in self.events:
-            self._flush(name)
         self._rest(k, arc)
 
     def _rest(self, k: int, arc: Archive) -> None:
