@@ -244,7 +244,7 @@ def run(args: argparse.Namespace) -> None:
             one["table"].append(time.perf_counter() - t0)
             msgs = arc.message_bytes("movement")
             t0 = time.perf_counter()
-            checked_ndjson(msgs, Movement, big)
+            checked_ndjson(msgs, Movement, big, Movement.TOPIC in arc.packed)
             one["previous table"].append(time.perf_counter() - t0)
             del arc, msgs
         m1 = {k: statistics.median(v) for k, v in one.items()}
