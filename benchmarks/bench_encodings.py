@@ -1,8 +1,9 @@
 """What a future record version could gain (issue 14, item 3): archive size per encoding lever, and the
 cost of decoding a policy column from its JSON text against base64 float64.
 
-1. Size: one real run (``--movements``, default 10,000; sgim-acts, seed 0) is archived as the writer does
-   today, then its messages are re-encoded under one lever at a time: the schema-1 clock, zstd levels,
+1. Size: one real run (``--movements``, default 10,000; ``--algorithm`` sgim-acts, seed 0) is archived as
+   the writer does today and re-written in schema 2 (vectors as JSON numbers), whose messages are then
+   re-encoded under one lever at a time: the schema-1 clock, zstd levels,
    chunk sizes, no message indexes, the movement topic's ``policy``/``value`` as base64 float64, and every
    float vector of every topic as base64 float64, its bytes as written or in byte planes (record version 3).
    mcap-python compresses every chunk with ``zstandard.compress`` at level 3; the levels are measured by
@@ -112,17 +113,29 @@ def main() -> None:
     ap.add_argument("--algorithm", default="sgim-acts", help="the run's algorithm")
     args = ap.parse_args()
 
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.writer import McapSink
+    from sgim_repro.events import SCHEMA_VERSION
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
 
     with tempfile.TemporaryDirectory() as tmp:
         s = run_to_dir(RunConfig(algorithm=args.algorithm, movements=args.movements), 0, Path(tmp))
         written = (s.path / "events.mcap").stat().st_size
-        msgs = _messages(s.path / "events.mcap")
+        v2 = Path(tmp) / "v2.mcap"  # the levers start from schema 2 (vectors as JSON numbers)
+        sink = McapSink(v2, schema_version=2)
+        for e in read_archive(s.path / "events.mcap").events():
+            sink.emit(e)
+        sink.close()
+        msgs = _messages(v2)
+        written2 = v2.stat().st_size
     per10k = 10_000 / args.movements
-    print(f"{args.algorithm} seed 0, {args.movements} movements: as written {written * per10k / 1e6:.3f} MB per 10k")
+    print(
+        f"{args.algorithm} seed 0, {args.movements} movements: as written (schema {SCHEMA_VERSION}) "
+        f"{written * per10k / 1e6:.3f} MB per 10k; schema 2 {written2 * per10k / 1e6:.3f}"
+    )
     levers = {
-        "re-encoded as written (zstd 3, flush 1000, indexes)": {},
+        "schema 2 re-encoded (zstd 3, flush 1000, indexes)": {},
         "schema-1 clock (bare movement index)": {"clock": 1_000_000},
         "zstd level 6": {"level": 6},
         "zstd level 9": {"level": 9},
@@ -135,11 +148,11 @@ def main() -> None:
         "base64 + zstd 9 + no message indexes": {"b64": "movement", "level": 9, "message_index": False},
         "every vector as base64 float64": {"b64": "all"},
         "every vector base64, zstd level 9": {"b64": "all", "level": 9},
-        "every vector base64, byte planes": {"b64": "shuffled"},
+        "every vector base64, byte planes (schema 3)": {"b64": "shuffled"},
         "every vector base64, byte planes, zstd 9": {"b64": "shuffled", "level": 9},
     }
     base = None
-    print(f"  {'lever':52s} {'MB/10k':>8s} {'x now':>7s} {'write CPU s':>12s}")
+    print(f"  {'lever (one at a time, from schema 2)':52s} {'MB/10k':>8s} {'x v2':>7s} {'write CPU s':>12s}")
     for name, kw in levers.items():
         size, cpu = encoded_size(msgs, **kw)
         base = base or size
