@@ -407,8 +407,9 @@ def read_archive_streaming(
 ) -> Archive | None:
     """:func:`read_archive` of a file that hands the messages of ``topics`` to ``take(topic, data, start,
     end, packed)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order; ``packed``:
-    their float vectors are schema version 3's strings, :attr:`Archive.packed`) instead of keeping them. The archive returned holds the other topics; of these, only their counts and last messages. The
-    file is mapped and its pages released as the walk passes them: one chunk at a time is in memory.
+    their float vectors are schema version 3's strings, :attr:`Archive.packed`) instead of keeping them. The
+    archive returned holds the other topics; of these, only their counts and last messages. The file is
+    mapped and its pages released as the walk passes them: one chunk at a time is in memory.
 
     Returns None if the file cannot be read that way (the fast walk does not vouch for it, or its messages
     are not in sequence order): read it with :func:`read_archive` (``take`` may have had some messages;
