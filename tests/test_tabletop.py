@@ -167,3 +167,56 @@ def test_type_aware_distance(env):
     same = env.throw_space if o.kind == "throw" else env.place_space
     assert normalised_distance(other, o.value, o) == 1.0
     assert normalised_distance(same, o.value, o) == 0.0 or not same.contains(o.value)
+
+
+def place_and_random_policies():
+    from sgim_repro.env.world import tabletop_world
+
+    places = [np.asarray(d.policy) for d in tabletop_world().teacher(2).demos[:5]]
+    return [*places, *random_policies(15, "reader")]
+
+
+def test_direct_state_reads_agree_with_the_api(env):
+    """The memoryview reader is found on this pymunk build and reads what pymunk's getters read."""
+    from pymunk._chipmunk import lib
+
+    p = place_and_random_policies()[0]
+    env.execute(p)
+    reader = env._state_reader
+    assert reader is not None, "the cpBody layout was not recognised: the servo fell back to the C getters"
+    views, ia, iw = reader
+    for pol in (p, random_policies(1, "reader-steps")[0]):
+        env.execute(pol)  # the links are left in the movement's final state
+        for body, view in zip(env._links, views, strict=True):
+            a, w = lib.cpBodyGetAngle(body._body), lib.cpBodyGetAngularVelocity(body._body)
+            assert (view[ia], view[iw]) == (a, w) == (body.angle, body.angular_velocity)
+            assert a != 0.0
+    assert env.execute(p).info == TabletopArm().execute(p).info
+
+
+@pytest.mark.parametrize("offsets", [(13, 15), (14, 14), None], ids=["wrong", "same", "not-found"])
+def test_the_arm_falls_back_to_the_c_getters_when_the_check_fails(monkeypatch, offsets):
+    import pickle
+
+    from sgim_repro.env import tabletop
+
+    pols = place_and_random_policies()
+    fast = TabletopArm()
+    want = [fast.execute(p) for p in pols]
+    assert fast._state_reader is not None
+    monkeypatch.setattr(tabletop, "_find_state_offsets", lambda views, bodies: offsets)
+    slow = TabletopArm()
+    got = [slow.execute(p) for p in pols]
+    assert slow._state_reader is None  # the check with the second values rejected the offsets
+    assert [(o.kind, o.value, o.info) for o in got] == [(o.kind, o.value, o.info) for o in want]
+    assert {o.kind for o in got} == {"place", "throw"}
+    # pickles and close() carry no views; the rebuilt arm checks again (and falls back again here)
+    again = pickle.loads(pickle.dumps(slow))
+    assert again.execute(pols[0]).info == want[0].info and again._state_reader is None
+    monkeypatch.undo()
+    slow.close()
+    assert slow._state_reader is None
+    assert slow.execute(pols[1]).info == want[1].info and slow._state_reader is not None
+    copy = pickle.loads(pickle.dumps(fast))
+    assert copy._state_reader is None and copy._space is None
+    assert copy.execute(pols[2]).info == want[2].info and copy._state_reader is not None

@@ -150,10 +150,80 @@ class ArmBody:
 
 LEARNER_BODY = ArmBody()
 
-#: Attributes holding the physics (C pointers and pymunk objects): never copied or pickled.
+#: Attributes holding the physics (C pointers, pymunk objects, views of their memory): never copied or pickled.
 _PHYSICS_STATE = frozenset(
-    {"_space", "_cp_space", "_cp_static", "_cp_bodies", "_cp_parents", "_constraints", "_links", "_ball", "_rest"}
+    {
+        "_space",
+        "_cp_space",
+        "_cp_static",
+        "_cp_bodies",
+        "_cp_parents",
+        "_constraints",
+        "_links",
+        "_ball",
+        "_rest",
+        "_state_reader",
+    }
 )
+
+#: Bytes of a ``cpBody`` searched for its angle and angular velocity (the struct is ~270 bytes in pymunk 7;
+#: both fields sit in its first 128, at double indices 14 and 15 in pymunk 7.4).
+_STATE_WINDOW = 128
+
+
+def _find_state_offsets(views: list[memoryview], bodies: list[pymunk.Body]) -> tuple[int, int] | None:
+    """Double indices of the angle and angular velocity in each body's struct, found with marker values.
+
+    Writes a distinct angle and angular velocity to every body through pymunk's API and returns the one
+    index holding each in every body's memory, or None if either is missing or ambiguous.
+    """
+    angles = [1.2345678901234567 + i for i in range(len(bodies))]
+    spins = [-7.654321098765432 - i for i in range(len(bodies))]
+    for body, a, w in zip(bodies, angles, spins, strict=True):
+        body.angle, body.angular_velocity = a, w
+    found = []
+    for markers in (angles, spins):
+        at = [k for k in range(len(views[0])) if all(v[k] == m for v, m in zip(views, markers, strict=True))]
+        if len(at) != 1:
+            return None
+        found.append(at[0])
+    return found[0], found[1]
+
+
+def _direct_state_reader(bodies: list[pymunk.Body]) -> tuple[list[memoryview], int, int] | None:
+    """A direct reader of the bodies' angles and angular velocities, or None where it cannot be trusted.
+
+    Why: the servo reads six of these per physics step, and a cffi call (``cpBodyGetAngle``...) costs
+    ~107 ns where indexing a memoryview over the ``cpBody`` struct costs ~25 ns; on a place movement
+    (120 steps) that is ~60 us of ~570. Measured with ``benchmarks/bench_env.py`` (pymunk 7.4): places
+    went from 1.45x a bare pymunk loop to 1.30x with these reads (and :func:`_drive`'s exact ``neg_dt``),
+    to ~1.2x with :meth:`TabletopArm._target_lists` too.
+
+    The guard: the struct layout is Chipmunk's private business, so the offsets are searched for with
+    marker values (:func:`_find_state_offsets`), then checked with a second set of values written through
+    the public API, every body, both fields, exactly; any miss means None (the servo then uses the C
+    getters). The bodies are left at angle 0 and angular velocity 0, their state when created. The views
+    point into memory owned by ``bodies``: keep the bodies alive as long as the views (the arm keeps both,
+    drops both together, and never pickles either).
+    """
+    ffi = pymunk.ffi
+    try:
+        views = [memoryview(ffi.buffer(ffi.cast("char *", b._body), _STATE_WINDOW)).cast("d") for b in bodies]
+        offsets = _find_state_offsets(views, bodies)
+        ok = offsets is not None
+        for i, (body, view) in enumerate(zip(bodies, views, strict=True)):
+            if not ok:
+                break
+            a, w = 0.1 * (i + 3), -(2.0**-30) * (i + 5)
+            body.angle, body.angular_velocity = a, w
+            ok = view[offsets[0]] == a == body.angle and view[offsets[1]] == w == body.angular_velocity
+    except (AttributeError, TypeError, ValueError):  # no cffi buffer of the expected kind: the C getters
+        ok = False
+    finally:
+        for body in bodies:
+            body.angle = 0.0
+            body.angular_velocity = 0.0
+    return (views, *offsets) if ok else None
 
 
 class TabletopArm:
@@ -187,9 +257,10 @@ class TabletopArm:
             self.joint_x.append(self.joint_x[-1] + length)
         self.moments = [m * length * length / 12.0 for m, length in zip(cfg.link_masses, cfg.link_lengths, strict=True)]
         self._basis_cache: tuple | None = None
-        self._stretch_cache: dict[tuple[int, int], tuple] = {}
+        self._spline_cache: dict[tuple[int, int, int], tuple] = {}
         self._space: pymunk.Space | None = None  # built on first use
         self._constraints: list = []
+        self._state_reader: tuple[list[memoryview], int, int] | None = None
 
     # ----- policy decoding -------------------------------------------------------------------------
     def decode(self, policy: tuple[float, ...]) -> tuple[list[float], list[float], list[float], float]:
@@ -210,12 +281,11 @@ class TabletopArm:
     def _basis(self, n: int) -> tuple:
         """Per-step constants of :meth:`_targets` for steps 0..n-1 (they do not depend on the policy).
 
-        Returns ``(h00_zero, h01, h11, h00, h10, t_minus_T, bounds)``: the cubic Hermite basis at each step
-        (``h10``, ``h11`` already times ``h``, as the spline's left-to-right evaluation multiplies them
-        first; ``h00_zero`` is ``h00 * 0 + h10 * 0``, the first half's zero start terms), ``t - T`` (s) and
-        the ends of the four stretches, in steps: first half of the spline, second half, the spline
-        continued at the final velocity, then the hold. Computed once for the longest movement and
-        sliced: every entry is an elementwise result, the same whatever the array's length.
+        Returns ``(h00, h10, h01, h11, t_minus_T, bounds)``: the cubic Hermite basis at each step (``h10``,
+        ``h11`` already times ``h``, as the spline's left-to-right evaluation multiplies them first),
+        ``t - T`` (s) and the ends of the four stretches, in steps: first half of the spline, second half,
+        the spline continued at the final velocity, then the hold. Computed once for the longest movement
+        and sliced: every entry is an elementwise result, the same whatever the array's length.
         """
         basis = self._basis_cache
         if basis is None or basis[0].shape[0] < n:
@@ -227,73 +297,83 @@ class TabletopArm:
             u = np.where(first, t / h, (t - h) / h)
             u2 = u * u
             u3 = u2 * u
-            h00 = 2 * u3 - 3 * u2 + 1
-            h10 = (u3 - 2 * u2 + u) * h
             k_end = round(T / self.dt)  # the step at which the spline ends (T is a whole number of steps or not)
             # t grows with the step, so each piece is one stretch of steps: [0, kh) first half, [kh, kq)
             # second half (t < T and k <= k_end), [kq, k_end + 2) continued, the hold after.
             kq = min(int(np.count_nonzero(t < T)), k_end + 1)
             kh = min(int(np.count_nonzero(first)), kq)
-            self._stretch_cache.clear()
+            self._spline_cache.clear()
             basis = self._basis_cache = (
-                h00 * 0.0 + h10 * 0.0,
+                2 * u3 - 3 * u2 + 1,
+                (u3 - 2 * u2 + u) * h,
                 -2 * u3 + 3 * u2,
                 (u3 - u2) * h,
-                h00,
-                h10,
                 t - T,
                 (kh, kq, k_end + 2),
             )
         return basis
 
-    def _stretches(self, lo: int, hi: int) -> tuple:
-        """The four stretches of :meth:`_basis` met by steps ``lo..hi-1``, with their constants sliced.
+    def _spline_constants(self, lo: int, hi: int, joints: int) -> tuple:
+        """What :meth:`_target_lists` needs for steps ``lo..hi-1`` and ``joints`` joints, cached.
 
-        ``(first, second, continued, hold)``, each None when empty: ``(out_slice, zero, h01, h11)``,
-        ``(out_slice, h00, h10, h01, h11)``, ``(out_slice, t_minus_T)`` and ``out_slice``, the slices
-        counted from ``lo``. Cached per ``(lo, hi)`` (a movement's length takes a few hundred values).
+        Returns ``(m, basis, index, t_minus_T, n_hold)``: the steps on the spline (both halves, counted from
+        ``lo``), the Hermite basis over them as an array (4, joints, m) (``h00, h10, h01, h11``, one row
+        per joint: same-shape arrays are several times faster for numpy than broadcast ones), the index
+        that spreads a policy's 8 * joints coefficients over that array, ``t - T`` of the continued
+        stretch (a list) and the number of steps held. Cached per argument triple (a movement's length
+        takes a few hundred values), within a memory budget.
         """
-        cached = self._stretch_cache.get((lo, hi))
+        key = (lo, hi, joints)
+        cached = self._spline_cache.get(key)
         if cached is not None:
             return cached
-        zero, h01, h11, h00, h10, t_minus_T, (kh, kq, ke) = self._basis(hi)
+        h00, h10, h01, h11, t_minus_T, (kh, kq, ke) = self._basis(hi)
         r1, r2, r3 = (min(max(k, lo), hi) for k in (kh, kq, ke))
-        out = (
-            (slice(0, r1 - lo), zero[lo:r1], h01[lo:r1], h11[lo:r1]) if r1 > lo else None,
-            (slice(r1 - lo, r2 - lo), h00[r1:r2], h10[r1:r2], h01[r1:r2], h11[r1:r2]) if r2 > r1 else None,
-            (slice(r2 - lo, r3 - lo), t_minus_T[r2:r3]) if r3 > r2 else None,
-            slice(r3 - lo, hi - lo) if hi > r3 else None,
-        )
-        if len(self._stretch_cache) >= 4096:
-            self._stretch_cache.clear()
-        self._stretch_cache[(lo, hi)] = out
+        m = r2 - lo
+        basis = np.empty((4, joints, m))
+        for row, b in zip(basis, (h00, h10, h01, h11), strict=True):
+            row[:] = b[lo:r2]
+        # Coefficients, flat: (start angle, start velocity, end angle, end velocity) x (first half, second
+        # half) x joints. Entry (c, j, k) takes coefficient c of joint j in the half that holds step k.
+        half = np.repeat(np.arange(2), (r1 - lo, r2 - r1))
+        index = (2 * np.arange(4)[:, None, None] + half) * joints + np.arange(joints)[:, None]
+        if sum(v[1].nbytes + v[2].nbytes for v in self._spline_cache.values()) > 32 << 20:
+            self._spline_cache.clear()
+        out = self._spline_cache[key] = (m, basis, index, t_minus_T[r2:r3].tolist(), hi - r3)
         return out
 
-    def _targets3(self, mids, finals, vels, lo: int, hi: int) -> np.ndarray:
-        """Target angles (rad) of every joint at steps ``lo..hi-1``, shape (joints, hi - lo): see :meth:`_targets`.
+    def _target_lists(self, mids, finals, vels, lo: int, hi: int) -> list[list[float]]:
+        """Target angles (rad) of every joint at steps ``lo..hi-1``, one list per joint: see :meth:`_targets`.
 
-        Each stretch evaluates the spline's own expression on its own constants, so every entry is the
-        same sequence of exactly rounded operations as the whole-array form (the test module keeps that
-        form and compares).
+        Every entry is the spline's own expression, the same sequence of exactly rounded operations as the
+        whole-array form (the test module keeps that form and compares): on the spline
+        ``h00 y0 + h10 s0 + h01 y1 + h11 s1`` summed left to right, the first half's start terms being
+        ``h00 * 0.0 + h10 * 0.0``; then ``final + vel * (t - T)``; then ``final``. numpy evaluates the
+        spline for all joints at once, Python floats the two continued steps (IEEE arithmetic either way).
         """
-        first, second, cont, hold = self._stretches(lo, hi)
+        joints = len(mids)
+        m, basis, index, t_minus_T, n_hold = self._spline_constants(lo, hi, joints)
         h = self.config.duration / 2.0
+        mids, finals, vels = list(mids), list(finals), list(vels)
         # Hermite pieces; C2 continuity at T/2 gives the mid-point velocity (the mid angle cancels).
         v1s = [(3.0 * f / h - v) / 4.0 for f, v in zip(finals, vels, strict=True)]
-        mid, final, vel, v1 = np.array((mids, finals, vels, v1s), dtype=np.float64)[:, :, None]
-        out = np.empty((len(mids), hi - lo))
-        if first is not None:  # first half: from (0, 0) with zero velocity to (T/2, mid) at v1
-            s, zero, h01, h11 = first
-            out[:, s] = zero + h01 * mid + h11 * v1
-        if second is not None:  # second half: from (T/2, mid) at v1 to (T, final) at vel
-            s, h00, h10, h01, h11 = second
-            out[:, s] = h00 * mid + h10 * v1 + h01 * final + h11 * vel
-        if cont is not None:  # continued at the final velocity over [T, T + dt]
-            s, t_minus_T = cont
-            out[:, s] = final + vel * t_minus_T
-        if hold is not None:  # the hold
-            out[:, hold] = final
-        return out
+        if m:  # first half: from (0, 0) with zero velocity to (T/2, mid) at v1; second: on to (T, final) at vel
+            zero = [0.0] * joints
+            terms = basis * np.array(zero + mids + zero + v1s + mids + finals + v1s + vels).take(index)
+            q = terms[0] + terms[1]
+            q += terms[2]
+            q += terms[3]
+            spline = q.tolist()
+        else:
+            spline = [[] for _ in range(joints)]
+        # continued at the final velocity over [T, T + dt], then the hold
+        return [
+            row + [f + v * t for t in t_minus_T] + [f] * n_hold for row, f, v in zip(spline, finals, vels, strict=True)
+        ]
+
+    def _targets3(self, mids, finals, vels, lo: int, hi: int) -> np.ndarray:
+        """:meth:`_target_lists` as an array, shape (joints, hi - lo)."""
+        return np.array(self._target_lists(mids, finals, vels, lo, hi), dtype=np.float64).reshape(len(mids), hi - lo)
 
     def _targets(self, mid: float, final: float, vel: float, n: int) -> list[float]:
         """Target angle (rad) at steps 0..n-1 of the clamped cubic spline, then held at ``final``.
@@ -304,9 +384,9 @@ class TabletopArm:
         this the servo's one-step look-ahead brakes before ``T`` and a release in the last step before
         ``T`` catches the braking arm (a fast, non-smooth change of the outcome).
 
-        Only + - * / (exactly rounded, so bit-identical on any IEEE machine) on numpy arrays.
+        Only + - * / (exactly rounded, so bit-identical on any IEEE machine), on numpy arrays and floats.
         """
-        return self._targets3((mid,), (final,), (vel,), 0, n)[0].tolist()
+        return self._target_lists((mid,), (final,), (vel,), 0, n)[0]
 
     # ----- execution -------------------------------------------------------------------------------
     def execute(self, policy: np.ndarray, rng: np.random.Generator | None = None, *, trace: bool = False) -> Outcome:
@@ -347,6 +427,7 @@ class TabletopArm:
         self._ball = pymunk.Body(cfg.ball_mass, 0.5 * cfg.ball_mass * cfg.ball_radius**2)
         self._rest = [((self.joint_x[i] + self.joint_x[i + 1]) / 2.0, 0.0) for i in range(N_JOINTS)]
         self._rest.append((self.joint_x[-1], 0.0))
+        self._state_reader = _direct_state_reader(self._links)  # before the bodies' real state is set
         space.add(*self._links, self._ball)
         space.step(0.0)  # pymunk's own checks of the new bodies (mass, moment); a zero step is a no-op in C
         self._space = space
@@ -423,6 +504,7 @@ class TabletopArm:
         self._constraints = []
         space.remove(*self._links, self._ball)
         self._space = None
+        self._state_reader = None  # the views point into the bodies: drop them no later than the bodies
 
     def __del__(self) -> None:
         with contextlib.suppress(Exception):  # interpreter shutdown: nothing left to free safely
@@ -433,6 +515,8 @@ class TabletopArm:
         state = {k: v for k, v in self.__dict__.items() if k not in _PHYSICS_STATE}
         state["_space"] = None
         state["_constraints"] = []
+        state["_state_reader"] = None
+        state["_spline_cache"] = {}
         return state
 
     def _run(self, mids: list[float], finals: list[float], vels: list[float], release: float, trace: bool) -> Outcome:
@@ -444,7 +528,7 @@ class TabletopArm:
         alpha = pos - K
         n_steps = K + 1 if alpha > 0.0 else K
         # Step k commands the target of step k + 2 (the servo's look-ahead, see _drive).
-        t0, t1, t2 = self._targets3(mids, finals, vels, 2, n_steps + 2).tolist()
+        t0, t1, t2 = self._target_lists(mids, finals, vels, 2, n_steps + 2)
         if self._space is None:
             self._build()
         motors = self._reset()
@@ -462,10 +546,14 @@ class TabletopArm:
         # The steps run in stretches without Python bookkeeping, stopping only where something is read:
         # after each of the last two steps (the ball) and, with a trace, every ``every`` steps.
         stops = {*range(n_head, n_steps + 1), *(range(0, n_steps, every) if trace else ())}
+        reader = self._state_reader
         k = 0
         for stop in sorted(stops):
             if stop > k:
-                _drive(sp, bodies, motors, dt, t0[k:stop], t1[k:stop], t2[k:stop])
+                if reader is not None:
+                    _drive_direct(sp, reader, motors, dt, t0[k:stop], t1[k:stop], t2[k:stop])
+                else:
+                    _drive(sp, bodies, motors, dt, t0[k:stop], t1[k:stop], t2[k:stop])
                 k = stop
             if k > n_head:  # after a tail step
                 prev_p, prev_v = cur_p, cur_v
@@ -543,12 +631,32 @@ def _drive(sp, bodies, motors, dt: float, t0: list[float], t1: list[float], t2: 
     )
     b0, b1, b2 = bodies[0], bodies[1], bodies[2]
     m0, m1, m2 = motors
+    neg_dt = -dt  # -(x - s) / dt == (x - s) / -dt exactly: IEEE division rounds symmetrically
     for x0, x1, x2 in zip(t0, t1, t2, strict=True):
         a0, a1, a2 = get_a(b0), get_a(b1), get_a(b2)
         w0, w1, w2 = get_w(b0), get_w(b1), get_w(b2)
-        set_rate(m0, -(x0 - (a0 + w0 * dt)) / dt)
-        set_rate(m1, -(x1 - ((a1 - a0) + (w1 - w0) * dt)) / dt)
-        set_rate(m2, -(x2 - ((a2 - a1) + (w2 - w1) * dt)) / dt)
+        set_rate(m0, (x0 - (a0 + w0 * dt)) / neg_dt)
+        set_rate(m1, (x1 - ((a1 - a0) + (w1 - w0) * dt)) / neg_dt)
+        set_rate(m2, (x2 - ((a2 - a1) + (w2 - w1) * dt)) / neg_dt)
+        step(sp, dt)
+
+
+def _drive_direct(sp, reader, motors, dt: float, t0: list[float], t1: list[float], t2: list[float]) -> None:
+    """:func:`_drive` with the links' angles and angular velocities read from their structs' memory.
+
+    ``reader`` is :func:`_direct_state_reader`'s ``(views, angle_index, angular_velocity_index)``; the
+    arithmetic is :func:`_drive`'s, operation for operation.
+    """
+    set_rate, step = _lib.cpSimpleMotorSetRate, _lib.cpSpaceStep
+    (v0, v1, v2), ia, iw = reader
+    m0, m1, m2 = motors
+    neg_dt = -dt
+    for x0, x1, x2 in zip(t0, t1, t2, strict=True):
+        a0, a1, a2 = v0[ia], v1[ia], v2[ia]
+        w0, w1, w2 = v0[iw], v1[iw], v2[iw]
+        set_rate(m0, (x0 - (a0 + w0 * dt)) / neg_dt)
+        set_rate(m1, (x1 - ((a1 - a0) + (w1 - w0) * dt)) / neg_dt)
+        set_rate(m2, (x2 - ((a2 - a1) + (w2 - w1) * dt)) / neg_dt)
         step(sp, dt)
 
 
