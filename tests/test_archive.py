@@ -391,3 +391,16 @@ def test_verify_names_config_fields_an_older_archive_predates():
     assert not res.identical and res.first_difference is None
     assert any("predates" in c and "learner.young_interest='zero'" in c and "alone" in c for c in res.causes)
     assert added_fields({"a": 1, "b": {"c": 2}}, {"a": 1, "b": {"c": 2, "d": 3}, "e": 4}) == {"b.d": 3, "e": 4}
+
+
+def test_the_records_decoding_recipe_runs():
+    """docs/record.md's numpy decoder of a packed vector gives the floats it says."""
+    import re
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "record.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    scope: dict = {}
+    exec(code, scope)
+    assert scope["unpack"]("AAAAAAAAAAAAAAAA8AA/wA==").tolist() == [1.0, -2.0]
+    v = (0.1, -0.0, 5e-324, 3.0)
+    assert scope["unpack"](pack_vector(v)).tolist() == list(v)
