@@ -272,21 +272,17 @@ def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_p
         assert str(got.value) == str(want.value)
 
 
-def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs, tmp_path, monkeypatch):
-    """Small files share decoding batches; a file found, late, not to stream (two messages out of sequence
-    order near its end) has its rows taken out of the batches and parts decoded so far, then is read whole."""
+def handmade(out: Path, src: R.Archive, messages, **writer) -> Path:
+    """An archive written by mcap's own Writer with sgim-repro's channels and schemas and ``src``'s metadata:
+    ``messages`` ``(sequence, topic, data)`` in the order given (``writer``: the Writer's options)."""
     from mcap.writer import CompressionType, Writer
 
     from sgim_repro.config import canonical_json
     from sgim_repro.events import EVENT_TYPES, json_schema
 
-    src = R.read_archive(runs["sgim-acts"])
-    order = list(src._order)
-    order[-3], order[-2] = order[-2], order[-3]  # the file order; the sequences stay
-    out = tmp_path / "swapped" / "events.mcap"
     out.parent.mkdir()
     with open(out, "wb") as f:
-        w = Writer(f, compression=CompressionType.ZSTD, chunk_size=4096)
+        w = Writer(f, compression=CompressionType.ZSTD, **writer)
         w.start(profile="sgim-repro", library="test")
         ch = {}
         for cls in EVENT_TYPES:
@@ -296,9 +292,19 @@ def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs
             )
         for name, meta in src.metadata.items():
             w.add_metadata(name, meta)
-        for seq, topic, i in order:
-            w.add_message(ch[topic], log_time=seq, publish_time=seq, data=src.raw[topic][i], sequence=seq)
+        for seq, topic, data in messages:
+            w.add_message(ch[topic], log_time=seq, publish_time=seq, data=data, sequence=seq)
         w.finish()
+    return out
+
+
+def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs, tmp_path, monkeypatch):
+    """Small files share decoding batches; a file found, late, not to stream (two messages out of sequence
+    order near its end) has its rows taken out of the batches and parts decoded so far, then is read whole."""
+    src = R.read_archive(runs["sgim-acts"])
+    order = [(seq, topic, src.raw[topic][i]) for seq, topic, i in src._order]
+    order[-3], order[-2] = order[-2], order[-3]  # the file order; the sequences stay
+    out = handmade(tmp_path / "swapped" / "events.mcap", src, order, chunk_size=4096)
     streamed = []
     real = R.read_archive_streaming
     monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
@@ -309,31 +315,14 @@ def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs
 
 
 def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, tmp_path):
-    from mcap.writer import CompressionType, Writer
-
-    from sgim_repro.config import canonical_json
-    from sgim_repro.events import EVENT_TYPES, json_schema
-
     src = R.read_archive(runs["reach"])
-    out = tmp_path / "bad" / "events.mcap"
-    out.parent.mkdir()
-    with open(out, "wb") as f:  # the same record, one movement's policy a string
-        w = Writer(f, compression=CompressionType.ZSTD)
-        w.start(profile="sgim-repro", library="test")
-        ch = {}
-        for cls in EVENT_TYPES:
-            sch = json_schema(cls)
-            ch[cls.TOPIC] = w.register_channel(
-                cls.TOPIC, "json", w.register_schema(sch["title"], "jsonschema", canonical_json(sch).encode())
-            )
-        for seq, (_, topic, i) in enumerate(src._order):
-            data = src.raw[topic][i]
-            if topic == "movement" and i == 7:
-                data = data.replace(b'"policy":', b'"policy":"x","y":')
-            w.add_message(ch[topic], log_time=seq, publish_time=seq, data=data, sequence=seq)
-        for name, meta in src.metadata.items():
-            w.add_metadata(name, meta)
-        w.finish()
+    messages = []
+    for seq, (_, topic, i) in enumerate(src._order):  # the same record, one movement's policy a string
+        data = src.raw[topic][i]
+        if topic == "movement" and i == 7:
+            data = data.replace(b'"policy":', b'"policy":"x","y":')
+        messages.append((seq, topic, data))
+    out = handmade(tmp_path / "bad" / "events.mcap", src, messages)
     with pytest.raises(R.ArchiveError, match=rf"{out}: its movement messages do not match their schema") as a:
         T.tables([R.read_archive(out)])
     with pytest.raises(R.ArchiveError) as b:
