@@ -118,6 +118,8 @@ class Archive:
         complete: the writer finished (footer present, nothing after it) and the run logged its end.
         problem: why it is incomplete, in words (None when complete).
         n_events: number of events.
+        packed: the topics whose channel schema packs the float vectors (schema version 3); their messages'
+            vectors are base64 strings in :attr:`raw`, lists of floats from :meth:`message` on.
     """
 
     path: Path
@@ -129,7 +131,6 @@ class Archive:
     _raw: dict[str, list[bytes]] | None = field(default=None, repr=False, compare=False)
     #: topics handed out while read (read_archive_streaming): their count and last message, nothing else
     _streamed: dict[str, tuple[int, bytes]] = field(default_factory=dict, repr=False, compare=False)
-    #: topics whose channel schema packs the float vectors (schema version 3, :func:`~sgim_repro.events.pack_vector`)
     packed: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
 
     @property
