@@ -21,12 +21,16 @@ import argparse
 import base64
 import io
 import json
+import sys
 import tempfile
 import time
 import types
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
+from shared import rewritten
 
 
 def _messages(path: Path) -> list[tuple]:
@@ -113,8 +117,6 @@ def main() -> None:
     ap.add_argument("--algorithm", default="sgim-acts", help="the run's algorithm")
     args = ap.parse_args()
 
-    from sgim_repro.archive.reader import read_archive
-    from sgim_repro.archive.writer import McapSink
     from sgim_repro.events import SCHEMA_VERSION
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
@@ -122,11 +124,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         s = run_to_dir(RunConfig(algorithm=args.algorithm, movements=args.movements), 0, Path(tmp))
         written = (s.path / "events.mcap").stat().st_size
-        v2 = Path(tmp) / "v2.mcap"  # the levers start from schema 2 (vectors as JSON numbers)
-        sink = McapSink(v2, schema_version=2)
-        for e in read_archive(s.path / "events.mcap").events():
-            sink.emit(e)
-        sink.close()
+        v2 = rewritten(s.path / "events.mcap", Path(tmp) / "v2.mcap", 2)  # the levers start from schema 2
         msgs = _messages(v2)
         written2 = v2.stat().st_size
     per10k = 10_000 / args.movements

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # the benchmarks' shared helpers (also under -P)
-from shared import synthetic_archive
+from shared import rewritten, synthetic_archive
 
 # VmHWM, not ru_maxrss: on Linux a child's ru_maxrss starts at its parent's (it survives exec). Measured twice:
 # in a fresh process (polars' first query sets up its thread pool and allocator arenas, a fixed cost), and
@@ -90,18 +90,10 @@ def previous(blobs: list[tuple[bytes, Path]]) -> None:
 
 def rewrite(paths: list[Path], root: Path) -> list[Path]:
     """Each archive's events written again by today's writer (the current schema) under ``root``."""
-    from sgim_repro.archive.reader import read_archive
-    from sgim_repro.archive.writer import McapSink
-
     out = []
     for p in paths:
-        q = root / p.parent.name / "events.mcap"
-        q.parent.mkdir(parents=True)
-        sink = McapSink(q)
-        for e in read_archive(p).events():
-            sink.emit(e)
-        sink.close()
-        out.append(q)
+        (root / p.parent.name).mkdir(parents=True)
+        out.append(rewritten(p, root / p.parent.name / "events.mcap"))
     return out
 
 

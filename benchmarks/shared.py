@@ -1,5 +1,5 @@
-"""What several benchmarks share (not a benchmark itself): a synthetic archive of random movements, and the
-tabletop arm's source at a git revision.
+"""What several benchmarks share (not a benchmark itself): a synthetic archive of random movements, an
+archive re-written in another record schema, and the tabletop arm's source at a git revision.
 
 Imported by the benchmark scripts from their own folder (``sys.path`` gets the folder first, so this works
 under ``python -P`` too).
@@ -48,6 +48,20 @@ def synthetic_archive(path: Path, n: int) -> None:
     sink.emit(RunFinished(movements=n, episodes=n // 10, final_errors={"throw": 0.0}, final_mean_error=0.0))
     sink.close()
     os.replace(tmp, path)
+
+
+def rewritten(src: Path, dst: Path, schema_version: int | None = None) -> Path:
+    """The events of the archive ``src`` written again to ``dst`` by today's writer, in ``schema_version``
+    (default: the current one)."""
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.writer import McapSink
+    from sgim_repro.events import SCHEMA_VERSION
+
+    sink = McapSink(dst, schema_version=schema_version or SCHEMA_VERSION)
+    for e in read_archive(src).events():
+        sink.emit(e)
+    sink.close()
+    return dst
 
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -3,8 +3,9 @@
 Two decoders give the same frame. The fast one reads the writer's canonical form (sorted keys, no spaces, plain
 ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every message must match, in full, a
 regular expression built from the event's fields (JSON's grammar for integers, numbers, arrays of numbers,
-booleans, null where the field may be null), so each value is a fixed piece of the message split at its double
-quotes; values are then cut out and cast by polars (integers and floats parsed exactly, as a JSON parser does). Any message it does
+booleans, null where the field may be null; schema 3's packed vectors as base64 strings), so each value is a
+fixed piece of the message split at its double quotes; values are then cut out and cast by polars (integers
+and floats parsed exactly, as a JSON parser does; packed vectors by :func:`unpack_column`). Any message it does
 not vouch for, or a cast that fails (an integer beyond 64 bits), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
 (missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
@@ -114,13 +115,14 @@ def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr
 
 def unpack_column(texts: pl.Series) -> pl.Series | None:
     """Packed float vectors (:func:`~sgim_repro.events.pack_vector`'s strings) as a ``List(Float64)`` column,
-    or None if one is not strict base64 of whole float64s, all finite (then the caller's slower path says
-    which). Decoded in bulk: per byte length, the rows' bytes as a matrix, their planes put back in numpy."""
+    or None if one is missing or not canonical base64 of whole float64s, all finite (then the caller's slower
+    path says which). Decoded in bulk: per byte length, the rows' bytes as a matrix, their planes put back in
+    numpy."""
     try:
-        raw = texts.str.decode("base64")
+        raw = texts.str.decode("base64")  # polars refuses what is not canonical base64
     except pl.exceptions.PolarsError:
         return None
-    if raw.null_count() != texts.null_count() or raw.null_count():
+    if raw.null_count():
         return None
     size = raw.bin.size()
     lengths = size.unique().sort().to_list()
@@ -220,16 +222,15 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path, packed: boo
             unpacked.append(name)
     for name, dtype in schema.items():
         col = df[name]
+        quoted = name in vectors or (dtype == pl.String() and name not in nullable)  # a string in every message
         if name not in nullable and col.null_count():
             bad.append(f"{name} missing or null in {col.null_count()} message(s)")
-        elif name in vectors and blob.count(f'"{name}":"'.encode()) != len(msgs):
+        elif quoted and blob.count(f'"{name}":"'.encode()) != len(msgs):
             bad.append(f"{name} is not a string in every message")
         elif name in vectors and name not in unpacked:
             bad.append(f"{name} is not a packed float64 vector (base64 of whole float64s, all finite) in every message")
         elif isinstance(dtype, pl.List) and (col.list.len() - col.list.drop_nulls().list.len()).sum():
             bad.append(f"{name} holds a non-number")
-        elif dtype == pl.String() and name not in nullable and blob.count(f'"{name}":"'.encode()) != len(msgs):
-            bad.append(f"{name} is not a string in every message")
     if bad:
         raise ArchiveError(f"{where}: its {cls.TOPIC} messages do not match their schema: {'; '.join(bad)}")
     return df
