@@ -314,20 +314,67 @@ def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs
     assert [a is None for a in streamed] == [False, True, False]
 
 
-def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, tmp_path):
-    src = R.read_archive(runs["reach"])
+def undecodable(path: Path, out: Path, swap: bool = False) -> Path:
+    """``path``'s archive written again by :func:`handmade` with its eighth movement's policy a string
+    (``swap``: and two messages near its end out of sequence order, so that it cannot be read chunk by chunk)."""
+    src = R.read_archive(path)
     messages = []
-    for seq, (_, topic, i) in enumerate(src._order):  # the same record, one movement's policy a string
+    for seq, (_, topic, i) in enumerate(src._order):
         data = src.raw[topic][i]
         if topic == "movement" and i == 7:
             data = data.replace(b'"policy":', b'"policy":"x","y":')
         messages.append((seq, topic, data))
-    out = handmade(tmp_path / "bad" / "events.mcap", src, messages)
+    if swap:
+        messages[-3], messages[-2] = messages[-2], messages[-3]
+    return handmade(out, src, messages, chunk_size=4096)
+
+
+def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, tmp_path):
+    out = undecodable(runs["reach"], tmp_path / "bad" / "events.mcap")
     with pytest.raises(R.ArchiveError, match=rf"{out}: its movement messages do not match their schema") as a:
         T.tables([R.read_archive(out)])
     with pytest.raises(R.ArchiveError) as b:
         T.tables([out])
     assert str(a.value) == str(b.value)
+
+
+@pytest.mark.parametrize("decoders", [0, 1, 2])
+def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders):
+    paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]  # encodings alternate
+    want = T.tables([R.read_archive(p) for p in paths], decoders=0)
+    monkeypatch.setattr(T, "BATCH", 2000)  # many batches in flight, within and across archives
+    same_tables(T.tables(paths, decoders=decoders), want)
+    same_tables(T.tables([R.read_archive(p) for p in paths], decoders=decoders), want)
+    with pytest.raises(ValueError, match=r"decoders must be 0 or more \(got -1\)"):
+        T.tables(paths, decoders=-1)
+
+
+@pytest.mark.parametrize("decoders", [0, 2])
+def test_an_archive_that_does_not_decode_is_named_before_a_later_one_that_does_not_read(runs, tmp_path, decoders):
+    bad = undecodable(runs["reach"], tmp_path / "bad" / "events.mcap")
+    blob = runs["sgim-acts"].read_bytes()
+    (tmp_path / "flipped").mkdir()
+    flipped = tmp_path / "flipped" / "events.mcap"
+    flipped.write_bytes(blob[:3000] + bytes([blob[3000] ^ 1]) + blob[3001:])
+    with pytest.raises(R.ArchiveError, match=rf"{bad}: its movement messages do not match"):
+        T.tables([runs["sweep-a"], bad, flipped], decoders=decoders)  # bad's movements still pending at flipped
+    with pytest.raises(R.ArchiveError, match=f"{flipped}"):
+        T.tables([runs["sweep-a"], flipped, bad], decoders=decoders)
+
+
+@pytest.mark.parametrize("decoders", [0, 2])
+def test_a_failed_batch_shared_with_a_file_read_whole_after_all_still_fails(runs, tmp_path, monkeypatch, decoders):
+    """A batch holding a bad archive's rows and a later file's fails; the later file, found not to stream, is
+    taken out of it and read whole: the batch, decoded again without it, still names the bad archive."""
+    bad = undecodable(runs["reach"], tmp_path / "bad" / "events.mcap")
+    swapped = undecodable(runs["sweep-a"], tmp_path / "swapped" / "events.mcap", swap=True)
+    good = R.read_archive(runs["sweep-a"])
+    # the swapped copy's movement 7 does not decode either: its own error once it is read whole, unless bad's first
+    monkeypatch.setattr(T, "BATCH", 3000)
+    with pytest.raises(R.ArchiveError, match=rf"{bad}: its movement messages do not match"):
+        T.tables([bad, swapped], decoders=decoders)
+    with pytest.raises(R.ArchiveError, match=rf"{swapped}: its movement messages do not match"):
+        T.tables([runs["reach"], swapped, good], decoders=decoders)
 
 
 # ----- the canonical decoder ------------------------------------------------------------------------------------

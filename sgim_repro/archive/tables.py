@@ -9,7 +9,8 @@ outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations``
 
 Built from columns: each table's messages are decoded in batches of about :data:`BATCH` bytes, many runs'
 messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
-inferred), and the key columns are attached at the end; only the runs and evaluations tables (a row per run,
+inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same order,
+as in one thread), and the key columns are attached at the end; only the runs and evaluations tables (a row per run,
 a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
 reads them lazily keeps one archive in memory besides the tables. A message that does not decode to its
 schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
@@ -18,7 +19,12 @@ schema (a foreign or damaged record: missing fields, wrong types or shapes) rais
 
 from __future__ import annotations
 
+import contextlib
+import os
+import typing
+from collections import deque
 from collections.abc import Iterable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -39,8 +45,13 @@ from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
 TABLE_VERSION = 3
-#: Message bytes decoded per call (bounds the memory the decoding needs beside the tables).
-BATCH = 1 << 20
+#: Message bytes decoded per call (bounds the memory the decoding needs beside the tables: at most
+#: ``2 * decoders`` batches are being decoded while the archives are read, besides one pending per table).
+BATCH = 4 << 20
+#: Threads decoding batches while the archives are read, by default (``tables(decoders=...)``; 0: decode in the
+#: reading thread). polars and numpy release the GIL while they decode, so on two cores the reading (zstd, CRC,
+#: splitting) and two batches' decoding overlap.
+DECODERS = min(4, os.cpu_count() or 1)
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
@@ -115,12 +126,15 @@ def _names(bases: list[str], hashes: list[str | None]) -> list[str]:
 class _Builder:
     """The tables of archives taken one by one: event tables decoded in batches, the run column last."""
 
-    def __init__(self, want: set[str]) -> None:
+    def __init__(self, want: set[str], pool: ThreadPoolExecutor | None = None, decoders: int = 0) -> None:
+        self.pool, self.decoders = pool, decoders
+        self.inflight: deque[Future] = deque()  # batches being decoded, oldest first
+        self.raised: list[ArchiveError] = []
         self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
         self.pending: dict[str, list[tuple[int, Path, list[bytes]]]] = {n: [] for n in self.events}
         self.size = dict.fromkeys(self.events, 0)
         self.packed = dict.fromkeys(self.events, False)  # the pending batch's vectors are packed (schema 3)
-        self.parts: dict[str, list[tuple[pl.DataFrame, np.ndarray]]] = {n: [] for n in self.events}
+        self.parts: dict[str, list[tuple[pl.DataFrame | _Failed | Future, np.ndarray]]] = {n: [] for n in self.events}
         self.bases: list[str] = []
         self.hashes: list[str | None] = []
         self.algorithms: list[str | None] = []
@@ -177,8 +191,13 @@ class _Builder:
         if arc is None:
             for n in self.events:  # this file's rows out again (those of earlier files stay)
                 for i in range(marks[n], len(self.parts[n])):
-                    df, codes = self.parts[n][i]
-                    self.parts[n][i] = (df.filter(codes != k), codes[codes != k])
+                    part, codes = self.parts[n][i]
+                    got = part.result() if isinstance(part, Future) else part
+                    if isinstance(got, _Failed):  # decoded again without this file's rows (it may fail again)
+                        got = _decode(self.events[n], [e for e in got.batch if e[0] != k], self.packed[n])
+                    else:
+                        got = got.filter(codes != k)
+                    self.parts[n][i] = (got, codes[codes != k])
                 self.pending[n] = [e for e in self.pending[n] if e[0] != k]
                 self.size[n] = sum(len(m) for _, _, ms in self.pending[n] for m in ms)
             self.add(read_archive(path))
@@ -219,18 +238,45 @@ class _Builder:
         cls, batch, packed = self.events[name], self.pending[name], self.packed[name]
         if not batch:
             return
-        lists = [ms for _, _, ms in batch]
-        df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
-        if df is None:  # the general decoder, archive by archive: an error names the first that fails
-            df = pl.concat([checked_ndjson(ms, cls, where, packed) for _, where, ms in batch])
-        codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for ms in lists])
-        self.parts[name].append((df, codes))
+        codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for _, _, ms in batch])
         self.pending[name], self.size[name] = [], 0
+        if self.pool is None:
+            self.parts[name].append((_decode(cls, batch, packed), codes))
+            self._frame(self.parts[name][-1][0])  # its error now, in the reading thread
+            return
+        fut = self.pool.submit(_decode, cls, batch, packed)
+        self.inflight.append(fut)
+        self.parts[name].append((fut, codes))
+        while len(self.inflight) > 2 * self.decoders:  # bounds the batches held in memory
+            self._frame(self.inflight.popleft())
+
+    def _frame(self, part: pl.DataFrame | _Failed | Future) -> pl.DataFrame:
+        """A part's frame (waiting for it if it is being decoded), or its batch's error."""
+        got = part.result() if isinstance(part, Future) else part
+        if isinstance(got, _Failed):
+            self.raised.append(got.error)  # raised in order: not to be settled again (tables)
+            raise got.error
+        return got
+
+    def drain(self) -> None:
+        """Wait for the batches being decoded, in the order they were handed out (the first error raised)."""
+        while self.inflight:
+            self._frame(self.inflight.popleft())
+
+    def settle(self) -> None:
+        """Before an error reading the next archive is raised: decode what the earlier ones left pending, so
+        that a message of theirs that does not decode is the error raised instead (the earlier archive)."""
+        k = len(self.bases)  # the archive being read: its rows are not decoded
+        for n in self.events:
+            self.pending[n] = [e for e in self.pending[n] if e[0] != k]
+            self._flush(n)
+        self.drain()
 
     def finish(self) -> dict[str, pl.DataFrame]:
         sch = schemas()
         for name in self.events:
             self._flush(name)
+        self.drain()
         names = _names(self.bases, self.hashes)
         keys = pl.DataFrame([names, self.algorithms, self.seeds], schema=KEY_COLUMNS, orient="col")
         out = {
@@ -243,7 +289,7 @@ class _Builder:
             if not parts:
                 out[name] = pl.DataFrame(schema=sch[name])
                 continue
-            df = pl.concat([p for p, _ in parts]) if len(parts) > 1 else parts[0][0]
+            df = pl.concat([self._frame(p) for p, _ in parts]) if len(parts) > 1 else self._frame(parts[0][0])
             out[name] = pl.concat([keys[np.concatenate([c for _, c in parts])], df], how="horizontal")
         rest = {k: v for k, v in sch["evaluations"].items() if k not in KEY_COLUMNS}
         ev = pl.DataFrame(self.evals, schema={"@arc": pl.Int64, **rest}, orient="row")
@@ -251,28 +297,63 @@ class _Builder:
         return {n: out[n] for n in TABLE_NAMES if n in out}
 
 
-def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
+class _Failed(typing.NamedTuple):
+    """A batch that does not decode: the error (naming its first archive that fails) and the batch."""
+
+    error: ArchiveError
+    batch: list[tuple[int, Path, list[bytes]]]
+
+
+def _decode(cls: type[Event], batch: list[tuple[int, Path, list[bytes]]], packed: bool) -> pl.DataFrame | _Failed:
+    """A batch's frame: the canonical decoder on all its messages, or the general one archive by archive."""
+    lists = [ms for _, _, ms in batch]
+    if not lists:
+        return pl.DataFrame(schema=event_schema(cls))
+    df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
+    if df is not None:
+        return df
+    try:
+        return pl.concat([checked_ndjson(ms, cls, where, packed) for _, where, ms in batch])
+    except ArchiveError as exc:
+        return _Failed(exc, batch)
+
+
+def tables(
+    archives: Iterable[Archive | str | Path], only: Iterable[str] | None = None, *, decoders: int | None = None
+) -> dict[str, pl.DataFrame]:
     """The eight tables of a set of archives (each concatenated over runs, in the given order).
 
     ``only``: build just these tables (``runs`` and ``evaluations`` are always built). ``archives`` is read
     once, in order, one archive at a time (a generator that reads each lazily keeps one in memory). An item
     may be an archive's path: it is then read chunk by chunk, its messages decoded as they come, so that a
     large archive never sits in memory whole (what ``tables([read_archive(path)])`` gives, with less memory).
+    ``decoders``: threads decoding batches while the archives are read (default :data:`DECODERS`; 0: in the
+    calling thread); the tables are the same whatever their number.
 
     Raises:
         ValueError: an unknown table name in ``only``.
         ArchiveError: a message that does not match its schema (the first archive, in order, whose
-            messages of a table fail).
+            messages of a table fail), or an archive that cannot be read (unless an earlier one's messages
+            fail: that error comes first).
     """
     want = set(TABLE_NAMES if only is None else (*only, "runs", "evaluations"))
     if want - set(TABLE_NAMES):
         raise ValueError(
             f"unknown table(s) {', '.join(sorted(want - set(TABLE_NAMES)))}; expected {', '.join(TABLE_NAMES)}"
         )
-    b = _Builder(want)
-    for arc in archives:
-        if isinstance(arc, Archive):
-            b.add(arc)
-        else:
-            b.add_file(Path(arc))
-    return b.finish()
+    n = DECODERS if decoders is None else decoders
+    if n < 0:
+        raise ValueError(f"decoders must be 0 or more (got {n})")
+    with ThreadPoolExecutor(n, thread_name_prefix="sgim-tables") if n else contextlib.nullcontext() as pool:
+        b = _Builder(want, pool, n)
+        try:
+            for arc in archives:
+                if isinstance(arc, Archive):
+                    b.add(arc)
+                else:
+                    b.add_file(Path(arc))
+        except ArchiveError as exc:
+            if exc not in b.raised:  # an archive's read failed: an earlier one's message that fails comes first
+                b.settle()
+            raise
+        return b.finish()
