@@ -45,13 +45,15 @@ from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
 TABLE_VERSION = 3
-#: Message bytes decoded per call (bounds the memory the decoding needs beside the tables: at most
-#: ``2 * decoders`` batches are being decoded while the archives are read, besides one pending per table).
-BATCH = 4 << 20
+#: Message bytes pending decoding, over all tables: once they reach it, the table with the most is decoded (a
+#: batch). With :data:`INFLIGHT`, it bounds the memory the decoding needs beside the tables.
+BATCH = 2 << 20
 #: Threads decoding batches while the archives are read, by default (``tables(decoders=...)``; 0: decode in the
 #: reading thread). polars and numpy release the GIL while they decode, so on two cores the reading (zstd, CRC,
 #: splitting) and two batches' decoding overlap.
 DECODERS = min(4, os.cpu_count() or 1)
+#: Batches handed to the decoders beyond those being decoded, per decoder, before the reading waits.
+INFLIGHT = 1
 
 #: table name -> event type (the evaluations and runs tables are built separately)
 EVENT_TABLES: dict[str, type[Event]] = {
@@ -151,12 +153,9 @@ class _Builder:
             lo = 0
             while lo < len(cum):  # slices of about BATCH bytes (the messages' bytes, not the archive, are kept)
                 done = int(cum[lo - 1]) if lo else 0
-                room = BATCH - self.size[name]
+                room = BATCH - sum(self.size.values())
                 hi = len(cum) if cum[-1] - done <= room else max(lo + 1, int(np.searchsorted(cum, done + room)))
-                self.pending[name].append((k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)))
-                self.size[name] += int(cum[hi - 1]) - done
-                if self.size[name] >= BATCH:
-                    self._flush(name)
+                self._take(name, (k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)), int(cum[hi - 1]) - done)
                 lo = hi
         self._rest(k, arc)
 
@@ -179,13 +178,11 @@ class _Builder:
             except ArchiveError as exc:
                 failed.append(exc)
                 return
-            self.pending[name].append((k, path, [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]))
-            self.size[name] += int((end - start).sum())
-            if self.size[name] >= BATCH:
-                try:
-                    self._flush(name)
-                except ArchiveError as exc:
-                    failed.append(exc)
+            msgs = [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]
+            try:
+                self._take(name, (k, path, msgs), int((end - start).sum()))
+            except ArchiveError as exc:
+                failed.append(exc)
 
         arc = read_archive_streaming(path, by_topic, take)
         if arc is None:
@@ -234,6 +231,14 @@ class _Builder:
             self._flush(name)
             self.packed[name] = packed
 
+    def _take(self, name: str, entry: tuple[int, Path, list[bytes]], size: int) -> None:
+        """Messages of table ``name`` (``size`` bytes) joining its pending batch; while all tables' pending
+        bytes reach :data:`BATCH`, the largest batch is decoded."""
+        self.pending[name].append(entry)
+        self.size[name] += size
+        while sum(self.size.values()) >= BATCH:
+            self._flush(max(self.size, key=self.size.__getitem__))
+
     def _flush(self, name: str) -> None:
         cls, batch, packed = self.events[name], self.pending[name], self.packed[name]
         if not batch:
@@ -247,7 +252,7 @@ class _Builder:
         fut = self.pool.submit(_decode, cls, batch, packed)
         self.inflight.append(fut)
         self.parts[name].append((fut, codes))
-        while len(self.inflight) > 2 * self.decoders:  # bounds the batches held in memory
+        while len(self.inflight) > (1 + INFLIGHT) * self.decoders:  # bounds the batches held in memory
             self._frame(self.inflight.popleft())
 
     def _frame(self, part: pl.DataFrame | _Failed | Future) -> pl.DataFrame:
