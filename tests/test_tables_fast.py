@@ -432,6 +432,60 @@ def test_canonical_decoder_reads_movements_as_json_does():
     assert df["value"].to_list() == [json.loads(m)["value"] for m in msgs]
 
 
+EDIT_BYTES = b'"\\{}[],:-+.eE019 anlu=/A\x00\x1f\x7f\xc3'
+
+
+def edited(msg: bytes, rng: random.Random) -> bytes:
+    """``msg`` with one byte replaced, deleted or inserted (bytes that matter to JSON and to base64)."""
+    i = rng.randrange(len(msg))
+    b = bytes([rng.choice(EDIT_BYTES)])
+    return rng.choice([msg[:i] + b + msg[i + 1 :], msg[:i] + msg[i + 1 :], msg[:i] + b + msg[i:]])
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_canonical_decoder_takes_exactly_the_canonical_form(runs, tmp_path, version):
+    """Single-byte edits of real messages of every table: the canonical decoder takes a message if and only
+    if it matches the canonical pattern in full and the general decoder reads it, and then gives the same row;
+    one edited message in a batch sends the whole batch on."""
+    import re
+
+    arc = R.read_archive(as_version(runs["sgim-acts"], version, tmp_path))
+    rng = random.Random(version)
+    tried = set()
+    for cls in T.EVENT_TABLES.values():
+        if not arc.count(cls.TOPIC):
+            continue
+        tried.add(cls.TOPIC)
+        packed = cls.TOPIC in arc.packed
+        assert packed == (version == 3 and bool(columns.vector_fields(cls)))
+        pattern = columns._canonical_form(cls, packed)[0]
+        good = arc.raw[cls.TOPIC][:40]
+        taken = 0
+        for _ in range(200):
+            m = edited(rng.choice(good), rng)
+            fast = columns.decode_canonical([m], cls, packed)
+            try:
+                want = columns.checked_ndjson([m], cls, Path("x"), packed)
+            except R.ArchiveError:
+                want = None
+            try:
+                canonical = re.fullmatch(pattern, m.decode("utf-8")) is not None
+            except UnicodeDecodeError:
+                canonical = False
+            assert (fast is not None) == (canonical and want is not None), (cls.TOPIC, m)
+            if fast is not None:
+                taken += 1
+                assert fast.equals(want), (cls.TOPIC, m)
+                mixed = [*good[:5], m, *good[5:10]]
+                assert columns.decode_canonical(mixed, cls, packed).equals(
+                    columns.checked_ndjson(mixed, cls, Path("x"), packed)
+                )
+            else:
+                assert columns.decode_canonical([*good[:5], m, *good[5:10]], cls, packed) is None
+        assert 0 < taken < 200, cls.TOPIC  # some edits stay canonical (a digit for a digit), most do not
+    assert tried >= {"decision", "demonstration", "movement", "episode", "interest"}
+
+
 # ----- the cache of tables --------------------------------------------------------------------------------------
 @pytest.fixture
 def dataset(world, tmp_path):

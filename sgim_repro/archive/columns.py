@@ -29,7 +29,7 @@ from ..events import Event, vector_fields
 from .reader import ArchiveError
 
 _INT = r"-?(?:0|[1-9][0-9]*)"
-_NUM = rf"{_INT}(?:\.[0-9]+)?(?:[eE][+-]?[0-9]+)?"
+_NUM = rf"{_INT}(?:\.[0-9]+)?(?:[eE][+-]?[0-9]{{1,3}})?"  # longer exponents: the general decoder decides
 _TOKENS = {
     "int": _INT,
     "float": _NUM,
@@ -181,6 +181,9 @@ def decode_canonical(msgs: list[bytes], cls: type[Event], packed: bool = False) 
         empty = dict(zip(vecs, got.select((pl.col(v) == "").any() for v in vecs).row(0), strict=True)) if vecs else {}
         cols = [_value(k, pl.col(n), schema[n], empty.get(n, False)) for n, k, _ in fields if k != "packed"]
         out = got.lazy().select(cols).collect()
+        floats = [pl.col(n) if k == "float" else pl.col(n).explode() for n, k, _ in fields if k in ("float", "vec")]
+        if floats and not out.select(pl.all_horizontal(f.is_finite().all() for f in floats)).item():
+            return None  # a number beyond float64 (cast to infinity): the general decoder refuses it
         for name, kind, _ in fields:
             if kind == "packed":
                 vec = unpack_column(got[name])
