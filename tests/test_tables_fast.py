@@ -338,12 +338,31 @@ def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, 
     assert str(a.value) == str(b.value)
 
 
+def test_message_views_are_the_messages_in_place():
+    import numpy as np
+
+    msgs = [DECISION % (b"[1,2]", b"null"), DECISION % (b"[0.5]", b"3")]
+    data = b"\x00" * 31 + msgs[0] + b"\x01" * 31 + msgs[1] + b"\x02" * 5
+    start = np.array([31, 62 + len(msgs[0])])
+    end = start + [len(m) for m in msgs]
+    views = columns.message_views(data, start, end)
+    assert views.dtype == pl.Binary and views.to_list() == msgs
+    assert columns.decode_canonical(views, Decision).equals(columns.decode_canonical(msgs, Decision))
+    assert columns.checked_ndjson(views, Decision, Path("x")).equals(columns.checked_ndjson(msgs, Decision, Path("x")))
+    assert columns.message_views(data, start, start + np.array([len(msgs[0]), 12])) is None  # 12 bytes: inline
+    assert columns.message_views(memoryview(data), start, end) is None
+    assert columns.message_views(data, start[:0], end[:0]) is None
+
+
 @pytest.mark.parametrize("decoders", [0, 1, 2])
 def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders):
     paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]  # encodings alternate
     want = T.tables([R.read_archive(p) for p in paths], decoders=0)
     monkeypatch.setattr(T, "BATCH", 2000)  # many batches in flight, within and across archives
+    viewed = []
+    monkeypatch.setattr(T, "message_views", lambda *a: viewed.append(columns.message_views(*a)) or viewed[-1])
     same_tables(T.tables(paths, decoders=decoders), want)
+    assert any(v is not None for v in viewed)  # the chunks' main topics viewed in place
     same_tables(T.tables([R.read_archive(p) for p in paths], decoders=decoders), want)
     with pytest.raises(ValueError, match=r"decoders must be 0 or more \(got -1\)"):
         T.tables(paths, decoders=-1)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
+import pyarrow as pa
 
 from ..events import Event, vector_fields
 from .reader import ArchiveError
@@ -97,19 +98,16 @@ def _canonical_form(cls: type[Event], packed: bool = False) -> tuple[str, tuple[
     return pattern, tuple(fields)
 
 
-def _value(kind: str, text: pl.Expr, dtype: pl.DataType, empty: bool) -> pl.Expr:
-    """A value column from its text (a string's without its quotes, an array's without its brackets;
-    ``empty``: some array is ``[]``)."""
+def _value(kind: str, text: pl.Expr, dtype: pl.DataType) -> pl.Expr:
+    """A value column from its text (a string's without its quotes, an array's without its brackets)."""
     if kind in ("int", "float"):
         return text.cast(dtype)
     if kind == "bool":
         return text == "true"
     if kind == "int?":
         return pl.when(text != "null").then(text).cast(dtype)
-    if kind == "vec" and empty:
+    if kind == "vec":  # "" is the empty array (split would give [""])
         return pl.when(text != "").then(text).str.split(",").cast(dtype).fill_null(pl.lit([], dtype))
-    if kind == "vec":
-        return text.str.split(",").cast(dtype)
     return text
 
 
@@ -124,8 +122,11 @@ def unpack_column(texts: pl.Series) -> pl.Series | None:
         return None
     if raw.null_count():
         return None
+    if not len(raw):
+        return pl.Series(texts.name, [], pl.List(pl.Float64))
     size = raw.bin.size()
-    lengths = size.unique().sort().to_list()
+    lo, hi = size.min(), size.max()
+    lengths = [lo] if lo == hi else size.unique().sort().to_list()
     if any(n % 8 for n in lengths):
         return None
     parts = []
@@ -147,7 +148,24 @@ def unpack_column(texts: pl.Series) -> pl.Series | None:
     return pl.concat(parts)[np.argsort(at, kind="stable")]
 
 
-def decode_canonical(msgs: list[bytes], cls: type[Event], packed: bool = False) -> pl.DataFrame | None:
+def message_views(data: bytes, start: np.ndarray, end: np.ndarray) -> pl.Series | None:
+    """The messages ``data[start[i]:end[i]]`` as a ``Binary`` series that views ``data`` (Arrow's binary view
+    layout: a 16-byte view per message, no copy; ``data`` is kept alive by the series), or None where that
+    layout cannot hold them (a message of 12 bytes or less, which Arrow keeps inline; offsets from 2 GiB on;
+    ``data`` not a bytes object)."""
+    length = end - start
+    if not isinstance(data, bytes) or not len(start) or length.min() <= 12 or end.max() >= 1 << 31:
+        return None
+    view = np.empty((len(start), 4), np.uint32)  # length, the first 4 bytes, buffer 0, offset
+    view[:, 0] = length
+    view[:, 1] = np.frombuffer(data, np.uint8)[start[:, None] + np.arange(4)].view("<u4").ravel()
+    view[:, 2] = 0
+    view[:, 3] = start
+    arr = pa.Array.from_buffers(pa.binary_view(), len(start), [None, pa.py_buffer(view), pa.py_buffer(data)])
+    return pl.Series("m", arr)
+
+
+def decode_canonical(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool = False) -> pl.DataFrame | None:
     """The canonical decoder: the frame, or None if a message is not in canonical form (``packed``: its float
     vectors as schema version 3 writes them).
 
@@ -161,41 +179,39 @@ def decode_canonical(msgs: list[bytes], cls: type[Event], packed: bool = False) 
         return None
     pattern, fields = form
     schema = event_schema(cls)
-    pieces, at = [], 1
+    values, at = [], 1
     for name, kind, _ in fields:
         quoted = kind in ("str", "packed")
         piece = pl.col("m").struct.field(f"field_{at + (2 if quoted else 1)}")
-        pieces.append((piece if quoted else piece.str.strip_chars(":,[]}")).alias(name))
+        text = piece if quoted else piece.str.strip_chars(":,[]}")
+        values.append((text if kind == "packed" else _value(kind, text, schema[name])).alias(name))
         at += 4 if quoted else 2
     try:
-        lines = pl.Series("m", msgs, dtype=pl.Binary).cast(pl.String)  # fails on invalid UTF-8
+        binary = msgs if isinstance(msgs, pl.Series) else pl.Series("m", msgs, dtype=pl.Binary)
+        lines = binary.cast(pl.String)  # fails on invalid UTF-8
         got = (
             pl.LazyFrame({"m": lines})
             .select(pl.col("m").str.contains(pattern).all().alias("@ok"), pl.col("m").str.split_exact('"', at - 1))
-            .select("@ok", *pieces)
+            .select("@ok", *values)
             .collect()
         )
         if not got["@ok"][0]:
             return None
-        vecs = [name for name, kind, _ in fields if kind == "vec"]
-        empty = dict(zip(vecs, got.select((pl.col(v) == "").any() for v in vecs).row(0), strict=True)) if vecs else {}
-        cols = [_value(k, pl.col(n), schema[n], empty.get(n, False)) for n, k, _ in fields if k != "packed"]
-        out = got.lazy().select(cols).collect()
         floats = [pl.col(n) if k == "float" else pl.col(n).explode() for n, k, _ in fields if k in ("float", "vec")]
-        if floats and not out.select(pl.all_horizontal(f.is_finite().all() for f in floats)).item():
+        if floats and not got.select(pl.all_horizontal(f.is_finite().all() for f in floats)).item():
             return None  # a number beyond float64 (cast to infinity): the general decoder refuses it
         for name, kind, _ in fields:
             if kind == "packed":
                 vec = unpack_column(got[name])
                 if vec is None:
                     return None
-                out = out.with_columns(vec)
-        return out.select(list(schema))
+                got = got.with_columns(vec)
+        return got.select(list(schema))
     except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
         return None
 
 
-def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
+def checked_ndjson(msgs: list[bytes] | pl.Series, cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
     """The general decoder: ``polars.read_ndjson`` with the event's schema, then checked: one row per message,
     no null where the schema has none (a missing field), strings where it has strings (polars would cast a
     number); ``packed``: the float vectors are schema version 3's strings, unpacked and checked.
@@ -204,6 +220,7 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path, packed: boo
         ArchiveError: a message that does not match, naming ``where``.
     """
     schema = event_schema(cls)
+    msgs = msgs.to_list() if isinstance(msgs, pl.Series) else msgs
     if not msgs:
         return pl.DataFrame(schema=schema)
     vectors = vector_fields(cls) if packed else ()
@@ -239,17 +256,17 @@ def checked_ndjson(msgs: list[bytes], cls: type[Event], where: Path, packed: boo
     return df
 
 
-def decode(msgs: list[bytes], cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
+def decode(msgs: list[bytes] | pl.Series, cls: type[Event], where: Path, packed: bool = False) -> pl.DataFrame:
     """``cls``'s messages as a frame with :func:`event_schema`'s columns, one row per message, in order
     (``packed``: the messages' float vectors are schema version 3's strings, :func:`unpack_column`).
 
     Raises:
         ArchiveError: a message that does not match the event's schema, naming ``where``.
     """
-    if not msgs:
+    if not len(msgs):
         return pl.DataFrame(schema=event_schema(cls))
     df = decode_canonical(msgs, cls, packed)
     return df if df is not None else checked_ndjson(msgs, cls, where, packed)
 
 
-__all__ = ["checked_ndjson", "decode", "decode_canonical", "event_schema", "unpack_column"]
+__all__ = ["checked_ndjson", "decode", "decode_canonical", "event_schema", "message_views", "unpack_column"]

@@ -39,7 +39,7 @@ from ..events import (
     Movement,
     RegionSplit,
 )
-from .columns import checked_ndjson, decode_canonical, event_schema
+from .columns import checked_ndjson, decode_canonical, event_schema, message_views
 from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
@@ -133,7 +133,7 @@ class _Builder:
         self.inflight: deque[Future] = deque()  # batches being decoded, oldest first
         self.raised: list[ArchiveError] = []
         self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
-        self.pending: dict[str, list[tuple[int, Path, list[bytes]]]] = {n: [] for n in self.events}
+        self.pending: dict[str, list[tuple[int, Path, list[bytes] | pl.Series]]] = {n: [] for n in self.events}
         self.size = dict.fromkeys(self.events, 0)
         self.packed = dict.fromkeys(self.events, False)  # the pending batch's vectors are packed (schema 3)
         self.parts: dict[str, list[tuple[pl.DataFrame | _Failed | Future, np.ndarray]]] = {n: [] for n in self.events}
@@ -178,9 +178,13 @@ class _Builder:
             except ArchiveError as exc:
                 failed.append(exc)
                 return
-            msgs = [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]
+            size = int((end - start).sum())
+            # a chunk's main topic views it (no copy); the others copy theirs, so as not to keep chunks alive
+            msgs = message_views(data, start, end) if 2 * size >= len(data) else None
+            if msgs is None:
+                msgs = [data[a:b] for a, b in zip(start.tolist(), end.tolist(), strict=True)]
             try:
-                self._take(name, (k, path, msgs), int((end - start).sum()))
+                self._take(name, (k, path, msgs), size)
             except ArchiveError as exc:
                 failed.append(exc)
 
@@ -196,7 +200,7 @@ class _Builder:
                         got = got.filter(codes != k)
                     self.parts[n][i] = (got, codes[codes != k])
                 self.pending[n] = [e for e in self.pending[n] if e[0] != k]
-                self.size[n] = sum(len(m) for _, _, ms in self.pending[n] for m in ms)
+                self.size[n] = sum(_nbytes(ms) for _, _, ms in self.pending[n])
             self.add(read_archive(path))
             return
         if failed:
@@ -306,15 +310,27 @@ class _Failed(typing.NamedTuple):
     """A batch that does not decode: the error (naming its first archive that fails) and the batch."""
 
     error: ArchiveError
-    batch: list[tuple[int, Path, list[bytes]]]
+    batch: list[tuple[int, Path, list[bytes] | pl.Series]]
 
 
-def _decode(cls: type[Event], batch: list[tuple[int, Path, list[bytes]]], packed: bool) -> pl.DataFrame | _Failed:
+def _nbytes(msgs: list[bytes] | pl.Series) -> int:
+    return int(msgs.bin.size().sum()) if isinstance(msgs, pl.Series) else sum(map(len, msgs))
+
+
+def _decode(
+    cls: type[Event], batch: list[tuple[int, Path, list[bytes] | pl.Series]], packed: bool
+) -> pl.DataFrame | _Failed:
     """A batch's frame: the canonical decoder on all its messages, or the general one archive by archive."""
     lists = [ms for _, _, ms in batch]
     if not lists:
         return pl.DataFrame(schema=event_schema(cls))
-    df = decode_canonical([m for ms in lists for m in ms] if len(lists) > 1 else lists[0], cls, packed)
+    if len(lists) == 1:
+        msgs = lists[0]
+    elif any(isinstance(ms, pl.Series) for ms in lists):
+        msgs = pl.concat([ms if isinstance(ms, pl.Series) else pl.Series("m", ms, pl.Binary) for ms in lists])
+    else:
+        msgs = [m for ms in lists for m in ms]
+    df = decode_canonical(msgs, cls, packed)
     if df is not None:
         return df
     try:
