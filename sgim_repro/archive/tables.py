@@ -9,9 +9,9 @@ outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations``
 
 Built from columns: each table's messages are decoded in batches of about :data:`BATCH` bytes, many runs'
 messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
-inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same order,
-as in one thread), and the key columns are attached at the end; only the runs and evaluations tables (a row per run,
-a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
+inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same
+order, as in one thread), and the key columns are attached at the end; only the runs and evaluations
+tables (a row per run, a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
 reads them lazily keeps one archive in memory besides the tables. A message that does not decode to its
 schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
 :class:`~sgim_repro.archive.reader.ArchiveError` naming the archive, never a wrong table.
@@ -235,7 +235,7 @@ class _Builder:
             self._flush(name)
             self.packed[name] = packed
 
-    def _take(self, name: str, entry: tuple[int, Path, list[bytes]], size: int) -> None:
+    def _take(self, name: str, entry: tuple[int, Path, list[bytes] | pl.Series], size: int) -> None:
         """Messages of table ``name`` (``size`` bytes) joining its pending batch; while all tables' pending
         bytes reach :data:`BATCH`, the largest batch is decoded."""
         self.pending[name].append(entry)
