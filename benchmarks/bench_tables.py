@@ -141,11 +141,15 @@ def main() -> None:
 
 def run(args: argparse.Namespace) -> None:
 
+    from sgim_repro.archive import tables as T
     from sgim_repro.archive.reader import read_archive
     from sgim_repro.archive.tables import tables
     from sgim_repro.datasets import load
     from sgim_repro.datasets.format import Dataset
 
+    print(
+        f"tables decoded by {T.DECODERS} thread(s), batches of {T.BATCH / 2**20:g} MiB pending ({os.cpu_count()} CPUs)"
+    )
     ds = load(args.dataset, cache=False)
     paths = [ds.path / r["run"] / "events.mcap" for r in ds.index["runs"]]
     n_moves = ds.table("runs")["movements"].sum()
