@@ -2,11 +2,12 @@
 
 Two decoders give the same frame. The fast one reads the writer's canonical form (sorted keys, no spaces, plain
 ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every message must match, in full, a
-regular expression built from the event's fields (JSON's grammar for integers, numbers, arrays of numbers,
-booleans, null where the field may be null; schema 3's packed vectors as base64 strings), so each value is a
-fixed piece of the message split at its double quotes; values are then cut out and cast by polars (integers
-and floats parsed exactly, as a JSON parser does; packed vectors by :func:`unpack_column`). Any message it does
-not vouch for, or a cast that fails (an integer beyond 64 bits), sends the whole batch to the general decoder:
+regular expression built from the event's fields (JSON's grammar for integers, numbers with exponents of up
+to 3 digits, arrays of numbers, booleans, null where the field may be null; schema 3's packed vectors as base64
+strings), so each value is a fixed piece of the message split at its double quotes; values are then cut out
+and cast by polars (integers and floats parsed exactly, as a JSON parser does; packed vectors by
+:func:`unpack_column`). Any message it does not vouch for, or a cast that fails (an integer beyond 64 bits, a
+number beyond float64, which the general decoder refuses), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
 (missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
 archive, never a wrong table.
