@@ -170,7 +170,7 @@ def test_spline_targets_equal_the_whole_array_form_bit_for_bit(config):
         ref = reference_targets(env, mid, final, vel, n)
         assert bits(env._targets(mid, final, vel, n)) == bits(ref)
         lo = int(g.integers(0, n))
-        got = env._targets3((mid, final), (final, mid), (vel, -vel), lo, n).tolist()
+        got = env._target_lists((mid, final), (final, mid), (vel, -vel), lo, n)
         assert bits(got[0]) == bits(ref[lo:])
         assert bits(got[1]) == bits(reference_targets(env, final, mid, -vel, n)[lo:])
 

@@ -8,8 +8,9 @@ movement from time 0 (schema version 2; version 1 wrote the bare index, read by 
 nanoseconds), and ``sequence`` is the event's position in the run. From schema version 3 every float
 vector field is a base64 string (:func:`~sgim_repro.events.pack_vector`: float64 bytes in byte planes). The
 resolved config, seed and package versions are MCAP metadata; the ``run`` record also states the schema
-version and the clock (version 2) and the vectors' encoding (version 3). The writer flushes (closes the chunk in progress and flushes the file) every ``flush_every`` movements,
-never by time, so a killed run loses at most that many movements. Same config and seed: the same
+version and the clock (version 2) and the vectors' encoding (version 3). The writer flushes (closes the
+chunk in progress and flushes the file) every ``flush_every`` movements, never by time, so a killed run
+loses at most that many movements. Same config and seed: the same
 bytes. A run stopped by a signal or an error is closed with :meth:`McapSink.close_incomplete`: an
 ``interrupted`` metadata record says why, then the summary and footer as usual, so every event emitted
 so far reads back (flagged incomplete: the run logged no end).

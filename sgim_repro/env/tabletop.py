@@ -371,10 +371,6 @@ class TabletopArm:
             row + [f + v * t for t in t_minus_T] + [f] * n_hold for row, f, v in zip(spline, finals, vels, strict=True)
         ]
 
-    def _targets3(self, mids, finals, vels, lo: int, hi: int) -> np.ndarray:
-        """:meth:`_target_lists` as an array, shape (joints, hi - lo)."""
-        return np.array(self._target_lists(mids, finals, vels, lo, hi), dtype=np.float64).reshape(len(mids), hi - lo)
-
     def _targets(self, mid: float, final: float, vel: float, n: int) -> list[float]:
         """Target angle (rad) at steps 0..n-1 of the clamped cubic spline, then held at ``final``.
 
