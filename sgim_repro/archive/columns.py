@@ -4,8 +4,8 @@ Two decoders give the same frame. The fast one reads the writer's canonical form
 ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every message must match, in full, a
 regular expression built from the event's fields (JSON's grammar for integers, numbers with exponents of up
 to 3 digits, arrays of numbers, booleans, null where the field may be null; schema 3's packed vectors as base64
-strings), so each value is a fixed piece of the message split at its double quotes; values are then cut out
-and cast by polars (integers and floats parsed exactly, as a JSON parser does; packed vectors by
+strings), whose groups capture each value's text in the same pass; the values are then cast by polars
+(integers and floats parsed exactly, as a JSON parser does; packed vectors by
 :func:`unpack_column`). Any message it does not vouch for, or a cast that fails (an integer beyond 64 bits, a
 number beyond float64, which the general decoder refuses), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
@@ -32,14 +32,16 @@ from .reader import ArchiveError
 
 _INT = r"-?(?:0|[1-9][0-9]*)"
 _NUM = rf"{_INT}(?:\.[0-9]+)?(?:[eE][+-]?[0-9]{{1,3}})?"  # longer exponents: the general decoder decides
+#: Each kind's canonical token as (before, value, after): the value is the text a field's group captures (an
+#: array without its brackets, a string without its quotes).
 _TOKENS = {
-    "int": _INT,
-    "float": _NUM,
-    "str": r'"[ !#-\[\]-~]*"',  # printable ASCII but the quote and the backslash: no escapes
-    "bool": "(?:true|false)",
-    "int?": rf"(?:{_INT}|null)",
-    "vec": rf"\[(?:{_NUM}(?:,{_NUM})*)?\]",
-    "packed": r'"[A-Za-z0-9+/]*={0,2}"',  # schema version 3's float vectors (events.pack_vector)
+    "int": ("", _INT, ""),
+    "float": ("", _NUM, ""),
+    "str": ('"', r"[ !#-\[\]-~]*", '"'),  # printable ASCII but the quote and the backslash: no escapes
+    "bool": ("", "(?:true|false)", ""),
+    "int?": ("", rf"(?:{_INT}|null)", ""),
+    "vec": (r"\[", rf"(?:{_NUM}(?:,{_NUM})*)?", r"\]"),
+    "packed": ('"', r"[A-Za-z0-9+/]*={0,2}", '"'),  # schema version 3's float vectors (events.pack_vector)
 }
 
 
@@ -85,8 +87,8 @@ def _kind(tp: typing.Any) -> str | None:
 @cache
 def _canonical_form(cls: type[Event], packed: bool = False) -> tuple[str, tuple[tuple[str, str, str], ...]] | None:
     """The full-message pattern of ``cls``'s canonical messages (``packed``: float vectors as schema version 3
-    writes them) and, per field in key order: name, kind, and the text before its value; None if a field has
-    no canonical token."""
+    writes them), each field's value captured by a group of its name, and, per field in key order: name, kind,
+    and the text before its token; None if a field has no canonical token."""
     hints = typing.get_type_hints(cls)
     fields = []
     for i, name in enumerate(sorted(f.name for f in dataclasses.fields(cls))):
@@ -95,8 +97,38 @@ def _canonical_form(cls: type[Event], packed: bool = False) -> tuple[str, tuple[
         if kind is None or not re.fullmatch(r"[a-z_][a-z0-9_]*", name):
             return None
         fields.append((name, kind, ("{" if i == 0 else ",") + f'"{name}":'))
-    pattern = "^" + "".join(re.escape(d) + _TOKENS[k] for _, k, d in fields) + r"\}$"
-    return pattern, tuple(fields)
+    if not fields:
+        return None
+    pattern = "".join(re.escape(d) + "{}(?P<{}>{}){}".format(_TOKENS[k][0], n, *_TOKENS[k][1:]) for n, k, d in fields)
+    return f"^{pattern}\\}}$", tuple(fields)
+
+
+@cache
+def _canonical_query(
+    cls: type[Event], packed: bool
+) -> tuple[pl.Expr, list[pl.Expr], list[pl.Expr], tuple[str, ...]] | None:
+    """The canonical decoder's query on the messages' column ``m``, in three steps: the values' texts (a struct
+    ``@g`` of the groups, null where a message does not match); ``@ok`` (every message matched) and the value
+    columns (packed vectors still as text); ``@ok``, ``@finite`` (no float cast to infinity) and the values in
+    the schema's order; and the packed vectors' fields. None if ``cls`` has no canonical form."""
+    form = _canonical_form(cls, packed)
+    if form is None:
+        return None
+    pattern, fields = form
+    schema = event_schema(cls)
+    values = [pl.col("@g").struct.field(fields[0][0]).is_not_null().all().alias("@ok")]
+    for name, kind, _ in fields:
+        text = pl.col("@g").struct.field(name)
+        values.append((text if kind == "packed" else _value(kind, text, schema[name])).alias(name))
+    floats = [pl.col(n) if k == "float" else pl.col(n).explode() for n, k, _ in fields if k in ("float", "vec")]
+    finite = pl.all_horizontal(True, *(f.is_finite().all() for f in floats)).alias("@finite")
+    checked = [pl.col("@ok"), finite, *map(pl.col, schema)]
+    return (
+        pl.col("m").str.extract_groups(pattern).alias("@g"),
+        values,
+        checked,
+        tuple(n for n, k, _ in fields if k == "packed"),
+    )
 
 
 def _value(kind: str, text: pl.Expr, dtype: pl.DataType) -> pl.Expr:
@@ -170,44 +202,26 @@ def decode_canonical(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bo
     """The canonical decoder: the frame, or None if a message is not in canonical form (``packed``: its float
     vectors as schema version 3 writes them).
 
-    A canonical message split at its double quotes has fixed pieces (strings hold none): ``{``, then per field
-    its name and either ``:value,`` (the last field's ends with ``}``) or, for a string (and a packed vector),
-    ``:``, the string and ``,``. A value is its piece without the punctuation around it (``:``, ``,``, ``}``
-    and an array's brackets).
+    One pass of the full-message pattern both checks every message and captures each value's text (an array's
+    without its brackets, a string's without its quotes), which polars then casts.
     """
-    form = _canonical_form(cls, packed)
-    if form is None:
+    query = _canonical_query(cls, packed)
+    if query is None:
         return None
-    pattern, fields = form
-    schema = event_schema(cls)
-    values, at = [], 1
-    for name, kind, _ in fields:
-        quoted = kind in ("str", "packed")
-        piece = pl.col("m").struct.field(f"field_{at + (2 if quoted else 1)}")
-        text = piece if quoted else piece.str.strip_chars(":,[]}")
-        values.append((text if kind == "packed" else _value(kind, text, schema[name])).alias(name))
-        at += 4 if quoted else 2
+    groups, values, checked, vectors = query
     try:
         binary = msgs if isinstance(msgs, pl.Series) else pl.Series("m", msgs, dtype=pl.Binary)
         lines = binary.cast(pl.String)  # fails on invalid UTF-8
-        got = (
-            pl.LazyFrame({"m": lines})
-            .select(pl.col("m").str.contains(pattern).all().alias("@ok"), pl.col("m").str.split_exact('"', at - 1))
-            .select("@ok", *values)
-            .collect()
-        )
-        if not got["@ok"][0]:
-            return None
-        floats = [pl.col(n) if k == "float" else pl.col(n).explode() for n, k, _ in fields if k in ("float", "vec")]
-        if floats and not got.select(pl.all_horizontal(f.is_finite().all() for f in floats)).item():
-            return None  # a number beyond float64 (cast to infinity): the general decoder refuses it
-        for name, kind, _ in fields:
-            if kind == "packed":
-                vec = unpack_column(got[name])
-                if vec is None:
-                    return None
-                got = got.with_columns(vec)
-        return got.select(list(schema))
+        got = pl.LazyFrame({"m": lines}).select(groups).select(values).select(checked).collect()
+        if not (got["@ok"][0] and got["@finite"][0]):
+            return None  # not canonical, or a number beyond float64: the general decoder decides
+        got = got.drop("@ok", "@finite")
+        for name in vectors:
+            vec = unpack_column(got[name])
+            if vec is None:
+                return None
+            got = got.with_columns(vec)
+        return got
     except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
         return None
 
