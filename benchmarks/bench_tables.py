@@ -148,7 +148,9 @@ def run(args: argparse.Namespace) -> None:
     from sgim_repro.datasets.format import Dataset
 
     print(
-        f"tables decoded by {T.DECODERS} thread(s), batches of {T.BATCH / 2**20:g} MiB pending ({os.cpu_count()} CPUs)"
+        f"tables decoded by {T.DECODERS} thread(s), {T.INFLIGHT} batch(es) queued per thread; batches of "
+        f"{T.BATCH / 2**20:g} MiB pending, growing to 1/{T.BATCH_SHARE} of the bytes decoded, at most "
+        f"{T.BATCH_MAX / 2**20:g} MiB ({os.cpu_count()} CPUs)"
     )
     ds = load(args.dataset, cache=False)
     paths = [ds.path / r["run"] / "events.mcap" for r in ds.index["runs"]]
@@ -188,8 +190,10 @@ def run(args: argparse.Namespace) -> None:
     }
     for k, label in labels.items():
         print(f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})")
+    per_round = statistics.median(c / w for c, w in zip(rounds["cold"], rounds["walk"], strict=True))
     print(
-        f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less); "
+        f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less; the median of the rounds' own "
+        f"ratios: {per_round:.2f}); "
         f"previous / walk = {med['previous'] / med['walk']:.2f}; cold / previous = {med['cold'] / med['previous']:.2f}"
     )
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")

@@ -241,9 +241,38 @@ def test_tiny_batches_give_the_same_tables(runs, monkeypatch, tmp_path):
     arcs = [R.read_archive(p) for p in runs.values()]
     arcs.insert(2, R.read_archive(as_version(runs["sgim-acts"], 2, tmp_path)))  # encodings alternate
     want = T.tables(arcs)
-    monkeypatch.setattr(T, "BATCH", 700)  # a few messages per call, batches across and within archives
+    monkeypatch.setattr(T, "BATCH", 700)
+    monkeypatch.setattr(T, "BATCH_MAX", 700)  # a few messages per call, batches across and within archives
     same_tables(T.tables(arcs), want)
     assert T.tables(iter(arcs), only=["movements"]).keys() == {"runs", "movements", "evaluations"}
+
+
+def test_the_batches_grow_with_the_bytes_decoded(runs, monkeypatch, tmp_path):
+    """The pending bound: BATCH at first, then a BATCH_SHARE-th of the message bytes handed to decoding, at
+    most BATCH_MAX; the tables are those of one batch whatever the bound."""
+    b = T._Builder(set(T.TABLE_NAMES))
+    assert b._bound() == T.BATCH
+    b.decoding = 3 * T.BATCH * T.BATCH_SHARE
+    assert b._bound() == 3 * T.BATCH
+    b.decoding = 10**12
+    assert b._bound() == T.BATCH_MAX
+    paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]
+    monkeypatch.setattr(T, "BATCH", 10**9)
+    want = T.tables([R.read_archive(p) for p in paths])  # each table in one batch
+    sizes = []
+    real = T._Builder._flush
+    monkeypatch.setattr(T._Builder, "_flush", lambda self, n: sizes.append(self.size[n]) or real(self, n))
+    monkeypatch.setattr(T, "BATCH", 600)
+    monkeypatch.setattr(T, "BATCH_SHARE", 4)
+    monkeypatch.setattr(T, "BATCH_MAX", 40_000)
+    longest = max(len(m) for p in paths for m in R.read_archive(p).raw["movement"])
+    for arcs in (paths, [R.read_archive(p) for p in paths]):
+        sizes.clear()
+        same_tables(T.tables(arcs), want)
+        batches = [n for n in sizes if n]
+        assert min(batches[:3]) < 2_000 and max(batches) > 20_000
+        if arcs is not paths:  # an archive's messages are sliced to the bound (a file's come a chunk at a time)
+            assert max(batches) <= 40_000 + longest
 
 
 def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_path, monkeypatch):
@@ -260,7 +289,8 @@ def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_p
         (tmp_path / name).mkdir()
         (tmp_path / name / "events.mcap").write_bytes(data)
     paths = [*runs.values(), tmp_path / "cut" / "events.mcap"]
-    monkeypatch.setattr(T, "BATCH", 5000)  # several batches within an archive
+    monkeypatch.setattr(T, "BATCH", 5000)
+    monkeypatch.setattr(T, "BATCH_MAX", 5000)  # several batches within an archive
     same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
     assert all(a is not None for a in streamed)  # every one read chunk by chunk
     for name in ("flipped", "foreign"):
@@ -308,7 +338,8 @@ def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs
     streamed = []
     real = R.read_archive_streaming
     monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
-    monkeypatch.setattr(T, "BATCH", 3000)  # batches flushed inside the swapped file, holding its neighbours' rows
+    monkeypatch.setattr(T, "BATCH", 3000)
+    monkeypatch.setattr(T, "BATCH_MAX", 3000)  # batches flushed inside the swapped file, holding its neighbours' rows
     paths = [runs["reach"], out, runs["sweep-a"]]
     same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
     assert [a is None for a in streamed] == [False, True, False]
@@ -358,7 +389,8 @@ def test_message_views_are_the_messages_in_place():
 def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders):
     paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]  # encodings alternate
     want = T.tables([R.read_archive(p) for p in paths], decoders=0)
-    monkeypatch.setattr(T, "BATCH", 2000)  # many batches in flight, within and across archives
+    monkeypatch.setattr(T, "BATCH", 2000)
+    monkeypatch.setattr(T, "BATCH_MAX", 2000)  # many batches in flight, within and across archives
     viewed = []
     monkeypatch.setattr(T, "message_views", lambda *a: viewed.append(columns.message_views(*a)) or viewed[-1])
     same_tables(T.tables(paths, decoders=decoders), want)
@@ -390,6 +422,7 @@ def test_a_failed_batch_shared_with_a_file_read_whole_after_all_still_fails(runs
     good = R.read_archive(runs["sweep-a"])
     # the swapped copy's movement 7 does not decode either: its own error once it is read whole, unless bad's first
     monkeypatch.setattr(T, "BATCH", 3000)
+    monkeypatch.setattr(T, "BATCH_MAX", 3000)
     with pytest.raises(R.ArchiveError, match=rf"{bad}: its movement messages do not match"):
         T.tables([bad, swapped], decoders=decoders)
     with pytest.raises(R.ArchiveError, match=rf"{swapped}: its movement messages do not match"):

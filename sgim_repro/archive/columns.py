@@ -212,10 +212,10 @@ def decode_canonical(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bo
     try:
         binary = msgs if isinstance(msgs, pl.Series) else pl.Series("m", msgs, dtype=pl.Binary)
         lines = binary.cast(pl.String)  # fails on invalid UTF-8
-        got = pl.LazyFrame({"m": lines}).select(groups).select(values).select(checked).collect()
+        got = pl.DataFrame({"m": lines}).select(groups).select(values).select(checked)  # eager: less per call
         if not (got["@ok"][0] and got["@finite"][0]):
             return None  # not canonical, or a number beyond float64: the general decoder decides
-        got = got.drop("@ok", "@finite")
+        got = got[got.columns[2:]]
         for name in vectors:
             vec = unpack_column(got[name])
             if vec is None:

@@ -7,8 +7,8 @@ goals, outcome values) are ``List(Float64)``; ``teacher`` is null for non-social
 outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations`` table is long: one row per
 (evaluation, kind), plus the kind ``"mean"`` for the mean over the kinds.
 
-Built from columns: each table's messages are decoded in batches of about :data:`BATCH` bytes, many runs'
-messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
+Built from columns: each table's messages are decoded in batches (from :data:`BATCH` bytes, growing with the
+data), many runs' messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
 inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same
 order, as in one thread), and the key columns are attached at the end; only the runs and evaluations
 tables (a row per run, a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
@@ -45,9 +45,16 @@ from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
 TABLE_VERSION = 3
-#: Message bytes pending decoding, over all tables: once they reach it, the table with the most is decoded (a
-#: batch). With :data:`INFLIGHT`, it bounds the memory the decoding needs beside the tables.
-BATCH = 2 << 20
+#: Message bytes pending decoding, over all tables, at the start: once they reach the bound, the table with the
+#: most is decoded (a batch). The bound then grows with the message bytes handed to decoding so far (a
+#: :data:`BATCH_SHARE`-th of them, up to :data:`BATCH_MAX`), so that the memory the decoding needs beside the
+#: tables (with :data:`INFLIGHT`) stays a small share of them, while a large archive's batches are large enough
+#: for the cost of a call not to count.
+BATCH = 512 << 10
+#: See :data:`BATCH`.
+BATCH_SHARE = 64
+#: See :data:`BATCH`.
+BATCH_MAX = 8 << 20
 #: Threads decoding batches while the archives are read, by default (``tables(decoders=...)``; 0: decode in the
 #: reading thread). polars and numpy release the GIL while they decode, so on two cores the reading (zstd, CRC,
 #: splitting) and two batches' decoding overlap.
@@ -135,6 +142,7 @@ class _Builder:
         self.events = {n: c for n, c in EVENT_TABLES.items() if n in want}
         self.pending: dict[str, list[tuple[int, Path, list[bytes] | pl.Series]]] = {n: [] for n in self.events}
         self.size = dict.fromkeys(self.events, 0)
+        self.decoding = 0  # message bytes handed to decoding
         self.packed = dict.fromkeys(self.events, False)  # the pending batch's vectors are packed (schema 3)
         self.parts: dict[str, list[tuple[pl.DataFrame | _Failed | Future, np.ndarray]]] = {n: [] for n in self.events}
         self.bases: list[str] = []
@@ -151,9 +159,9 @@ class _Builder:
             self._encoding(name, cls.TOPIC in arc.packed)
             cum = np.cumsum(arc.message_sizes(cls.TOPIC))
             lo = 0
-            while lo < len(cum):  # slices of about BATCH bytes (the messages' bytes, not the archive, are kept)
+            while lo < len(cum):  # slices of a batch's bytes (the messages' bytes, not the archive, are kept)
                 done = int(cum[lo - 1]) if lo else 0
-                room = BATCH - sum(self.size.values())
+                room = self._bound() - self.size[name]  # a batch of its own: the others wait, or go first
                 hi = len(cum) if cum[-1] - done <= room else max(lo + 1, int(np.searchsorted(cum, done + room)))
                 self._take(name, (k, arc.path, arc.message_bytes(cls.TOPIC, lo, hi)), int(cum[hi - 1]) - done)
                 lo = hi
@@ -237,17 +245,22 @@ class _Builder:
 
     def _take(self, name: str, entry: tuple[int, Path, list[bytes] | pl.Series], size: int) -> None:
         """Messages of table ``name`` (``size`` bytes) joining its pending batch; while all tables' pending
-        bytes reach :data:`BATCH`, the largest batch is decoded."""
+        bytes reach their bound (:data:`BATCH`), the largest batch is decoded."""
         self.pending[name].append(entry)
         self.size[name] += size
-        while sum(self.size.values()) >= BATCH:
+        while sum(self.size.values()) >= self._bound():
             self._flush(max(self.size, key=self.size.__getitem__))
+
+    def _bound(self) -> int:
+        """The pending bytes that make a batch (:data:`BATCH`)."""
+        return min(BATCH_MAX, max(BATCH, self.decoding // BATCH_SHARE))
 
     def _flush(self, name: str) -> None:
         cls, batch, packed = self.events[name], self.pending[name], self.packed[name]
         if not batch:
             return
         codes = np.repeat(np.array([k for k, _, _ in batch], np.int64), [len(ms) for _, _, ms in batch])
+        self.decoding += self.size[name]
         self.pending[name], self.size[name] = [], 0
         if self.pool is None:
             self.parts[name].append((_decode(cls, batch, packed), codes))
