@@ -109,8 +109,9 @@ def _canonical_query(
 ) -> tuple[pl.Expr, list[pl.Expr], list[pl.Expr], tuple[str, ...]] | None:
     """The canonical decoder's query on the messages' column ``m``, in three steps: the values' texts (a struct
     ``@g`` of the groups, null where a message does not match); ``@ok`` (every message matched) and the value
-    columns (packed vectors still as text); ``@ok``, ``@finite`` (no float cast to infinity) and the values in
-    the schema's order; and the packed vectors' fields. None if ``cls`` has no canonical form."""
+    columns (packed vectors base64-decoded, still bytes); ``@ok``, ``@finite`` (no float cast to infinity), the
+    values in the schema's order and each packed vector's sizes (``@size:<field>``); and the packed vectors'
+    fields. None if ``cls`` has no canonical form."""
     form = _canonical_form(cls, packed)
     if form is None:
         return None
@@ -119,16 +120,13 @@ def _canonical_query(
     values = [pl.col("@g").struct.field(fields[0][0]).is_not_null().all().alias("@ok")]
     for name, kind, _ in fields:
         text = pl.col("@g").struct.field(name)
-        values.append((text if kind == "packed" else _value(kind, text, schema[name])).alias(name))
+        values.append(_value(kind, text, schema[name]).alias(name))
     floats = [pl.col(n) if k == "float" else pl.col(n).explode() for n, k, _ in fields if k in ("float", "vec")]
     finite = pl.all_horizontal(True, *(f.is_finite().all() for f in floats)).alias("@finite")
-    checked = [pl.col("@ok"), finite, *map(pl.col, schema)]
-    return (
-        pl.col("m").str.extract_groups(pattern).alias("@g"),
-        values,
-        checked,
-        tuple(n for n, k, _ in fields if k == "packed"),
-    )
+    vectors = tuple(n for n, k, _ in fields if k == "packed")
+    sizes = [pl.col(n).bin.size().alias(f"@size:{n}") for n in vectors]
+    checked = [pl.col("@ok"), finite, *map(pl.col, schema), *sizes]
+    return pl.col("m").str.extract_groups(pattern).alias("@g"), values, checked, vectors
 
 
 def _value(kind: str, text: pl.Expr, dtype: pl.DataType) -> pl.Expr:
@@ -141,6 +139,8 @@ def _value(kind: str, text: pl.Expr, dtype: pl.DataType) -> pl.Expr:
         return pl.when(text != "null").then(text).cast(dtype)
     if kind == "vec":  # "" is the empty array (split would give [""])
         return pl.when(text != "").then(text).str.split(",").cast(dtype).fill_null(pl.lit([], dtype))
+    if kind == "packed":  # polars refuses what is not canonical base64; unpacked by _unpack
+        return text.str.decode("base64")
     return text
 
 
@@ -149,15 +149,19 @@ def unpack_column(texts: pl.Series) -> pl.Series | None:
     or None if one is missing or not canonical base64 of whole float64s, all finite (then the caller's slower
     path says which). Decoded in bulk: per byte length, the rows' bytes as a matrix, their planes put back in
     numpy."""
-    try:
-        raw = texts.str.decode("base64")  # polars refuses what is not canonical base64
+    try:  # polars refuses what is not canonical base64
+        raw = pl.DataFrame({"t": texts}).select(pl.col("t").str.decode("base64")).to_series()
     except pl.exceptions.PolarsError:
         return None
+    return _unpack(raw.alias(texts.name), raw.bin.size())
+
+
+def _unpack(raw: pl.Series, size: pl.Series) -> pl.Series | None:
+    """:func:`unpack_column` from the base64-decoded bytes and their sizes."""
     if raw.null_count():
         return None
     if not len(raw):
-        return pl.Series(texts.name, [], pl.List(pl.Float64))
-    size = raw.bin.size()
+        return pl.Series(raw.name, [], pl.List(pl.Float64))
     lo, hi = size.min(), size.max()
     lengths = [lo] if lo == hi else size.unique().sort().to_list()
     if any(n % 8 for n in lengths):
@@ -167,13 +171,13 @@ def unpack_column(texts: pl.Series) -> pl.Series | None:
         rows = raw if len(lengths) == 1 else raw.filter(size == n)
         k = n // 8
         if k == 0:
-            vec = pl.Series(texts.name, [[]] * len(rows), pl.List(pl.Float64))
+            vec = pl.Series(raw.name, [[]] * len(rows), pl.List(pl.Float64))
         else:
             planes = rows.bin.reinterpret(dtype=pl.Array(pl.UInt8, n)).to_numpy()
             values = np.ascontiguousarray(planes.reshape(-1, 8, k).transpose(0, 2, 1)).view("<f8").reshape(-1, k)
             if not np.isfinite(values).all():
                 return None
-            vec = pl.Series(texts.name, values).cast(pl.List(pl.Float64))
+            vec = pl.Series(raw.name, values).cast(pl.List(pl.Float64))
         parts.append(vec)
     if len(parts) == 1:
         return parts[0]
@@ -215,13 +219,12 @@ def decode_canonical(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bo
         got = pl.DataFrame({"m": lines}).select(groups).select(values).select(checked)  # eager: less per call
         if not (got["@ok"][0] and got["@finite"][0]):
             return None  # not canonical, or a number beyond float64: the general decoder decides
-        got = got[got.columns[2:]]
+        columns = {name: got.get_column(name) for name in event_schema(cls)}
         for name in vectors:
-            vec = unpack_column(got[name])
-            if vec is None:
+            columns[name] = _unpack(columns[name], got.get_column(f"@size:{name}"))
+            if columns[name] is None:
                 return None
-            got = got.with_columns(vec)
-        return got
+        return pl.DataFrame(list(columns.values()))
     except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
         return None
 
