@@ -8,12 +8,12 @@ outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations``
 (evaluation, kind), plus the kind ``"mean"`` for the mean over the kinds.
 
 Built from columns: each table's messages are decoded in batches (from :data:`BATCH` bytes, growing with the
-data), many runs' messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema, never
-inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same
+data), many runs' messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema,
+never inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same
 order, as in one thread), and the key columns are attached at the end; only the runs and evaluations
-tables (a row per run, a few hundred rows per run) go through Python objects. Archives are taken one at a time, so an iterable that
-reads them lazily keeps one archive in memory besides the tables. A message that does not decode to its
-schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
+tables (a row per run, a few hundred rows per run) go through Python objects. Archives are taken one at a
+time, so an iterable that reads them lazily keeps one archive in memory besides the tables. A message that
+does not decode to its schema (a foreign or damaged record: missing fields, wrong types or shapes) raises
 :class:`~sgim_repro.archive.reader.ArchiveError` naming the archive, never a wrong table.
 """
 
