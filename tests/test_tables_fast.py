@@ -241,8 +241,8 @@ def test_tiny_batches_give_the_same_tables(runs, monkeypatch, tmp_path):
     arcs = [R.read_archive(p) for p in runs.values()]
     arcs.insert(2, R.read_archive(as_version(runs["sgim-acts"], 2, tmp_path)))  # encodings alternate
     want = T.tables(arcs)
-    monkeypatch.setattr(T, "BATCH", 700)
-    monkeypatch.setattr(T, "BATCH_MAX", 700)  # a few messages per call, batches across and within archives
+    monkeypatch.setattr(T, "BATCH", 700)  # a few messages per call, batches across and within archives
+    monkeypatch.setattr(T, "BATCH_MAX", 700)  # a fixed bound
     same_tables(T.tables(arcs), want)
     assert T.tables(iter(arcs), only=["movements"]).keys() == {"runs", "movements", "evaluations"}
 
@@ -258,6 +258,7 @@ def test_the_batches_grow_with_the_bytes_decoded(runs, monkeypatch, tmp_path):
     assert b._bound() == T.BATCH_MAX
     paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]
     monkeypatch.setattr(T, "BATCH", 10**9)
+    monkeypatch.setattr(T, "BATCH_MAX", 10**9)
     want = T.tables([R.read_archive(p) for p in paths])  # each table in one batch
     sizes = []
     real = T._Builder._flush
@@ -289,8 +290,8 @@ def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_p
         (tmp_path / name).mkdir()
         (tmp_path / name / "events.mcap").write_bytes(data)
     paths = [*runs.values(), tmp_path / "cut" / "events.mcap"]
-    monkeypatch.setattr(T, "BATCH", 5000)
-    monkeypatch.setattr(T, "BATCH_MAX", 5000)  # several batches within an archive
+    monkeypatch.setattr(T, "BATCH", 5000)  # several batches within an archive
+    monkeypatch.setattr(T, "BATCH_MAX", 5000)  # a fixed bound
     same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
     assert all(a is not None for a in streamed)  # every one read chunk by chunk
     for name in ("flipped", "foreign"):
@@ -338,8 +339,8 @@ def test_a_file_read_whole_after_all_leaves_the_shared_batches_as_they_were(runs
     streamed = []
     real = R.read_archive_streaming
     monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
-    monkeypatch.setattr(T, "BATCH", 3000)
-    monkeypatch.setattr(T, "BATCH_MAX", 3000)  # batches flushed inside the swapped file, holding its neighbours' rows
+    monkeypatch.setattr(T, "BATCH", 3000)  # batches flushed inside the swapped file, holding its neighbours' rows
+    monkeypatch.setattr(T, "BATCH_MAX", 3000)  # a fixed bound
     paths = [runs["reach"], out, runs["sweep-a"]]
     same_tables(T.tables(paths), T.tables([R.read_archive(p) for p in paths]))
     assert [a is None for a in streamed] == [False, True, False]
@@ -389,8 +390,8 @@ def test_message_views_are_the_messages_in_place():
 def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders):
     paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]  # encodings alternate
     want = T.tables([R.read_archive(p) for p in paths], decoders=0)
-    monkeypatch.setattr(T, "BATCH", 2000)
-    monkeypatch.setattr(T, "BATCH_MAX", 2000)  # many batches in flight, within and across archives
+    monkeypatch.setattr(T, "BATCH", 2000)  # many batches in flight, within and across archives
+    monkeypatch.setattr(T, "BATCH_MAX", 2000)  # a fixed bound
     viewed = []
     monkeypatch.setattr(T, "message_views", lambda *a: viewed.append(columns.message_views(*a)) or viewed[-1])
     same_tables(T.tables(paths, decoders=decoders), want)
