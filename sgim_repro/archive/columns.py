@@ -99,7 +99,8 @@ def _canonical_form(cls: type[Event], packed: bool = False) -> tuple[str, tuple[
         fields.append((name, kind, ("{" if i == 0 else ",") + f'"{name}":'))
     if not fields:
         return None
-    pattern = "".join(re.escape(d) + "{}(?P<{}>{}){}".format(_TOKENS[k][0], n, *_TOKENS[k][1:]) for n, k, d in fields)
+    tokens = [(re.escape(d), n, *_TOKENS[k]) for n, k, d in fields]
+    pattern = "".join(f"{d}{before}(?P<{n}>{value}){after}" for d, n, before, value, after in tokens)
     return f"^{pattern}\\}}$", tuple(fields)
 
 
