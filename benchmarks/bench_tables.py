@@ -13,7 +13,9 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
    ``tables([path])`` (read chunk by chunk; target: 2 s or less), beside the same stream-reader walk, and
    ``read_archive`` then ``tables([archive])``, and the previous decoder (``read_ndjson``) on its messages.
 4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
-   before, polars and the package imported, against the tables' in-memory size; target: at most twice).
+   before, polars and the package imported, against the tables' in-memory size; target: at most twice), in a
+   fresh process and after a warm-up on one archive; and a fresh process's setup alone (the dataset's first
+   archive: polars' first queries and the threads, a fixed cost).
 5. Archive size per 10,000 movements (the dataset's archives, and the synthetic one).
 6. The dataset's runs re-written in the current record schema (the same events; the shipped ``quick`` is
    schema 1, whose float vectors are JSON numbers): cold tables against the walk, and their size.
@@ -53,11 +55,14 @@ def hwm():
     return int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
 what, arg, warm = sys.argv[1], sys.argv[2], sys.argv[3] == "warm"
 ds = load(arg, cache=False) if what == "dataset" else None
+if what == "one":  # a fresh process's setup: the dataset's first archive alone (polars' first queries, threads)
+    one = load(arg, cache=False)
+    one = one.path / one.index["runs"][0]["run"] / "events.mcap"
 if warm:
     first = ds.path / ds.index["runs"][0]["run"] / "events.mcap" if ds is not None else None
     tables([read_archive(first)]) if first is not None else pl.DataFrame({"x": [1]}).lazy().collect()
 before = hwm()
-tabs = ds.tables() if ds is not None else tables([Path(arg)])
+tabs = ds.tables() if ds is not None else tables([read_archive(one)] if what == "one" else [Path(arg)])
 print(json.dumps({"peak_kb": hwm() - before, "tables_bytes": sum(t.estimated_size() for t in tabs.values())}))
 """
 
@@ -103,22 +108,35 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def probe(what: str, arg: str, warm: str) -> dict:
+    """MEMORY_PROBE's measure in a fresh process."""
+    res = subprocess.run(
+        [sys.executable, "-P", "-c", MEMORY_PROBE, what, arg, warm],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=900,
+    )
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def peak_memory(what: str, arg: str) -> str:
-    """The peak memory of building tables, in words: fresh process, then warmed up (see MEMORY_PROBE)."""
+    """The peak memory of building tables, in words: fresh process, then warmed up (see MEMORY_PROBE); for a
+    dataset, also a fresh process's setup (its first archive alone)."""
     out = []
     for warm in ("fresh", "warm"):
-        res = subprocess.run(
-            [sys.executable, "-P", "-c", MEMORY_PROBE, what, arg, warm],
-            capture_output=True,
-            text=True,
-            check=True,
-            timeout=900,
-        )
-        m = json.loads(res.stdout.strip().splitlines()[-1])
+        m = probe(what, arg, warm)
         tab = m["tables_bytes"]
         out.append(f"{warm} process +{m['peak_kb'] / 1024:.0f} MiB ({m['peak_kb'] * 1024 / tab:.2f}x)")
         if warm == "fresh":
             out.insert(0, f"for {tab / 2**20:.0f} MiB of tables:")
+    if what == "dataset":
+        one = probe("one", arg, "fresh")
+        out.append(
+            f"(target 2x or less; a fresh process's setup: +{one['peak_kb'] / 1024:.0f} MiB for the first "
+            f"archive's {one['tables_bytes'] / 2**20:.1f} MiB of tables)"
+        )
+        return " ".join(out)
     return " ".join(out) + " (target 2x or less)"
 
 
@@ -190,11 +208,15 @@ def run(args: argparse.Namespace) -> None:
     }
     for k, label in labels.items():
         print(f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})")
-    per_round = statistics.median(c / w for c, w in zip(rounds["cold"], rounds["walk"], strict=True))
+    ratios = [c / w for c, w in zip(rounds["cold"], rounds["walk"], strict=True)]
     print(
         f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less; the median of the rounds' own "
-        f"ratios: {per_round:.2f}); "
+        f"ratios: {statistics.median(ratios):.2f}); "
         f"previous / walk = {med['previous'] / med['walk']:.2f}; cold / previous = {med['cold'] / med['previous']:.2f}"
+    )
+    print(
+        f"  cold / walk per round: {' '.join(f'{r:.2f}' for r in ratios)} "
+        f"({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or under)"
     )
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
     print(f"  peak memory of the cold tables {peak_memory('dataset', str(ds.path))}")
