@@ -56,8 +56,8 @@ def hwm():
 what, arg, warm = sys.argv[1], sys.argv[2], sys.argv[3] == "warm"
 ds = load(arg, cache=False) if what == "dataset" else None
 if what == "one":  # a fresh process's setup: the dataset's first archive alone (polars' first queries, threads)
-    one = load(arg, cache=False)
-    one = one.path / one.index["runs"][0]["run"] / "events.mcap"
+    whole = load(arg, cache=False)
+    one = whole.path / whole.index["runs"][0]["run"] / "events.mcap"
 if warm:
     first = ds.path / ds.index["runs"][0]["run"] / "events.mcap" if ds is not None else None
     tables([read_archive(first)]) if first is not None else pl.DataFrame({"x": [1]}).lazy().collect()
