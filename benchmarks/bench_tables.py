@@ -108,6 +108,30 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def machine() -> tuple[float, float, float]:
+    """The whole machine's (busy, steal, total) core-seconds since boot, from ``/proc/stat`` (zeros where there
+    is none): to say how much else ran beside the rounds."""
+    try:
+        with open("/proc/stat") as f:
+            v = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return 0.0, 0.0, 0.0
+    v += [0] * (8 - len(v))
+    hz = os.sysconf("SC_CLK_TCK")
+    return (sum(v) - v[3] - v[4] - v[7]) / hz, v[7] / hz, sum(v) / hz  # idle, iowait and steal are not busy
+
+
+def beside(before: tuple[float, float, float], ours: float) -> str:
+    """What else ran on the machine since ``before``, in words (``ours``: this process's CPU seconds then)."""
+    busy, steal, total = (a - b for a, b in zip(machine(), before, strict=True))
+    if total <= 0:
+        return "the machine's load is unknown here (no /proc/stat)"
+    return (
+        f"this process {ours:.1f} core-s, the machine's other processes {max(0.0, busy - ours):.1f} core-s, "
+        f"steal {100 * steal / total:.0f}% (over {total / (os.cpu_count() or 1):.0f} s)"
+    )
+
+
 def probe(what: str, arg: str, warm: str) -> dict:
     """MEMORY_PROBE's measure in a fresh process."""
     res = subprocess.run(
@@ -187,6 +211,7 @@ def run(args: argparse.Namespace) -> None:
         "lazy scans": [],
         "lazy collected": [],
     }
+    load0, cpu0 = machine(), time.process_time()
     for _ in range(args.repeat):
         rounds["walk"].append(timed(lambda: walk(paths)))
         rounds["previous"].append(timed(lambda: previous([(p.read_bytes(), p) for p in paths])))
@@ -194,6 +219,7 @@ def run(args: argparse.Namespace) -> None:
         rounds["warm"].append(timed(lambda: Dataset(ds.path, ds.index).tables()))
         rounds["lazy scans"].append(timed(lambda: Dataset(ds.path, ds.index).tables(lazy=True)))
         rounds["lazy collected"].append(timed(lazy_all))
+    load = beside(load0, time.process_time() - cpu0)
     med = {k: statistics.median(v) for k, v in rounds.items()}
     size = sum(p.stat().st_size for p in paths)
     print(f"{ds.name}: {len(paths)} runs, {n_moves} movements, {walk(paths)} records, archives {size / 1e6:.1f} MB")
@@ -218,6 +244,7 @@ def run(args: argparse.Namespace) -> None:
         f"  cold / walk per round: {' '.join(f'{r:.2f}' for r in ratios)} "
         f"({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or under)"
     )
+    print(f"  during these rounds: {load}")
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
     print(f"  peak memory of the cold tables {peak_memory('dataset', str(ds.path))}")
 
