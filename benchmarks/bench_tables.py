@@ -108,6 +108,17 @@ def timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def interval(num: list[float], den: list[float], n: int = 4000) -> tuple[float, float]:
+    """A 95% bootstrap interval of median(num) / median(den), the rounds resampled in pairs (a fixed seed: the
+    same rounds give the same interval)."""
+    import numpy as np
+
+    a, b = np.asarray(num), np.asarray(den)
+    pick = np.random.default_rng(0).integers(0, len(a), (n, len(a)))
+    r = np.median(a[pick], axis=1) / np.median(b[pick], axis=1)
+    return float(np.quantile(r, 0.025)), float(np.quantile(r, 0.975))
+
+
 def machine() -> tuple[float, float, float]:
     """The whole machine's (busy, steal, total) core-seconds since boot, from ``/proc/stat`` (zeros where there
     is none): to say how much else ran beside the rounds."""
@@ -240,9 +251,11 @@ def run(args: argparse.Namespace) -> None:
         f"ratios: {statistics.median(ratios):.2f}); "
         f"previous / walk = {med['previous'] / med['walk']:.2f}; cold / previous = {med['cold'] / med['previous']:.2f}"
     )
+    lo, hi = interval(rounds["cold"], rounds["walk"])
     print(
         f"  cold / walk per round: {' '.join(f'{r:.2f}' for r in ratios)} "
-        f"({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or under)"
+        f"({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or under); the ratio of the medians, 95% "
+        f"bootstrap interval over the rounds: {lo:.2f}-{hi:.2f}"
     )
     print(f"  during these rounds: {load}")
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
