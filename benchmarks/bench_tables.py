@@ -5,7 +5,9 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
 
 1. The eight tables of a dataset (default: the shipped ``quick``), cold (``cache=False``: every archive read,
    hashed and decoded), beside the time to walk the same archives' records with ``mcap``'s stream reader
-   with CRC checks (each file read from disk in both), and their ratio (the issue's target: 0.5 or less).
+   with CRC checks (each file read from disk in both), and their ratio (the issue's target: 0.5 or less):
+   the ratio of the medians, each round's own, a 95% bootstrap interval over the rounds, and what else ran on
+   the machine meanwhile (other processes' CPU and steal, from ``/proc/stat``).
 2. Warm loads from the Parquet cache: all eight tables as DataFrames, and as LazyFrames (the scans, then
    collected).
 3. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
