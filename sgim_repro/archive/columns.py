@@ -151,10 +151,10 @@ def unpack_column(texts: pl.Series) -> pl.Series | None:
     path says which). Decoded in bulk: per byte length, the rows' bytes as a matrix, their planes put back in
     numpy."""
     try:  # polars refuses what is not canonical base64
-        raw = pl.DataFrame({"t": texts}).select(pl.col("t").str.decode("base64")).to_series()
+        raw = texts.str.decode("base64")
     except pl.exceptions.PolarsError:
         return None
-    return _unpack(raw.alias(texts.name), raw.bin.size())
+    return _unpack(raw, raw.bin.size())
 
 
 def _unpack(raw: pl.Series, size: pl.Series) -> pl.Series | None:
