@@ -5,7 +5,9 @@
 * The tables equal those of the previous table builder (kept below, verbatim, as the reference) over the
   previous reader's archives: a tabletop sgim-acts run, a reach run, a truncated archive, a sweep (two runs
   with the same algorithm and seed), a part of the shipped quick dataset; also with tiny decoding batches.
-* The canonical decoder equals ``read_ndjson`` where it applies and hands over where it does not.
+* The canonical decoder equals ``read_ndjson`` where it applies and hands over where it does not, with each of
+  its two passes (the C extension's and polars' regular expressions: the ``scan`` fixture); the two take the
+  same messages and give the same frames.
 * A dataset's second load reads its cached tables; another archive or another table-code version misses the
   cache; a truncated or garbage cached file is rebuilt with a warning, never an error.
 """
@@ -141,6 +143,18 @@ def as_version(path: Path, version: int, root: Path) -> Path:
 
 
 # ----- fixtures -------------------------------------------------------------------------------------------------
+@pytest.fixture(params=["c", "regex"])
+def scan(request, monkeypatch):
+    """The canonical decoder's pass: the C extension's (skipped where it was not built) or the regexes'."""
+    if request.param == "c":
+        if columns._scan is None:
+            pytest.skip("the C extension sgim_repro.archive._scan was not built (no C compiler at install)")
+        monkeypatch.setattr(columns, "SCAN", columns._scan)
+    else:
+        monkeypatch.setattr(columns, "SCAN", None)
+    return request.param
+
+
 @pytest.fixture(scope="module")
 def runs(world, tmp_path_factory):
     """Archives (path -> bytes): tabletop sgim-acts (chunks of 50 movements), reach sagg-riac, a sweep pair."""
@@ -218,7 +232,7 @@ def test_tables_equal_the_previous_builder_on_tabletop_reach_cut_and_sweep_archi
         same_tables(T.tables([R.read_archive(p)]), old_tables([reference_read(q.read_bytes(), q)]))
 
 
-def test_tables_equal_the_previous_builder_on_the_shipped_quick_dataset():
+def test_tables_equal_the_previous_builder_on_the_shipped_quick_dataset(scan):
     ds = load("quick", cache=False)
     arcs = ds.archives()[::8]  # nine runs, one per algorithm
     same_tables(T.tables(arcs), old_tables([reference_read(a.path.read_bytes(), a.path) for a in arcs]))
@@ -276,7 +290,7 @@ def test_the_batches_grow_with_the_bytes_decoded(runs, monkeypatch, tmp_path):
             assert max(batches) <= 40_000 + longest
 
 
-def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_path, monkeypatch):
+def test_tables_of_paths_read_chunk_by_chunk_equal_those_of_archives(runs, tmp_path, monkeypatch, scan):
     streamed = []
     real = R.read_archive_streaming
     monkeypatch.setattr(T, "read_archive_streaming", lambda *a: streamed.append(real(*a)) or streamed[-1])
@@ -370,7 +384,7 @@ def test_a_message_that_does_not_decode_is_named_when_read_chunk_by_chunk(runs, 
     assert str(a.value) == str(b.value)
 
 
-def test_message_views_are_the_messages_in_place():
+def test_message_views_are_the_messages_in_place(scan):
     import numpy as np
 
     msgs = [DECISION % (b"[1,2]", b"null"), DECISION % (b"[0.5]", b"3")]
@@ -387,7 +401,7 @@ def test_message_views_are_the_messages_in_place():
 
 
 @pytest.mark.parametrize("decoders", [0, 1, 2])
-def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders):
+def test_decoding_threads_give_the_same_tables(runs, tmp_path, monkeypatch, decoders, scan):
     paths = [*runs.values(), as_version(runs["sgim-acts"], 2, tmp_path)]  # encodings alternate
     want = T.tables([R.read_archive(p) for p in paths], decoders=0)
     monkeypatch.setattr(T, "BATCH", 2000)  # many batches in flight, within and across archives
@@ -441,7 +455,7 @@ DECISION = (
     "goal, teacher",
     [(b"[]", b"null"), (b"[1,-2.5e-3,0.0]", b"4"), (b"[-0.0,1E+2,123456789012345678]", b"0")],
 )
-def test_canonical_decoder_equals_read_ndjson(goal, teacher):
+def test_canonical_decoder_equals_read_ndjson(goal, teacher, scan):
     msgs = [DECISION % (goal, teacher), DECISION % (b"[0.5]", b"null")]
     fast = columns.decode_canonical(msgs, Decision)
     assert fast is not None and fast.equals(columns.checked_ndjson(msgs, Decision, Path("x")))
@@ -457,7 +471,7 @@ def test_canonical_decoder_equals_read_ndjson(goal, teacher):
         DECISION % (b"[1]", b"1") + b"\n",
     ],
 )
-def test_canonical_decoder_hands_over_what_it_does_not_vouch_for(msg):
+def test_canonical_decoder_hands_over_what_it_does_not_vouch_for(msg, scan):
     assert columns.decode_canonical([msg], Decision) is None
     try:
         want = columns.checked_ndjson([msg], Decision, Path("x"))
@@ -469,7 +483,7 @@ def test_canonical_decoder_hands_over_what_it_does_not_vouch_for(msg):
         assert columns.decode([msg], Decision, Path("x")).equals(want)
 
 
-def test_canonical_decoder_reads_movements_as_json_does():
+def test_canonical_decoder_reads_movements_as_json_does(scan):
     import json
 
     msgs = [
@@ -496,7 +510,7 @@ def edited(msg: bytes, rng: random.Random) -> bytes:
 
 
 @pytest.mark.parametrize("version", [2, 3])
-def test_the_canonical_decoder_takes_exactly_the_canonical_form(runs, tmp_path, version):
+def test_the_canonical_decoder_takes_exactly_the_canonical_form(runs, tmp_path, version, scan):
     """Single-byte edits of real messages of every table: the canonical decoder takes a message if and only
     if it matches the canonical pattern in full and the general decoder reads it, and then gives the same row;
     one edited message in a batch sends the whole batch on."""
@@ -537,6 +551,130 @@ def test_the_canonical_decoder_takes_exactly_the_canonical_form(runs, tmp_path, 
                 assert columns.decode_canonical([*good[:5], m, *good[5:10]], cls, packed) is None
         assert 0 < taken < 200, cls.TOPIC  # some edits stay canonical (a digit for a digit), most do not
     assert tried >= {"decision", "demonstration", "movement", "episode", "interest"}
+
+
+def _both_passes(msgs, cls, packed=False):
+    """The canonical decoder's frame with the C pass and with the regexes (asserted equal), or None."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(columns, "SCAN", columns._scan)
+        c = columns.decode_canonical(msgs, cls, packed)
+        mp.setattr(columns, "SCAN", None)
+        rx = columns.decode_canonical(msgs, cls, packed)
+    assert (c is None) == (rx is None), (c, rx)
+    if c is not None:
+        assert c.schema == rx.schema and c.equals(rx)
+    return c
+
+
+needs_c = pytest.mark.skipif(columns._scan is None, reason="the C extension was not built (no C compiler at install)")
+
+
+@needs_c
+@pytest.mark.parametrize(
+    ("teacher", "want"),
+    [
+        (b"9223372036854775807", 9223372036854775807),  # int64's bounds: parsed by the C pass, exactly
+        (b"-9223372036854775808", -9223372036854775808),
+        (b"9223372036854775808", None),  # beyond: the general decoder decides
+        (b"-9223372036854775809", None),
+        (b"18446744073709551616", None),
+        (b"-0", 0),
+        (b"null", "null"),
+        (b"00", None),
+        (b"1.0", None),  # an int? field takes integers only
+    ],
+)
+def test_the_c_pass_reads_integers_as_the_regexes_and_polars_do(teacher, want):
+    df = _both_passes([DECISION % (b"[1]", teacher)], Decision)
+    if want is None:
+        assert df is None
+    else:
+        assert df["teacher"].to_list() == [None if want == "null" else want]
+
+
+@needs_c
+@pytest.mark.parametrize(
+    "goal",
+    [
+        b"[]",
+        b"[0]",
+        b"[-0.0,1e5,1E-5,1e+300,2.5e-308]",
+        b"[1e999]",
+        b"[1e1000]",
+        b"[.5]",
+        b"[1.]",
+        b"[+1]",
+        b"[1,]",
+        b"[,1]",
+        b"[1 ]",
+        b"[0.1234567890123456789,12345678901234567890123]",
+        b"[1e01]",
+        b"[NaN]",
+        b"[01]",
+    ],
+)
+def test_the_c_pass_reads_numbers_as_the_regexes_do(goal):
+    """JSON's numbers, exponents of at most 3 digits (1e1000: not canonical), texts over 12 bytes (kept in the
+    data buffer) and under (inline in their views), and what is not a JSON number."""
+    df = _both_passes([DECISION % (goal, b"1"), DECISION % (b"[2]", b"null")], Decision)
+    ok = goal in (b"[]", b"[0]", b"[-0.0,1e5,1E-5,1e+300,2.5e-308]", b"[0.1234567890123456789,12345678901234567890123]")
+    ok = ok or goal == b"[1e01]"  # JSON allows an exponent's leading zeros
+    assert (df is not None) == ok
+    if ok:
+        import json
+
+        assert df["goal"].to_list() == [json.loads(goal, parse_int=float), [2.0]]
+
+
+@needs_c
+@pytest.mark.parametrize("kind", ["", "a", "x" * 12, "y" * 13, " !#$%&'()*+-./09:;<=>?@AZ[]^_`az{|}~", "x\\y", "\x7f"])
+def test_the_c_pass_reads_strings_as_the_regexes_do(kind):
+    """Every printable ASCII byte but the quote and the backslash, at the 12-byte line of Arrow's inline views;
+    an escape or a control byte is not canonical."""
+    msgs = [(DECISION % (b"[1]", b"1")).replace(b'"kind":"throw"', b'"kind":"' + kind.encode() + b'"')] * 3
+    df = _both_passes(msgs, Decision)
+    assert (df is not None) == ("\\" not in kind and "\x7f" not in kind)
+    if df is not None:
+        assert df["kind"].to_list() == [kind] * 3
+
+
+@needs_c
+def test_the_c_pass_reads_a_series_of_many_chunks_and_buffers_in_place(runs, tmp_path):
+    """A binary series of several chunks (each viewing its own buffers: what a batch of chunk views is) gives
+    the frame of its messages as a list; the list and the series give the same texts for each field."""
+    import numpy as np
+
+    arc = R.read_archive(runs["sgim-acts"])
+    msgs = arc.raw["movement"][:60]
+    parts = []
+    for lo in range(0, 60, 20):
+        data = b"-" * 17 + b"".join(msgs[lo : lo + 20])
+        sizes = np.array([len(m) for m in msgs[lo : lo + 20]])
+        end = 17 + np.cumsum(sizes)
+        parts.append(columns.message_views(data, end - sizes, end))
+    series = pl.concat(parts, rechunk=False)
+    assert series.n_chunks() == 3
+    packed = "movement" in arc.packed
+    want = _both_passes(msgs, Movement, packed)
+    assert want is not None and want.equals(_both_passes(series, Movement, packed))
+    v2 = R.read_archive(as_version(runs["sgim-acts"], 2, tmp_path))  # the vectors' numbers as texts
+    msgs = v2.raw["movement"][:60]
+    want = _both_passes(msgs, Movement)
+    assert want is not None and want.equals(_both_passes(pl.Series("m", msgs, pl.Binary), Movement))
+
+
+@needs_c
+def test_the_c_pass_refuses_bad_arguments():
+    spec = columns._scan_spec(Decision, False)
+    assert columns._scan.scan([[]], 0, *spec) is not None  # no messages: empty columns
+    with pytest.raises(ValueError, match="do not hold"):
+        columns._scan.scan([[b"{}"]], 2, *spec)
+    with pytest.raises(TypeError, match="not bytes"):
+        columns._scan.scan([["{}"]], 1, *spec)
+    with pytest.raises(ValueError, match="outside its buffers"):
+        columns._scan.scan([(bytes([40] + [0] * 15), ())], 1, *spec)
+    with pytest.raises(ValueError, match="unknown kind"):
+        columns._scan.scan([[]], 0, b"z", b"", b"\0\0\0\0")
 
 
 # ----- the cache of tables --------------------------------------------------------------------------------------
@@ -662,7 +800,7 @@ def _packed_movement(i: int, policy: tuple[float, ...], value: tuple[float, ...]
     return canonical_json(message_fields(e, 3)).encode()
 
 
-def test_packed_vectors_decode_in_bulk_as_the_general_decoder_and_the_archive_do():
+def test_packed_vectors_decode_in_bulk_as_the_general_decoder_and_the_archive_do(scan):
     """Mixed lengths (two envs in one batch), the empty vector, -0.0 and extremes: the canonical decoder, the
     general one and the per-message path give the same column."""
     vecs = [(0.1, -0.0, 5e-324), (), (1.7976931348623157e308,), (0.25, 0.5, -3.0), (7.0,) * 12]
@@ -687,7 +825,7 @@ def test_packed_vectors_decode_in_bulk_as_the_general_decoder_and_the_archive_do
         (lambda m: m.replace(b',"value":"AAAAAAAA8D8="', b""), "value missing or null"),
     ],
 )
-def test_a_damaged_packed_vector_is_named(edit, why):
+def test_a_damaged_packed_vector_is_named(edit, why, scan):
     good = [_packed_movement(i, (1.0,), (1.0,)) for i in range(4)]
     bad = [*good[:2], edit(good[2]), good[3]]
     assert bad[2] != good[2]

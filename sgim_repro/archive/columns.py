@@ -6,7 +6,10 @@ regular expression built from the event's fields (JSON's grammar for integers, n
 to 3 digits, arrays of numbers, booleans, null where the field may be null; schema 3's packed vectors as base64
 strings), whose groups capture each value's text in the same pass; the values are then cast by polars
 (integers and floats parsed exactly, as a JSON parser does; packed vectors by
-:func:`unpack_column`). Any message it does not vouch for, or a cast that fails (an integer beyond 64 bits, a
+:func:`unpack_column`). That pass has two implementations that take the same messages and give the same
+frames: a C extension (``archive/_scan.c``: it checks each message and locates its values in one pass without
+the GIL, parses the integers, and hands the other texts to polars as Arrow string views), used where it was
+built (:data:`SCAN`), and polars' regular expression engine (``str.extract_groups``) otherwise. Any message it does not vouch for, or a cast that fails (an integer beyond 64 bits, a
 number beyond float64, which the general decoder refuses), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
 (missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
@@ -29,6 +32,15 @@ import pyarrow as pa
 
 from ..events import Event, vector_fields
 from .reader import ArchiveError
+
+try:  # built by the install where a C compiler is at hand (pyproject.toml's ext-modules)
+    from . import _scan
+except ImportError:  # pragma: no cover - depends on the install
+    _scan = None
+
+#: The C pass of the canonical decoder (``archive/_scan.c``), or None where the extension was not built (then
+#: polars' regular expressions do its work; the frames are the same). Tests set it to None to check the other.
+SCAN = _scan
 
 _INT = r"-?(?:0|[1-9][0-9]*)"
 _NUM = rf"{_INT}(?:\.[0-9]+)?(?:[eE][+-]?[0-9]{{1,3}})?"  # longer exponents: the general decoder decides
@@ -203,13 +215,105 @@ def message_views(data: bytes, start: np.ndarray, end: np.ndarray) -> pl.Series 
     return pl.Series("m", arr)
 
 
+#: Each canonical token kind's code in the C pass (``archive/_scan.c``).
+_SCAN_KINDS = {"int": "i", "float": "f", "str": "s", "bool": "b", "int?": "n", "vec": "v", "packed": "p"}
+
+
+@cache
+def _scan_spec(cls: type[Event], packed: bool) -> tuple[bytes, bytes, bytes] | None:
+    """The C pass's description of ``cls``'s canonical form: the kind codes, the literal texts, and where each
+    literal ends (little-endian uint32s); None if it has no canonical form."""
+    form = _canonical_form(cls, packed)
+    if form is None:
+        return None
+    fields = form[1]
+    kinds = "".join(_SCAN_KINDS[k] for _, k, _ in fields).encode()
+    literals = "".join(d for _, _, d in fields).encode()
+    ends = np.cumsum([len(d) for _, _, d in fields]).astype("<u4").tobytes()
+    return kinds, literals, ends
+
+
+def _scan_sources(msgs: list[bytes] | pl.Series) -> list | None:
+    """``msgs`` as the C pass takes them: a list of bytes as it is, a binary series as its chunks' Arrow views
+    and data buffers (no copy); None for a series it cannot read so (then the regular expressions decide)."""
+    if not isinstance(msgs, pl.Series):
+        return [msgs]
+    sources = []
+    for chunk in msgs.get_chunks():
+        arr = chunk.to_arrow(compat_level=pl.CompatLevel.newest())
+        if arr.type != pa.binary_view() or arr.offset or arr.null_count:
+            return None
+        buffers = arr.buffers()
+        sources.append((buffers[1], tuple(buffers[2:])))
+    return sources
+
+
+def _views(views: typing.Any, n: int, data: pa.Buffer, name: str) -> pl.Series:
+    """A string column from the C pass's Arrow views into ``data``."""
+    arr = pa.Array.from_buffers(pa.string_view(), n, [None, pa.py_buffer(views), data])
+    return pl.Series(name, arr)
+
+
+def _scanned(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool) -> pl.DataFrame | bool | None:
+    """The canonical decoder with the C pass: the frame, None if a message is not canonical, or False if the
+    pass cannot take these messages (then the regular expressions decide)."""
+    spec, sources = _scan_spec(cls, packed), _scan_sources(msgs)
+    if spec is None or sources is None:
+        return False
+    n = len(msgs)
+    got = SCAN.scan(sources, n, *spec)
+    if got is None:
+        return None
+    items, shared = got
+    shared = pa.py_buffer(shared)
+    schema = event_schema(cls)
+    columns, floats = {}, []
+    for (name, kind, _), item in zip(_canonical_form(cls, packed)[1], items, strict=True):
+        if kind == "int":
+            col = pl.Series(name, np.frombuffer(item, np.int64))
+        elif kind == "bool":
+            col = pl.Series(name, np.frombuffer(item, np.bool_))
+        elif kind == "int?":
+            values, valid, nulls = item
+            mask = pa.py_buffer(valid) if nulls else None
+            col = pl.Series(name, pa.Array.from_buffers(pa.int64(), n, [mask, pa.py_buffer(values)], nulls))
+        elif kind == "str":
+            col = _views(item[0], n, pa.py_buffer(item[1]), name)
+        elif kind == "float":
+            col = _views(item, n, shared, name).cast(pl.Float64)
+            floats.append(col)
+        elif kind == "vec":
+            views, offsets = item
+            flat = _views(views, len(views) // 16, shared, name).cast(pl.Float64)
+            floats.append(flat)
+            starts = pa.Array.from_buffers(pa.int64(), n + 1, [None, pa.py_buffer(offsets)])
+            col = pl.Series(name, pa.LargeListArray.from_arrays(starts, flat.to_arrow()))
+        else:  # packed: polars refuses what is not canonical base64
+            raw = _views(item, n, shared, name).str.decode("base64")
+            col = _unpack(raw, raw.bin.size())
+            if col is None:
+                return None
+        columns[name] = col
+    if not all(f.is_finite().all() for f in floats):
+        return None  # a number beyond float64: the general decoder decides
+    return pl.DataFrame([columns[name] for name in schema])
+
+
 def decode_canonical(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool = False) -> pl.DataFrame | None:
     """The canonical decoder: the frame, or None if a message is not in canonical form (``packed``: its float
     vectors as schema version 3 writes them).
 
-    One pass of the full-message pattern both checks every message and captures each value's text (an array's
-    without its brackets, a string's without its quotes), which polars then casts.
+    One pass both checks every message and locates each value's text (an array's without its brackets, a
+    string's without its quotes): the C pass (:data:`SCAN`), or else the full-message pattern, whose groups
+    capture the texts. polars then casts them.
     """
+    if SCAN is not None and len(msgs):
+        try:
+            got = _scanned(msgs, cls, packed)
+        except pl.exceptions.PolarsError:  # a cast out of range: the general decoder says what it makes of it
+            return None
+        if got is not False:
+            return got
     query = _canonical_query(cls, packed)
     if query is None:
         return None
