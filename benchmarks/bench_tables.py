@@ -7,7 +7,9 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
    hashed and decoded), beside the time to walk the same archives' records with ``mcap``'s stream reader
    with CRC checks (each file read from disk in both), and their ratio (the issue's target: 0.5 or less):
    the ratio of the medians, each round's own, a 95% bootstrap interval over the rounds, and what else ran on
-   the machine meanwhile (other processes' CPU and steal, from ``/proc/stat``).
+   the machine meanwhile (other processes' CPU and steal, from ``/proc/stat``). Where the canonical decoder's
+   C pass was built (``archive/_scan.c``), the cold build with the regex pass instead, interleaved, and the
+   ratio of the two.
 2. Warm loads from the Parquet cache: all eight tables as DataFrames, and as LazyFrames (the scans, then
    collected).
 3. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
@@ -194,8 +196,22 @@ def main() -> None:
         run(args)
 
 
-def run(args: argparse.Namespace) -> None:
+def regex_pass(fn):
+    """``fn`` with the canonical decoder's regex pass (columns.SCAN off), to compare with the C pass."""
+    from sgim_repro.archive import columns
 
+    def with_regexes():
+        scan, columns.SCAN = columns.SCAN, None
+        try:
+            return fn()
+        finally:
+            columns.SCAN = scan
+
+    return with_regexes
+
+
+def run(args: argparse.Namespace) -> None:
+    from sgim_repro.archive import columns
     from sgim_repro.archive import tables as T
     from sgim_repro.archive.reader import read_archive
     from sgim_repro.archive.tables import tables
@@ -205,7 +221,8 @@ def run(args: argparse.Namespace) -> None:
     print(
         f"tables decoded by {T.DECODERS} thread(s), {T.INFLIGHT} batch(es) queued per thread; batches of "
         f"{T.BATCH / 2**20:g} MiB pending, growing to 1/{T.BATCH_SHARE} of the bytes decoded, at most "
-        f"{T.BATCH_MAX / 2**20:g} MiB ({os.cpu_count()} CPUs)"
+        f"{T.BATCH_MAX / 2**20:g} MiB ({os.cpu_count()} CPUs); the canonical decoder's pass: "
+        + ("C (archive/_scan.c)" if columns.SCAN is not None else "regexes (the C extension was not built)")
     )
     ds = load(args.dataset, cache=False)
     paths = [ds.path / r["run"] / "events.mcap" for r in ds.index["runs"]]
@@ -220,6 +237,7 @@ def run(args: argparse.Namespace) -> None:
         "walk": [],
         "previous": [],
         "cold": [],
+        **({"cold, regex pass": []} if columns.SCAN is not None else {}),
         "warm": [],
         "lazy scans": [],
         "lazy collected": [],
@@ -229,6 +247,9 @@ def run(args: argparse.Namespace) -> None:
         rounds["walk"].append(timed(lambda: walk(paths)))
         rounds["previous"].append(timed(lambda: previous([(p.read_bytes(), p) for p in paths])))
         rounds["cold"].append(timed(lambda: Dataset(ds.path, ds.index, cache=False).tables()))
+        if "cold, regex pass" in rounds:
+            cold = regex_pass(lambda: Dataset(ds.path, ds.index, cache=False).tables())
+            rounds["cold, regex pass"].append(timed(cold))
         rounds["warm"].append(timed(lambda: Dataset(ds.path, ds.index).tables()))
         rounds["lazy scans"].append(timed(lambda: Dataset(ds.path, ds.index).tables(lazy=True)))
         rounds["lazy collected"].append(timed(lazy_all))
@@ -241,12 +262,22 @@ def run(args: argparse.Namespace) -> None:
         "walk": "walk the records (mcap stream reader, CRCs)",
         "previous": "previous pipeline (for reference)",
         "cold": "eight tables, cold (no Parquet cache)",
+        "cold, regex pass": "the same with the regex pass (not the C one)",
         "warm": "eight tables, warm (from the Parquet cache)",
         "lazy scans": "eight LazyFrames (cache checked, scans)",
         "lazy collected": "eight LazyFrames, collected",
     }
     for k, label in labels.items():
-        print(f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})")
+        if k in rounds:
+            print(
+                f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})"
+            )
+    if "cold, regex pass" in rounds:
+        lo, hi = interval(rounds["cold"], rounds["cold, regex pass"])
+        print(
+            f"  cold, C pass / regex pass = {med['cold'] / med['cold, regex pass']:.2f} (95% bootstrap interval "
+            f"{lo:.2f}-{hi:.2f})"
+        )
     ratios = [c / w for c, w in zip(rounds["cold"], rounds["walk"], strict=True)]
     print(
         f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less; the median of the rounds' own "

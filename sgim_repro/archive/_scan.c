@@ -68,14 +68,18 @@ static PyTypeObject BufferType = {
     .tp_doc = "memory made by the scan (read-only, the buffer protocol)",
 };
 
-/* A Buffer owning `data` (malloc'd, `size` bytes used), shrunk to its size; frees `data` on failure. */
+/* A Buffer owning `data` (malloc'd, `size` bytes used), shrunk to its size (a column may keep it as long as
+ * the table lives: none of the room it was given up front may stay with it); frees `data` on failure. */
 static PyObject *own(char *data, Py_ssize_t size) {
     Buffer *b = PyObject_New(Buffer, &BufferType);
     if (b == NULL) {
         free(data);
         return NULL;
     }
-    if (size > 0) {
+    if (size == 0) {
+        free(data);
+        data = NULL;
+    } else {
         char *shrunk = realloc(data, (size_t)size);
         data = shrunk ? shrunk : data;
     }
@@ -106,7 +110,7 @@ typedef struct {
     uint8_t *valid;   /* 'n': bitmap */
     Py_ssize_t nulls; /* 'n' */
     int64_t *offsets; /* 'v': count + 1 */
-    size_t nviews, capviews; /* 'v': numbers so far, room */
+    size_t nviews;    /* 'v': numbers so far */
     Data *data;       /* where its texts go */
 } Field;
 
@@ -178,7 +182,7 @@ static inline void keep(uint8_t *view, const uint8_t *p, size_t n, Data *d) {
     d->size += n;
 }
 
-/* 1 if every message is canonical (the fields filled), 0 if one is not, -1 out of memory. */
+/* 1 if every message is canonical (the fields filled), 0 if one is not. */
 static int scan_all(const Msg *msgs, Py_ssize_t count, Field *fields, int nfields) {
     for (Py_ssize_t i = 0; i < count; i++) {
         const uint8_t *p = msgs[i].p, *e = p + msgs[i].n;
@@ -246,13 +250,6 @@ static int scan_all(const Msg *msgs, Py_ssize_t count, Field *fields, int nfield
                     for (;;) {
                         q = number(p, e);
                         if (q == NULL) return 0;
-                        if (fd->nviews == fd->capviews) {
-                            size_t cap = fd->capviews ? 2 * fd->capviews : 1024;
-                            uint8_t *grown = realloc(fd->views, 16 * cap);
-                            if (grown == NULL) return -1;
-                            fd->views = grown;
-                            fd->capviews = cap;
-                        }
                         keep(fd->views + 16 * fd->nviews++, p, (size_t)(q - p), fd->data);
                         p = q;
                         if (p < e && *p == ',') {
@@ -437,8 +434,11 @@ static PyObject *scan(PyObject *self, PyObject *args) {
             if (fd->views == NULL) goto nomem;
             break;
         case 'v':
+            /* a number takes a byte and its separator: room for total / 2 of them (only the pages written
+             * are ever touched, and the block is shrunk to the numbers' views at the end) */
             fd->offsets = calloc(n + 1, 8);
-            if (fd->offsets == NULL) goto nomem;
+            fd->views = malloc(16 * (total / 2 + 1));
+            if (fd->offsets == NULL || fd->views == NULL) goto nomem;
             break;
         default:
             PyErr_Format(PyExc_ValueError, "scan: unknown kind code %c", fd->kind);
@@ -448,7 +448,6 @@ static PyObject *scan(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS;
     ok = scan_all(msgs, count, fields, nfields);
     Py_END_ALLOW_THREADS;
-    if (ok < 0) goto nomem;
     if (ok == 0) {
         out = Py_NewRef(Py_None);
         goto done;
