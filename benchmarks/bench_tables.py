@@ -197,15 +197,18 @@ def main() -> None:
 
 
 def regex_pass(fn):
-    """``fn`` with the canonical decoder's regex pass (columns.SCAN off), to compare with the C pass."""
+    """``fn`` with the canonical decoder's regex pass (columns.SCAN off) and that pass's default decoding
+    threads (tables.DECODERS), to compare with the C pass."""
     from sgim_repro.archive import columns
+    from sgim_repro.archive import tables as T
 
     def with_regexes():
-        scan, columns.SCAN = columns.SCAN, None
+        scan, threads = columns.SCAN, T.DECODERS
+        columns.SCAN, T.DECODERS = None, min(4, os.cpu_count() or 1)
         try:
             return fn()
         finally:
-            columns.SCAN = scan
+            columns.SCAN, T.DECODERS = scan, threads
 
     return with_regexes
 

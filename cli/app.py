@@ -86,8 +86,11 @@ app = typer.Typer(
 def _version(value: bool) -> None:
     if value:
         from sgim_repro import __version__
+        from sgim_repro.archive.columns import SCAN
 
-        typer.echo(f"sgim-repro {__version__}")
+        # the one build-dependent part: tables decode as fast as the install allows (the same tables either way)
+        built = "with" if SCAN is not None else "without (no C compiler at install: slower table builds)"
+        typer.echo(f"sgim-repro {__version__} ({built} the C extension sgim_repro.archive._scan)")
         raise typer.Exit()
 
 

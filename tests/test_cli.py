@@ -274,3 +274,15 @@ def test_inspect_names_the_record_schema_and_its_clock(tmp_path):
     assert res.exit_code == 0, res.output
     assert "schema           1 (log_time = movement index (read as ns" in res.output
     assert json.loads(runner.invoke(app, ["inspect", str(old), "--json"]).output)["schema_version"] == 1
+
+
+@pytest.mark.parametrize("built", [True, False])
+def test_version_says_whether_the_c_extension_was_built(monkeypatch, built):
+    from sgim_repro import __version__
+    from sgim_repro.archive import columns
+
+    monkeypatch.setattr(columns, "SCAN", object() if built else None)
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0
+    assert res.output.startswith(f"sgim-repro {__version__} (with the C extension") == built
+    assert ("without (no C compiler at install" in res.output) == (not built)

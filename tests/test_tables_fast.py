@@ -627,6 +627,15 @@ def test_the_c_pass_reads_numbers_as_the_regexes_do(goal):
 
 
 @needs_c
+def test_the_c_pass_takes_more_numbers_than_it_made_room_for():
+    """Its room for the numbers' views is an estimate (a number per 8 bytes): one-digit numbers overflow it."""
+    goals = [b"[" + b",".join([b"0", b"1"] * (250 * (i + 1))) + b"]" for i in range(3)]
+    df = _both_passes([DECISION % (g, b"1") for g in goals], Decision)
+    assert df["goal"].list.len().to_list() == [500, 1000, 1500]
+    assert df["goal"].list.sum().to_list() == [250.0, 500.0, 750.0]
+
+
+@needs_c
 @pytest.mark.parametrize("kind", ["", "a", "x" * 12, "y" * 13, " !#$%&'()*+-./09:;<=>?@AZ[]^_`az{|}~", "x\\y", "\x7f"])
 def test_the_c_pass_reads_strings_as_the_regexes_do(kind):
     """Every printable ASCII byte but the quote and the backslash, at the 12-byte line of Arrow's inline views;

@@ -110,7 +110,7 @@ typedef struct {
     uint8_t *valid;   /* 'n': bitmap */
     Py_ssize_t nulls; /* 'n' */
     int64_t *offsets; /* 'v': count + 1 */
-    size_t nviews;    /* 'v': numbers so far */
+    size_t nviews, capviews; /* 'v': numbers so far, room */
     Data *data;       /* where its texts go */
 } Field;
 
@@ -182,7 +182,7 @@ static inline void keep(uint8_t *view, const uint8_t *p, size_t n, Data *d) {
     d->size += n;
 }
 
-/* 1 if every message is canonical (the fields filled), 0 if one is not. */
+/* 1 if every message is canonical (the fields filled), 0 if one is not, -1 out of memory. */
 static int scan_all(const Msg *msgs, Py_ssize_t count, Field *fields, int nfields) {
     for (Py_ssize_t i = 0; i < count; i++) {
         const uint8_t *p = msgs[i].p, *e = p + msgs[i].n;
@@ -250,6 +250,13 @@ static int scan_all(const Msg *msgs, Py_ssize_t count, Field *fields, int nfield
                     for (;;) {
                         q = number(p, e);
                         if (q == NULL) return 0;
+                        if (fd->nviews == fd->capviews) { /* past the estimate: grown (copied) */
+                            size_t cap = 2 * fd->capviews;
+                            uint8_t *grown = realloc(fd->views, 16 * cap);
+                            if (grown == NULL) return -1;
+                            fd->views = grown;
+                            fd->capviews = cap;
+                        }
                         keep(fd->views + 16 * fd->nviews++, p, (size_t)(q - p), fd->data);
                         p = q;
                         if (p < e && *p == ',') {
@@ -287,14 +294,21 @@ static void free_fields(Field *fields, int nfields, Data *datas, int ndatas) {
     for (int d = 0; d < ndatas; d++) free(datas[d].data);
 }
 
-/* The messages of `sources` into `msgs` (count of them); the buffers they point into held in `held`. */
-static int collect(PyObject *sources, Msg *msgs, Py_ssize_t count, Py_buffer *held, Py_ssize_t *nheld) {
+/* The messages of `sources` into `msgs` (count of them); the buffers they point into held in `held`, and
+ * copies of the lists of bytes (holding their messages while the GIL is released) appended to `alive`. */
+static int collect(PyObject *sources, Msg *msgs, Py_ssize_t count, Py_buffer *held, Py_ssize_t *nheld,
+                   PyObject *alive) {
     Py_ssize_t at = 0;
     for (Py_ssize_t s = 0; s < PyList_GET_SIZE(sources); s++) {
         PyObject *src = PyList_GET_ITEM(sources, s);
         if (PyList_Check(src)) {
-            for (Py_ssize_t j = 0; j < PyList_GET_SIZE(src); j++) {
-                PyObject *m = PyList_GET_ITEM(src, j);
+            PyObject *copy = PyList_GetSlice(src, 0, PY_SSIZE_T_MAX);
+            if (copy == NULL) return -1;
+            int appended = PyList_Append(alive, copy);
+            Py_DECREF(copy);
+            if (appended < 0) return -1;
+            for (Py_ssize_t j = 0; j < PyList_GET_SIZE(copy); j++) {
+                PyObject *m = PyList_GET_ITEM(copy, j);
                 if (!PyBytes_Check(m)) {
                     PyErr_SetString(PyExc_TypeError, "scan: a message is not bytes");
                     return -1;
@@ -377,13 +391,14 @@ static PyObject *scan(PyObject *self, PyObject *args) {
     Field *fields = calloc((size_t)nfields, sizeof(Field));
     Data *datas = calloc((size_t)nfields + 1, sizeof(Data)); /* [0]: shared; then one per 's' field */
     Py_ssize_t nheld = 0;
-    PyObject *out = NULL;
+    PyObject *out = NULL, *alive = PyList_New(0);
     int ndatas = 1, ok = -1;
+    if (alive == NULL) goto done;
     if (msgs == NULL || held == NULL || fields == NULL || datas == NULL) {
         PyErr_NoMemory();
         goto done;
     }
-    if (collect(sources, msgs, count, held, &nheld) < 0) goto done;
+    if (collect(sources, msgs, count, held, &nheld, alive) < 0) goto done;
     size_t total = 0;
     for (Py_ssize_t i = 0; i < count; i++) total += (size_t)msgs[i].n;
     if (total > (size_t)INT32_MAX) { /* a view's offset is 32 bits */
@@ -434,10 +449,12 @@ static PyObject *scan(PyObject *self, PyObject *args) {
             if (fd->views == NULL) goto nomem;
             break;
         case 'v':
-            /* a number takes a byte and its separator: room for total / 2 of them (only the pages written
-             * are ever touched, and the block is shrunk to the numbers' views at the end) */
+            /* room for a number per 8 bytes of messages (the records' numbers take 15-25 bytes each with
+             * their separator): grown if more come; only the pages written are touched, and the block is
+             * shrunk to the numbers' views at the end */
+            fd->capviews = total / 8 + 16;
             fd->offsets = calloc(n + 1, 8);
-            fd->views = malloc(16 * (total / 2 + 1));
+            fd->views = malloc(16 * fd->capviews);
             if (fd->offsets == NULL || fd->views == NULL) goto nomem;
             break;
         default:
@@ -448,6 +465,7 @@ static PyObject *scan(PyObject *self, PyObject *args) {
     Py_BEGIN_ALLOW_THREADS;
     ok = scan_all(msgs, count, fields, nfields);
     Py_END_ALLOW_THREADS;
+    if (ok < 0) goto nomem;
     if (ok == 0) {
         out = Py_NewRef(Py_None);
         goto done;
@@ -520,6 +538,7 @@ nomem:
     PyErr_NoMemory();
 done:
     for (Py_ssize_t h = 0; h < nheld; h++) PyBuffer_Release(&held[h]);
+    Py_XDECREF(alive);
     if (fields) free_fields(fields, nfields, datas, ndatas);
     else if (datas) free(datas[0].data);
     free(datas);

@@ -294,7 +294,7 @@ def _scanned(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool) -> p
             if col is None:
                 return None
         columns[name] = col
-    if not all(f.is_finite().all() for f in floats):
+    if not all(np.isfinite(f.to_numpy()).all() for f in floats):  # numpy's: a fraction of a polars query's cost
         return None  # a number beyond float64: the general decoder decides
     return pl.DataFrame([columns[name] for name in schema])
 

@@ -9,7 +9,7 @@ outcome type (``throw``, ``place``, ...), the record's word. The ``evaluations``
 
 Built from columns: each table's messages are decoded in batches (from :data:`BATCH` bytes, growing with the
 data), many runs' messages in one call (:func:`~sgim_repro.archive.columns.decode`: checked against the schema,
-never inferred), by :data:`DECODERS` threads while the next archives are read (the same frames, in the same
+never inferred), by :data:`DECODERS` thread(s) while the next archives are read (the same frames, in the same
 order, as in one thread), and the key columns are attached at the end; only the runs and evaluations
 tables (a row per run, a few hundred rows per run) go through Python objects. Archives are taken one at a
 time, so an iterable that reads them lazily keeps one archive in memory besides the tables. A message that
@@ -39,7 +39,7 @@ from ..events import (
     Movement,
     RegionSplit,
 )
-from .columns import checked_ndjson, decode_canonical, event_schema, message_views
+from .columns import SCAN, checked_ndjson, decode_canonical, event_schema, message_views
 from .reader import Archive, ArchiveError, read_archive, read_archive_streaming
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
@@ -56,9 +56,13 @@ BATCH_SHARE = 64
 #: See :data:`BATCH`.
 BATCH_MAX = 8 << 20
 #: Threads decoding batches while the archives are read, by default (``tables(decoders=...)``; 0: decode in the
-#: reading thread). polars and numpy release the GIL while they decode, so on two cores the reading (zstd, CRC,
-#: splitting) and two batches' decoding overlap.
-DECODERS = min(4, os.cpu_count() or 1)
+#: reading thread). The canonical decoder's C pass (:data:`~sgim_repro.archive.columns.SCAN`) and polars'
+#: casts release the GIL, and with that pass one thread keeps up with the reading (zstd, CRC, splitting, the
+#: walk's Python), which is then the slowest stage: more threads only contend for the GIL (measured on 2 cores:
+#: the quick dataset's cold build 0.42 s decoding in the reading thread, 0.44 s with 1 thread, 0.46-0.50 s
+#: with 2; a million movements from a path 1.57 s, 0.99 s, 0.94 s). With the regex pass, decoding is the
+#: slowest stage: up to 4 threads (quick: 0.56 s with 2 against 0.71 s with 1).
+DECODERS = 1 if SCAN is not None else min(4, os.cpu_count() or 1)
 #: Batches handed to the decoders beyond those being decoded, per decoder, before the reading waits.
 INFLIGHT = 1
 
