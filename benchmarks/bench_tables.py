@@ -24,6 +24,8 @@ In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the 
 6. The dataset's runs re-written in the current record schema (the same events; the shipped ``quick`` is
    schema 1, whose float vectors are JSON numbers): cold tables against the walk, and their size.
 
+Parts 1, 3 and 6 each say what else ran on the machine during their rounds.
+
     python benchmarks/bench_tables.py [--dataset quick] [--repeat 5] [--million 1000000]
 
 The datasets and the tables' cache go to a temporary ``XDG_CACHE_HOME`` (the user's cache is not touched).
@@ -302,9 +304,11 @@ def run(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory(prefix="sgim-bench-rewrite-") as tmp:
         again = rewrite(paths, Path(tmp))
         now: dict[str, list[float]] = {"walk": [], "cold": []}
+        load0, cpu0 = machine(), time.process_time()
         for _ in range(args.repeat):
             now["walk"].append(timed(lambda: walk(again)))
             now["cold"].append(timed(lambda: tables(again)))
+        load = beside(load0, time.process_time() - cpu0)
         med2 = {k: statistics.median(v) for k, v in now.items()}
         size2 = sum(p.stat().st_size for p in again)
         print(f"the same runs written in record schema {SCHEMA_VERSION}, archives {size2 / 1e6:.1f} MB:")
@@ -316,6 +320,7 @@ def run(args: argparse.Namespace) -> None:
             f"  cold / walk = {med2['cold'] / med2['walk']:.2f}; archive size per 10,000 movements: "
             f"{size2 / n_moves * 1e4 / 1e6:.2f} MB"
         )
+        print(f"  during these rounds: {load}")
 
     if args.million:
         big = args.million_archive
@@ -331,6 +336,7 @@ def run(args: argparse.Namespace) -> None:
         from sgim_repro.events import Movement
 
         one: dict[str, list[float]] = {"walk": [], "file": [], "read": [], "table": [], "previous table": []}
+        load0, cpu0 = machine(), time.process_time()
         for _ in range(max(1, min(args.repeat, 3))):
             one["walk"].append(timed(lambda: walk([big])))
             one["file"].append(timed(lambda: tables([big])))
@@ -345,6 +351,7 @@ def run(args: argparse.Namespace) -> None:
             checked_ndjson(msgs, Movement, big, Movement.TOPIC in arc.packed)
             one["previous table"].append(time.perf_counter() - t0)
             del arc, msgs
+        load = beside(load0, time.process_time() - cpu0)
         m1 = {k: statistics.median(v) for k, v in one.items()}
         size = big.stat().st_size
         print(
@@ -364,6 +371,7 @@ def run(args: argparse.Namespace) -> None:
             f"read_archive + tables {m1['read'] + m1['table']:.2f} s; the table step / previous decoder "
             f"{m1['table'] / m1['previous table']:.2f}"
         )
+        print(f"  during these rounds: {load}")
         print(f"  peak memory of tables([path]) {peak_memory('archive', str(big))}")
 
 
