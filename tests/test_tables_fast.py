@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import io
+import os
 import random
 import types
 import typing
@@ -567,6 +568,14 @@ def _both_passes(msgs, cls, packed=False):
 
 
 needs_c = pytest.mark.skipif(columns._scan is None, reason="the C extension was not built (no C compiler at install)")
+
+
+@pytest.mark.skipif(
+    not os.environ.get("SGIM_REPRO_REQUIRE_C"), reason="SGIM_REPRO_REQUIRE_C is not set (.ci/run sets it)"
+)
+def test_the_c_extension_was_built_where_it_is_required():
+    """On CI's machines (a C compiler at hand) the install builds the C pass: the C tests cannot skip there."""
+    assert columns._scan is not None, "sgim_repro.archive._scan was not built: see the install's build log"
 
 
 @needs_c

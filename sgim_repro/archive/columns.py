@@ -5,11 +5,14 @@ ASCII strings without escapes; ``sgim_repro.config.canonical_json``): every mess
 regular expression built from the event's fields (JSON's grammar for integers, numbers with exponents of up
 to 3 digits, arrays of numbers, booleans, null where the field may be null; schema 3's packed vectors as base64
 strings), whose groups capture each value's text in the same pass; the values are then cast by polars
-(integers and floats parsed exactly, as a JSON parser does; packed vectors by
-:func:`unpack_column`). That pass has two implementations that take the same messages and give the same
-frames: a C extension (``archive/_scan.c``: it checks each message and locates its values in one pass without
-the GIL, parses the integers, and hands the other texts to polars as Arrow string views), used where it was
-built (:data:`SCAN`), and polars' regular expression engine (``str.extract_groups``) otherwise. Any message it does not vouch for, or a cast that fails (an integer beyond 64 bits, a
+(integers and floats parsed exactly, as a JSON parser does; packed vectors by :func:`unpack_column`).
+
+That pass has two implementations that take the same messages and give the same frames: a C extension
+(``archive/_scan.c``: it checks each message and locates its values in one pass without the GIL, parses the
+integers, and hands the other texts to polars as Arrow string views), used where it was built (:data:`SCAN`),
+and polars' regular expression engine (``str.extract_groups``) otherwise.
+
+Any message the canonical decoder does not vouch for, or a cast that fails (an integer beyond 64 bits, a
 number beyond float64, which the general decoder refuses), sends the whole batch to the general decoder:
 ``polars.read_ndjson`` with the explicit schema, followed by the checks that turn a foreign or damaged message
 (missing fields, wrong types or shapes) into an :class:`~sgim_repro.archive.reader.ArchiveError` naming the
@@ -261,7 +264,10 @@ def _scanned(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool) -> p
     if spec is None or sources is None:
         return False
     n = len(msgs)
-    got = SCAN.scan(sources, n, *spec)
+    try:
+        got = SCAN.scan(sources, n, *spec)
+    except OverflowError:  # 2 GiB of messages or more in one call: beyond its 32-bit offsets
+        return False
     if got is None:
         return None
     items, shared = got
