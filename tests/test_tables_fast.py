@@ -635,6 +635,57 @@ def test_the_c_pass_reads_numbers_as_the_regexes_do(goal):
         assert df["goal"].to_list() == [json.loads(goal, parse_int=float), [2.0]]
 
 
+def _strategy(tp):
+    """A hypothesis strategy for an event field's type (any value the writer may meet)."""
+    from hypothesis import strategies as st
+
+    if tp is int:
+        return st.integers(-(2**63), 2**63 - 1)
+    if tp is float:
+        return st.floats(allow_nan=False, allow_infinity=False)
+    if tp is bool:
+        return st.booleans()
+    if tp is str:  # printable ASCII mostly (canonical); quotes, backslashes and others escaped by JSON (not)
+        return st.text(st.sampled_from([*map(chr, range(32, 127)), "\n", "\u00e9", "\x7f"]), max_size=20)
+    if typing.get_origin(tp) is tuple:
+        return st.lists(_strategy(typing.get_args(tp)[0]), max_size=12).map(tuple)
+    args = [a for a in typing.get_args(tp) if a is not type(None)]
+    return st.one_of(st.none(), _strategy(args[0]))
+
+
+@needs_c
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("cls", list(T.EVENT_TABLES.values()), ids=lambda c: c.TOPIC)
+def test_the_two_passes_and_the_general_decoder_agree_on_any_written_events(cls, version):
+    """Random events of every table, written as the writer writes them (schema 2: vectors as numbers; 3:
+    packed), extremes included (int64's bounds, the largest and smallest floats, -0.0, empty vectors, strings
+    JSON escapes): both passes give the same frame or both refuse, and a frame is the general decoder's."""
+    import dataclasses as dc
+
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    from sgim_repro.config import canonical_json
+    from sgim_repro.events import message_fields
+
+    hints = typing.get_type_hints(cls)
+    event = st.builds(cls, **{f.name: _strategy(hints[f.name]) for f in dc.fields(cls)})
+    packed = version == 3 and bool(columns.vector_fields(cls))
+
+    @settings(max_examples=40, deadline=None, derandomize=True)
+    @given(st.lists(event, min_size=1, max_size=8))
+    def check(events):
+        msgs = [canonical_json(message_fields(e, version)).encode() for e in events]
+        df = _both_passes(msgs, cls, packed)
+        seen.add(df is not None)
+        if df is not None:
+            assert df.equals(columns.checked_ndjson(msgs, cls, Path("x"), packed))
+
+    seen = set()
+    check()
+    assert True in seen  # most batches are canonical (those with an escaped string are not)
+
+
 @needs_c
 def test_the_c_pass_takes_more_numbers_than_it_made_room_for():
     """Its room for the numbers' views is an estimate (a number per 8 bytes): one-digit numbers overflow it."""

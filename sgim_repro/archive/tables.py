@@ -59,8 +59,8 @@ BATCH_MAX = 8 << 20
 #: reading thread). The canonical decoder's C pass (:data:`~sgim_repro.archive.columns.SCAN`) and polars'
 #: casts release the GIL, and with that pass one thread keeps up with the reading (zstd, CRC, splitting, the
 #: walk's Python), which is then the slowest stage: more threads only contend for the GIL (measured on 2 cores:
-#: the quick dataset's cold build 0.42 s decoding in the reading thread, 0.44 s with 1 thread, 0.46-0.50 s
-#: with 2; a million movements from a path 1.57 s, 0.99 s, 0.94 s). With the regex pass, decoding is the
+#: the quick dataset's cold build 0.42 s decoding in the calling thread, 0.44 s with 1 thread, 0.46-0.50 s
+#: with 2; a million movements from a path 1.57 s, 0.99 s, 0.94 s; again 1.07 s with 1, 1.10 s with 2). With the regex pass, decoding is the
 #: slowest stage: up to 4 threads (quick: 0.56 s with 2 against 0.71 s with 1).
 DECODERS = 1 if SCAN is not None else min(4, os.cpu_count() or 1)
 #: Batches handed to the decoders beyond those being decoded, per decoder, before the reading waits.
