@@ -206,7 +206,7 @@ def regex_pass(fn):
 
     def with_regexes():
         scan, threads = columns.SCAN, T.DECODERS
-        columns.SCAN, T.DECODERS = None, min(4, os.cpu_count() or 1)
+        columns.SCAN, T.DECODERS = None, T.default_decoders(c_pass=False)
         try:
             return fn()
         finally:

@@ -144,12 +144,15 @@ def as_version(path: Path, version: int, root: Path) -> Path:
 
 
 # ----- fixtures -------------------------------------------------------------------------------------------------
+NOT_BUILT = "the C extension sgim_repro.archive._scan was not built (no C compiler at install)"
+
+
 @pytest.fixture(params=["c", "regex"])
 def scan(request, monkeypatch):
     """The canonical decoder's pass: the C extension's (skipped where it was not built) or the regexes'."""
     if request.param == "c":
         if columns._scan is None:
-            pytest.skip("the C extension sgim_repro.archive._scan was not built (no C compiler at install)")
+            pytest.skip(NOT_BUILT)
         monkeypatch.setattr(columns, "SCAN", columns._scan)
     else:
         monkeypatch.setattr(columns, "SCAN", None)
@@ -567,7 +570,7 @@ def _both_passes(msgs, cls, packed=False):
     return c
 
 
-needs_c = pytest.mark.skipif(columns._scan is None, reason="the C extension was not built (no C compiler at install)")
+needs_c = pytest.mark.skipif(columns._scan is None, reason=NOT_BUILT)
 
 
 @pytest.mark.skipif(
@@ -734,7 +737,7 @@ def test_the_c_pass_reads_a_series_of_many_chunks_and_buffers_in_place(runs, tmp
 
 @needs_c
 def test_the_c_pass_refuses_bad_arguments():
-    spec = columns._scan_spec(Decision, False)
+    spec = columns._scan_spec(Decision, False)[1]
     assert columns._scan.scan([[]], 0, *spec) is not None  # no messages: empty columns
     with pytest.raises(ValueError, match="do not hold"):
         columns._scan.scan([[b"{}"]], 2, *spec)

@@ -223,9 +223,12 @@ _SCAN_KINDS = {"int": "i", "float": "f", "str": "s", "bool": "b", "int?": "n", "
 
 
 @cache
-def _scan_spec(cls: type[Event], packed: bool) -> tuple[bytes, bytes, bytes] | None:
-    """The C pass's description of ``cls``'s canonical form: the kind codes, the literal texts, and where each
-    literal ends (little-endian uint32s); None if it has no canonical form."""
+def _scan_spec(
+    cls: type[Event], packed: bool
+) -> tuple[tuple[tuple[str, str, str], ...], tuple[bytes, bytes, bytes]] | None:
+    """``cls``'s canonical fields (:func:`_canonical_form`'s) and the C pass's description of them: the kind
+    codes, the literal texts, and where each literal ends (little-endian uint32s); None if it has no canonical
+    form."""
     form = _canonical_form(cls, packed)
     if form is None:
         return None
@@ -233,7 +236,7 @@ def _scan_spec(cls: type[Event], packed: bool) -> tuple[bytes, bytes, bytes] | N
     kinds = "".join(_SCAN_KINDS[k] for _, k, _ in fields).encode()
     literals = "".join(d for _, _, d in fields).encode()
     ends = np.cumsum([len(d) for _, _, d in fields]).astype("<u4").tobytes()
-    return kinds, literals, ends
+    return fields, (kinds, literals, ends)
 
 
 def _scan_sources(msgs: list[bytes] | pl.Series) -> list | None:
@@ -263,9 +266,10 @@ def _scanned(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool) -> p
     spec, sources = _scan_spec(cls, packed), _scan_sources(msgs)
     if spec is None or sources is None:
         return False
+    fields, codes = spec
     n = len(msgs)
     try:
-        got = SCAN.scan(sources, n, *spec)
+        got = SCAN.scan(sources, n, *codes)
     except OverflowError:  # 2 GiB of messages or more in one call: beyond its 32-bit offsets
         return False
     if got is None:
@@ -274,7 +278,7 @@ def _scanned(msgs: list[bytes] | pl.Series, cls: type[Event], packed: bool) -> p
     shared = pa.py_buffer(shared)
     schema = event_schema(cls)
     columns, floats = {}, []
-    for (name, kind, _), item in zip(_canonical_form(cls, packed)[1], items, strict=True):
+    for (name, kind, _), item in zip(fields, items, strict=True):
         if kind == "int":
             col = pl.Series(name, np.frombuffer(item, np.int64))
         elif kind == "bool":

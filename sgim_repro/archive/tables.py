@@ -55,6 +55,8 @@ BATCH = 512 << 10
 BATCH_SHARE = 64
 #: See :data:`BATCH`.
 BATCH_MAX = 8 << 20
+
+
 #: Threads decoding batches while the archives are read, by default (``tables(decoders=...)``; 0: decode in the
 #: reading thread). The canonical decoder's C pass (:data:`~sgim_repro.archive.columns.SCAN`) and polars'
 #: casts release the GIL, and with that pass one thread keeps up with the reading (zstd, CRC, splitting, the
@@ -62,7 +64,12 @@ BATCH_MAX = 8 << 20
 #: the quick dataset's cold build 0.42 s decoding in the calling thread, 0.44 s with 1 thread, 0.46-0.50 s
 #: with 2; a million movements from a path 1.57 s, 0.99 s, 0.94 s; again 1.07 s with 1, 1.10 s with 2). With the regex pass, decoding is the
 #: slowest stage: up to 4 threads (quick: 0.56 s with 2 against 0.71 s with 1).
-DECODERS = 1 if SCAN is not None else min(4, os.cpu_count() or 1)
+def default_decoders(c_pass: bool) -> int:
+    """The default number of decoding threads (:data:`DECODERS`) with the C pass or with the regex pass."""
+    return 1 if c_pass else min(4, os.cpu_count() or 1)
+
+
+DECODERS = default_decoders(SCAN is not None)
 #: Batches handed to the decoders beyond those being decoded, per decoder, before the reading waits.
 INFLIGHT = 1
 
