@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from . import __version__
 from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
-from .env.base import Outcome, OutcomeSpace, Request, normalised_distance
+from .env.base import Outcome, OutcomeSpace, Request, normalised_distance, rest_distance
 from .env.reach import ReachConfig
 from .env.registry import ENV_EXPECT, EnvError, factory_world, is_builtin, is_env_spec, provenance
 from .env.tabletop import TabletopConfig
@@ -154,6 +154,16 @@ class RunConfig(Config):
         check=lambda v: v >= 1,
         expect=">= 1",
     )
+    empty_subspace: Literal["diagonal", "rest"] = option(
+        "diagonal",
+        "Evaluation while no movement of a benchmark point's type is stored: diagonal, its error is 1 (the whole "
+        "diagonal); rest, the nearest stored movement of any type by rest position, its error the rest-position "
+        "distance (both types are rest positions in the same polar coordinates). The paper does not say; claim 3's "
+        "'almost flat' cells depend on it (docs/claims.md). Evaluation touches no learner state: the movements are "
+        "the same under either rule.",
+        "ours",
+        sparse=True,
+    )
     learner: LearnerConfig = field(default_factory=LearnerConfig, metadata={"doc": "The learner.", "tag": "ours"})
     tabletop: TabletopConfig = field(
         default_factory=TabletopConfig, metadata={"doc": "The tabletop arm.", "tag": "ours"}
@@ -277,21 +287,24 @@ class _Run:
         )
         return d
 
+    def _executed_error(self, space: OutcomeSpace, point, i: int, by_rest: bool) -> float:
+        """Error at a benchmark point when movement ``i`` is executed again (a noisy world): type-aware, or the
+        rest-position distance (``by_rest``: an empty subspace under the ``rest`` rule); 1.0 when ``i`` < 0."""
+        if i < 0:
+            return 1.0
+        o = self.env.execute(self.memory.policy(i), self.rng_eval)
+        return rest_distance(space, tuple(point), o.value) if by_rest else normalised_distance(space, tuple(point), o)
+
     def evaluate(self) -> None:
         errors = {}
         for kind, pts in self.bench.items():
             space = self.spaces[kind]
-            err, ids = self.memory.inverse_errors(space, pts)
+            empty = self.cfg.empty_subspace
+            err, ids = self.memory.inverse_errors(space, pts, empty)
             if not self.env.deterministic:  # re-execute the neighbours with the evaluation's own noise
+                by_rest = empty == "rest" and self.memory.count(kind) == 0
                 err = np.asarray(
-                    [
-                        1.0
-                        if i < 0
-                        else normalised_distance(
-                            space, tuple(pt), self.env.execute(self.memory.policy(int(i)), self.rng_eval)
-                        )
-                        for pt, i in zip(pts, ids, strict=True)
-                    ]
+                    [self._executed_error(space, pt, int(i), by_rest) for pt, i in zip(pts, ids, strict=True)]
                 )
             errors[kind] = float(np.mean(err))
         mean = sum(errors.values()) / len(errors)

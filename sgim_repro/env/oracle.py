@@ -126,12 +126,19 @@ def reach(
     return OracleResult(tuple(p), o, err, evals, err <= tolerance)
 
 
-def grid_targets(space: OutcomeSpace, n: int) -> list[tuple[float, ...]]:
-    """An ``n x n`` grid at the centres of the cells of the normalised box (row-major, first dim slowest)."""
+def grid_targets(
+    space: OutcomeSpace, n: int, extent: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 1.0), (0.0, 1.0))
+) -> list[tuple[float, ...]]:
+    """An ``n x n`` grid at the centres of the cells of a box (row-major, first dim slowest).
+
+    ``extent`` is the box per dimension, as fractions of the subspace's normalised range (the whole
+    subspace by default).
+    """
+    (a0, b0), (a1, b1) = extent
     pts = []
     for i in range(n):
         for j in range(n):
-            pts.append(space.denormalise(((i + 0.5) / n, (j + 0.5) / n)))
+            pts.append(space.denormalise((a0 + (b0 - a0) * (i + 0.5) / n, a1 + (b1 - a1) * (j + 0.5) / n)))
     return pts
 
 

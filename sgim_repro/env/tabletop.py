@@ -121,6 +121,17 @@ class TabletopConfig(Config):
         check=lambda v: 0 <= v[0] < v[1],
         expect="0 <= low < high",
     )
+    release_noise: float = option(
+        0.0,
+        "Outcome noise: each component of the ball's velocity at release is multiplied by (1 + this x N(0, 1)), "
+        "drawn from the run's environment generator, before the place/throw test and the slide (0: noise-free; "
+        "a world study variant, docs/study/world.md). Executions without a generator (the oracle building the "
+        "teachers and benchmark) are noise-free.",
+        "ours",
+        check=lambda v: 0 <= v < 1,
+        expect="in [0, 1)",
+        sparse=True,
+    )
     slide: Literal["closed_form", "simulated"] = option(
         "closed_form",
         "Ball slide after release: closed form, or stepped in pymunk (identical to ~1e-12 m, slower).",
@@ -241,6 +252,7 @@ class TabletopArm:
     def __init__(self, config: TabletopConfig | None = None, body: ArmBody = LEARNER_BODY) -> None:
         self.config = cfg = config or TabletopConfig()
         self.body = body
+        self.deterministic = cfg.release_noise == 0.0
         if not body.release_clock > 0 or not math.isfinite(body.release_clock):
             raise ValueError(f"ArmBody.release_clock must be a positive number, got {body.release_clock!r}")
         self.dt = 1.0 / cfg.physics_hz
@@ -386,11 +398,12 @@ class TabletopArm:
 
     # ----- execution -------------------------------------------------------------------------------
     def execute(self, policy: np.ndarray, rng: np.random.Generator | None = None, *, trace: bool = False) -> Outcome:
-        """Run one movement; deterministic (``rng`` is unused).
+        """Run one movement; deterministic unless ``TabletopConfig.release_noise`` > 0 and ``rng`` is given.
 
         Args:
             policy: shape (10,), values in [-1, 1].
-            rng: unused (the world is noise-free); accepted for the interface.
+            rng: draws the release-velocity noise (two standard normals per movement) when
+                ``release_noise`` > 0; unused otherwise (and None means noise-free).
             trace: also return drawing data (slower).
 
         Returns:
@@ -407,7 +420,10 @@ class TabletopArm:
         if p is None:
             p = check_policy(policy, POLICY_DIM)
         mids, finals, vels, release = self.decode(p)
-        return self._run(mids, finals, vels, release, trace)
+        noise = None
+        if rng is not None and self.config.release_noise > 0.0:
+            noise = tuple(self.config.release_noise * float(e) for e in rng.standard_normal(2))
+        return self._run(mids, finals, vels, release, trace, noise)
 
     def _build(self) -> None:
         """Create the Space and its bodies once; constraints are recreated at every reset."""
@@ -515,7 +531,15 @@ class TabletopArm:
         state["_spline_cache"] = {}
         return state
 
-    def _run(self, mids: list[float], finals: list[float], vels: list[float], release: float, trace: bool) -> Outcome:
+    def _run(
+        self,
+        mids: list[float],
+        finals: list[float],
+        vels: list[float],
+        release: float,
+        trace: bool,
+        noise: tuple[float, float] | None = None,
+    ) -> Outcome:
         cfg = self.config
         dt = self.dt
         # Steps: release happens between step K and K + 1 (alpha in [0, 1)).
@@ -564,6 +588,8 @@ class TabletopArm:
             vy = prev_v.y + alpha * (cur_v.y - prev_v.y)
         else:
             px, py, vx, vy = cur_p.x, cur_p.y, cur_v.x, cur_v.y
+        if noise is not None:  # relative noise on each velocity component at release
+            vx, vy = vx * (1.0 + noise[0]), vy * (1.0 + noise[1])
         if trace:
             tr_t.append(release)
             tr_j.append(self._joints(links))

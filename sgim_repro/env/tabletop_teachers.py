@@ -137,9 +137,10 @@ def build_tabletop_data(tcfg: TabletopConfig, wcfg: WorldConfig, progress: Calla
     say(f"oracle warm starts ready ({time.perf_counter() - t0:.1f} s)")
     full_release = 1.0
 
-    t1 = [(t, throw_oracle(t)) for t in grid_targets(learner.throw_space, wcfg.demo_grid)]
+    throw_extent = ((0.0, 1.0), wcfg.throw_demo_distance)  # (angle, distance)
+    t1 = [(t, throw_oracle(t)) for t in grid_targets(learner.throw_space, wcfg.demo_grid, throw_extent)]
     say(f"teacher 1 (throwing): {sum(r.ok for _, r in t1)} demonstrations ({time.perf_counter() - t0:.1f} s)")
-    place_targets = grid_targets(learner.place_space, wcfg.demo_grid)
+    place_targets = grid_targets(learner.place_space, wcfg.demo_grid, (wcfg.place_demo_angle, (0.0, 1.0)))
     t2 = [(t, place_oracle(t, full_release)) for t in place_targets]
     say(f"teacher 2 (placing): {sum(r.ok for _, r in t2)} demonstrations ({time.perf_counter() - t0:.1f} s)")
     rel_rng = generator(wcfg.world_seed, "teacher3-release")

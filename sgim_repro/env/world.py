@@ -64,6 +64,25 @@ class WorldConfig(Config):
         check=lambda v: 1 <= v <= 100,
         expect="1..100",
     )
+    throw_demo_distance: tuple[float, float] = option(
+        (0.0, 1.0),
+        "Teacher 1's targets span this part of the throw distance range (fractions of it; the demo_grid x demo_grid "
+        "grid is laid over the part). The default is the whole range, as the paper's 'equally distributed in the "
+        "reachable space'; a narrower part is a world study variant (docs/study/world.md).",
+        "ours",
+        check=lambda v: 0 <= v[0] < v[1] <= 1,
+        expect="0 <= low < high <= 1",
+        sparse=True,
+    )
+    place_demo_angle: tuple[float, float] = option(
+        (0.0, 1.0),
+        "Teachers 2 and 3's targets span this part of the place angle range (fractions of it, from -place_angle_deg; "
+        "the grid is laid over the part). The default is the whole range; a narrower part is a world study variant.",
+        "ours",
+        check=lambda v: 0 <= v[0] < v[1] <= 1,
+        expect="0 <= low < high <= 1",
+        sparse=True,
+    )
     benchmark_grid: int = option(
         15,
         "Benchmark candidates: an n x n grid of cell centres, offset from the demo grid, filtered by the oracle.",

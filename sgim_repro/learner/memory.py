@@ -98,16 +98,32 @@ class Memory:
         j = int(np.argmin(dd))  # argmin returns the lowest index among ties
         return Neighbour(j, float(dd[j]) / space.diagonal, True)
 
-    def inverse_errors(self, space: OutcomeSpace, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def inverse_errors(
+        self, space: OutcomeSpace, points: np.ndarray, empty: str = "diagonal"
+    ) -> tuple[np.ndarray, np.ndarray]:
         """For benchmark points (m, dim) in ``space`` units: the error of the nearest-neighbour inverse model.
 
+        Args:
+            space: the benchmark's subspace.
+            points: the benchmark points, shape (m, dim), in ``space`` units.
+            empty: the rule while no movement of the type is stored (``RunConfig.empty_subspace``):
+                ``diagonal``, every point's error is 1 (the whole diagonal); ``rest``, the nearest stored
+                movement of any type by rest position, its error the rest-position distance (both types are
+                rest positions in the same polar coordinates; normalised and clipped in ``space``).
+
         Returns:
-            errors (m,), fraction of the diagonal (1.0 where no movement of the type is stored), and the
-            movement ids used (-1 where none).
+            errors (m,), fraction of the diagonal, and the movement ids used (-1 where none: nothing of the
+            type stored under ``diagonal``, or an empty memory).
         """
         idx = self._index[space.name]
-        if len(idx) == 0:
-            return np.ones(len(points)), np.full(len(points), -1)
         unit = np.clip((points - self._lo[space.name]) / self._span[space.name], 0.0, 1.0)
+        if len(idx) == 0:
+            n = len(self.kinds)
+            if empty == "diagonal" or n == 0:
+                return np.ones(len(points)), np.full(len(points), -1)
+            stored = np.clip((self._values[:n] - self._lo[space.name]) / self._span[space.name], 0.0, 1.0)
+            dd = np.sqrt(((unit[:, None, :] - stored[None, :, :]) ** 2).sum(axis=2))
+            ids = np.argmin(dd, axis=1)  # the lowest index among ties, as nearest()
+            return dd[np.arange(len(points)), ids] / math.sqrt(space.dim), ids
         d, ids = idx.query_many(unit)
         return d / math.sqrt(space.dim), ids
