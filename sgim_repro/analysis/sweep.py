@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import ConfigError, apply_values
-from ..experiment import ALGORITHMS, RunConfig, world_id
+from ..experiment import ALGORITHM_EXPECT, RunConfig, is_algorithm, world_id
 from ..runner import parse_seeds
 from .runs import (
     ARCHIVE,
@@ -107,9 +107,9 @@ def load_sweep(path: str | Path) -> Sweep:
     algorithms = data.get("algorithms", ["sgim-acts"])
     if isinstance(algorithms, str):
         algorithms = [algorithms]
-    bad = [a for a in algorithms if a not in ALGORITHMS]
+    bad = [a for a in algorithms if not is_algorithm(a)]
     if bad:
-        raise SweepError(f"{p}: unknown algorithm(s) {', '.join(bad)}; expected {', '.join(ALGORITHMS)}")
+        raise SweepError(f"{p}: unknown algorithm(s) {', '.join(map(str, bad))}; expected {ALGORITHM_EXPECT}")
     protocol = data.get("protocol", "quick")
     if protocol not in PROTOCOLS:
         raise SweepError(f"{p}: unknown protocol {protocol!r}; expected {', '.join(PROTOCOLS)}")
@@ -151,9 +151,11 @@ def load_sweep(path: str | Path) -> Sweep:
             seen.add(name)
             algs = v.get("algorithms", algorithms)
             algs = [algs] if isinstance(algs, str) else list(algs)
-            bad = [a for a in algs if a not in ALGORITHMS]
+            bad = [a for a in algs if not is_algorithm(a)]
             if bad:
-                raise SweepError(f"{p}: variant {name!r}: unknown algorithm(s) {', '.join(bad)}")
+                raise SweepError(
+                    f"{p}: variant {name!r}: unknown algorithm(s) {', '.join(map(str, bad))}; expected {ALGORITHM_EXPECT}"
+                )
             values = v.get("set", {})
             if not isinstance(values, dict):
                 raise SweepError(f"{p}: variant {name!r}: 'set' must be a table")
