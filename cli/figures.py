@@ -220,9 +220,9 @@ def _print_claims(results, protocol: str, source: str) -> None:
         need = (
             ""
             if r.seeds_needed is None
-            else f"; seeds needed {r.seeds_needed:.0f}"
+            else f"; seeds its observed effects would need {r.seeds_needed:.0f}"
             if r.seeds_needed < 1e9
-            else "; seeds needed inf"
+            else "; seeds its observed effects would need: inf"
         )
         typer.echo(
             f"\nclaim {r.claim}: {r.verdict.upper()} ({r.parts} tests hold{need}){' (expected)' if r.expected else ''}"
@@ -233,8 +233,12 @@ def _print_claims(results, protocol: str, source: str) -> None:
         for t in r.tests:
             p = "" if t.p is None else f" p={t.p:.2g} holm={t.p_holm:.2g}"
             eff = "" if t.effect is None else f" effect {t.effect:+.3g} [{t.low:+.3g}, {t.high:+.3g}] d={t.d:+.2f}"
-            nd = "" if t.needed is None else f" needs {t.needed:.0f}" if t.needed < 1e9 else " needs inf"
-            typer.echo(f"  [{t.verdict[0]}] {t.name} (n={t.n}): mean {t.value:.4g}{p}{eff}{nd}")
+            soi = f" (smallest effect of interest {t.sesoi:.2g})" if t.sesoi else ""
+            nd = (
+                "" if t.needed is None else f"; seeds for it {t.needed:.0f}" if t.needed < 1e9 else "; seeds for it inf"
+            )
+            note = f"; {t.note}" if t.note else ""
+            typer.echo(f"  [{t.verdict[0]}] {t.name} (n={t.n}): mean {t.value:.4g}{p}{eff}{soi}{nd}{note}")
 
 
 def claims_command(

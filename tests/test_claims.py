@@ -8,7 +8,8 @@ import polars as pl
 import pytest
 from scipy import stats
 
-from sgim_repro.analysis.claims import ClaimsConfig, _decide, _less, _within, check_claims, final_errors
+from sgim_repro.analysis.claims import ClaimsConfig, _above, _below, _decide, _less, check_claims, final_errors
+from sgim_repro.analysis.claims import Test as ClaimTest
 from sgim_repro.analysis.stats import (
     cohen_d,
     holm,
@@ -73,20 +74,56 @@ def _verdict(t, m: int = 1) -> str:
 def test_verdicts_hold_fail_and_undecided():
     # 8 vs 8 separated: p = 1/12870: holds
     assert _verdict(_less("a<b", np.arange(8.0), np.arange(8.0) + 10, "x")) == "holds"
-    # 2 vs 2 pointing the claimed way: cannot decide, and says how many seeds it would need
+    # 2 vs 2 pointing the claimed way: cannot decide; the seeds its effect would need are reported
     t = _decide([_less("a<b", np.array([0.0, 1.0]), np.array([0.5, 2.0]), "x")], ClaimsConfig())[0]
     assert t.verdict == "undecided" and 7 <= t.needed < math.inf
-    # 2 vs 2 pointing the other way by a little: undecided too (noise), needs inf
+    # 2 vs 2 pointing the other way by a little: undecided too (its interval holds both signs), needs inf
     t = _decide([_less("a<b", np.array([0.5, 2.0]), np.array([0.0, 1.0]), "x")], ClaimsConfig())[0]
     assert t.verdict == "undecided" and t.needed == math.inf
     # 10 vs 10 clearly the other way: contradicted, fails
     assert _verdict(_less("a<b", np.arange(10.0) + 20, np.arange(10.0), "x")) == "fails"
-    # many seeds, a large claimed-direction effect that the test would have seen, but p not small enough: fails
-    rng = generator(1, "v")
-    a, b = rng.normal(0, 1, 60), rng.normal(0.3, 1, 60)
-    t = _decide([_less("a<b", a, b, "x")], ClaimsConfig())[0]
-    if t.verdict != "holds":
-        assert (t.verdict == "fails") == (t.n >= seeds_needed(abs(t.d), "mann-whitney", 0.01))
+
+
+def _made(effect, low, high, *, direction="less", sesoi=0.0, p=0.5, n=20):
+    return ClaimTest(
+        "t", "x", 0.0, p, effect=effect, low=low, high=high, d=effect, n=n, direction=direction, sesoi=sesoi
+    )
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "sesoi", "verdict"),
+    [
+        (-0.0079, -0.0028, 0.0, "undecided"),  # wholly on the claimed side, not significant: never fails
+        (-0.0079, -0.0028, 0.01, "undecided"),  # ... even when every value in it is below the SESOI
+        (-0.002, 0.003, 0.0, "undecided"),  # holds 0, does not exclude the claimed side
+        (-0.002, 0.003, 0.001, "undecided"),  # holds -0.001: an effect of interest is not excluded
+        (-0.0005, 0.003, 0.001, "fails"),  # holds 0 and excludes every effect of 0.001 or more the claimed way
+        (0.001, 0.003, 0.0, "fails"),  # wholly on the denied side
+    ],
+)
+def test_fails_only_when_the_interval_contradicts_the_claim(low, high, sesoi, verdict):
+    assert _verdict(_made((low + high) / 2, low, high, sesoi=sesoi)) == verdict
+    # the same for a claimed increase, mirrored
+    assert _verdict(_made(-(low + high) / 2, -high, -low, direction="greater", sesoi=sesoi)) == verdict
+
+
+def test_no_verdict_from_post_hoc_power():
+    """The old rule failed a test once the runs numbered the seeds its observed effect would need. Here 60
+    runs, d = -1 (21 seeds would do), not significant, interval on the claimed side: undecided now."""
+    t = ClaimTest("t", "x", 0.0, 0.02, effect=-0.5, low=-0.8, high=-0.2, d=-1.0, n=60, kind="mann-whitney")
+    t = _decide([t], ClaimsConfig())[0]
+    assert t.n >= t.needed and t.verdict == "undecided"
+
+
+def test_d_has_the_sign_of_the_effect():
+    t = _less("a<b", np.arange(8.0), np.arange(8.0) + 10, "x")
+    assert t.effect < 0 and t.d < 0
+    t = _below("x<1", np.array([0.1, 0.2, 0.4]), 1.0, "x")
+    assert t.effect < 0 and t.d < 0
+    t = _above("x>0", np.array([0.1, 0.2, 0.4]), 0.0, "x")
+    assert t.effect > 0 and t.d > 0 and t.direction == "greater"
+    # the seeds it would need are for the claimed direction whichever sign d has
+    assert all(_decide([x], ClaimsConfig())[0].needed < math.inf for x in (_less("a", [0, 1.0], [2, 3.0], "x"),))
 
 
 def _tables(final: dict[str, list[float]], early: dict[str, list[float]] | None = None, decisions=None, budget=1000):
@@ -172,22 +209,32 @@ def _sgim_decisions(n_runs: int, pattern) -> pl.DataFrame:
     return _decisions({f"sgim-acts-s{r}": [(10 * e, *pattern(r, e)) for e in range(100)] for r in range(n_runs)})
 
 
-def test_similar_proportions_is_an_equivalence_test_over_runs():
+def test_same_proportion_is_tested_per_run():
     """Pooled means equal but per-run lock-in (one teacher or the other): not 'the same proportion'."""
     f = _good(10)
 
     def locked(r, e):
-        return ("emulation-2" if r % 2 else "emulation-3") if e % 2 else ("autonomous", "place")[0], "place"
+        return ("emulation-2" if r % 2 else "emulation-3") if e % 2 else "autonomous", "place"
 
     c4 = check_claims(_tables(f, decisions=_sgim_decisions(10, locked)), ClaimsConfig(), "paper")[3]
     same = next(t for t in c4.tests if "same proportion" in t.name)
-    assert same.value == pytest.approx(0.0) and same.verdict != "holds"
+    assert same.value == pytest.approx(0.5) and same.verdict == "fails" and same.note.startswith("0 of 10 runs")
 
     def even(r, e):
         return ("emulation-2", "emulation-3", "autonomous", "autonomous")[e % 4], "place"
 
     c4 = check_claims(_tables(f, decisions=_sgim_decisions(10, even)), ClaimsConfig(), "paper")[3]
-    assert next(t for t in c4.tests if "same proportion" in t.name).verdict == "holds"
+    same = next(t for t in c4.tests if "same proportion" in t.name)
+    assert same.verdict == "holds" and same.note.startswith("10 of 10 runs")
+
+    def mostly_apart(r, e):  # 7 of 10 runs differ by 0.2, 3 agree: the centre is near 0.14, not within 0.05
+        if r < 7:
+            return ("emulation-2", "emulation-2", "emulation-3", "autonomous", "autonomous")[e % 5], "place"
+        return ("emulation-2", "emulation-3", "autonomous", "autonomous")[e % 4], "place"
+
+    c4 = check_claims(_tables(f, decisions=_sgim_decisions(10, mostly_apart)), ClaimsConfig(), "paper")[3]
+    same = next(t for t in c4.tests if "same proportion" in t.name)
+    assert same.verdict != "holds" and same.note.startswith("3 of 10 runs")
 
 
 def test_trend_is_tested_per_run_not_on_bin_means():
@@ -233,11 +280,49 @@ def test_claim6_leaves_out_runs_without_place_episodes():
     assert seldom.n == 9
 
 
-def test_flat_counts_a_rising_curve_as_not_flat():
-    x = np.full(10, 0.1) + np.linspace(0, 0.001, 10)  # the error rises by 0.1 from early to final
-    assert _verdict(_within("flat", x, 0.02, "change")) == "fails"
-    y = np.linspace(-0.005, 0.005, 10)
-    assert _verdict(_within("flat", y, 0.02, "change")) == "holds"
+def _mimicry_tables(early: float, final: float, n: int = 12):
+    f = _good(n)
+    for m in ("mimicry-1", "mimicry-2", "mimicry-3"):
+        f[m] = [final * (1 + 0.01 * s) for s in range(n)]
+    return _tables(
+        f, early={**{a: [0.9] * n for a in f}, **{m: [early] * n for m in ("mimicry-1", "mimicry-2", "mimicry-3")}}
+    )
+
+
+def _flat_tests(t, cfg=None):
+    c3 = check_claims(t, cfg or ClaimsConfig(), "paper")[2]
+    return [x for x in c3.tests if "flat" in x.name]
+
+
+def test_flat_is_relative_to_the_curves_level_and_per_run():
+    # a fall from 0.0232 to 0.0048 (79%): within 0.02 of the diagonal, but a factor 4.8: not flat
+    flat = _flat_tests(_mimicry_tables(0.0232, 0.0048))
+    assert all(t.verdict == "fails" for t in flat)
+    assert all("12 of 12 runs within +-0.02" in t.note for t in flat)  # the absolute reading, reported
+    # within a factor of 1.2 either way: flat
+    assert all(t.verdict == "holds" for t in _flat_tests(_mimicry_tables(0.0232, 0.021)))
+    assert all(t.verdict == "holds" for t in _flat_tests(_mimicry_tables(0.0232, 0.026)))  # rising a little
+    # a rise by a factor of 3 is not flat either
+    assert all(t.verdict == "fails" for t in _flat_tests(_mimicry_tables(0.01, 0.03)))
+
+
+def test_flat_from_the_first_stored_outcome():
+    """A run whose early error is the empty-subspace score (1) starts from its first stored outcome instead."""
+    t = _mimicry_tables(1.0, 0.42)
+    assert all(x.verdict == "fails" for x in _flat_tests(t))  # 1 -> 0.42 is a factor of 2.4
+    # every mimicry run stores its first outcome of each kind at movement 150: the evaluation at 1000 (the
+    # budget's end) is then the first with one stored; at movement 100 (the early one) nothing was
+    rows = [
+        {"run": r, "algorithm": r.rpartition("-s")[0], "seed": int(r.rpartition("-s")[2]), "index": 150, "kind": k}
+        for r in t["runs"]["run"].to_list()
+        for k in ("throw", "place")
+    ]
+    t["movements"] = pl.DataFrame(rows)
+    with pytest.raises(ValueError, match="movements table"):
+        check_claims({k: v for k, v in t.items() if k != "movements"}, ClaimsConfig(flat_from="first-stored"))
+    flat = _flat_tests(t, ClaimsConfig(flat_from="first-stored"))
+    assert all(x.value == pytest.approx(0.0) and x.verdict == "holds" for x in flat)  # start = final: flat
+    assert all("from the first evaluation" in x.note for x in flat)
 
 
 def test_claims_7_and_8_are_per_subspace():
@@ -255,3 +340,23 @@ def test_claims_7_and_8_are_per_subspace():
 def test_quick_and_tiny_expect_nothing():
     res = check_claims(_tables(_good()), ClaimsConfig(), "quick")
     assert not any(c.expected for c in res)
+
+
+def test_quick_dataset_verdicts_follow_the_amended_rules():
+    """Issue 25's checks on the shipped runs: no test whose interval lies wholly on the claimed side fails;
+    'same proportion' does not hold where most runs differ by more than the margin."""
+    from sgim_repro.analysis import select_points
+
+    claims = select_points(dataset="quick").points[0].claims
+    for c in claims:
+        for t in c.tests:
+            on_claimed_side = t.high < 0 if t.direction == "less" else t.low > 0
+            assert not (on_claimed_side and t.verdict == "fails"), (c.claim, t.name)
+            if t.d and t.effect:
+                assert math.copysign(1, t.d) == math.copysign(1, t.effect), (c.claim, t.name)
+    same = next(t for t in claims[3].tests if "same proportion" in t.name)
+    inside, _, total = same.note.partition(" of ")
+    assert int(inside) < int(total.split()[0]) / 2 and same.verdict != "holds"
+    # the test the issue names: its interval lies on the claimed side; it was "fails" by post-hoc power
+    t = next(t for t in claims[6].tests if t.name == "sgim-acts < emulation-2 (throw)")
+    assert t.high < 0 and t.verdict == "undecided"
