@@ -49,8 +49,9 @@ def reevaluate(
         env: the runs' environment (its subspaces normalise distances); must be deterministic.
         benchmark: per outcome type, the points (subspace units): the world's, a part of it, or another's.
         rule: the empty-subspace rule (:data:`EMPTY_RULES`, ``RunConfig.empty_subspace``).
-        points: return one row per benchmark point (columns ``point`` and ``nearest``, the movement index the
-            inverse model used, -1 where none) instead of the means (no ``mean`` kind then).
+        points: return one row per benchmark point instead of the means (no ``mean`` kind then), with columns
+            ``point`` (its index in the benchmark), ``nearest`` (the movement index the inverse model used, -1
+            where none) and ``stored`` (distinct outcomes of the point's type stored then).
         at: ``all`` the run's evaluation movements, or ``final`` its last one only.
 
     Returns:
@@ -85,6 +86,10 @@ def reevaluate(
             when = when.tail(1)
         key = {"run": run, "algorithm": mv["algorithm"][0], "seed": int(mv["seed"][0])}
         rows += _replay(mv, when, env, spaces, bench, rule, points, key)
+    return pl.DataFrame(rows, schema=_schema(points))
+
+
+def _schema(points: bool) -> dict:
     schema = {
         "run": pl.String,
         "algorithm": pl.String,
@@ -95,8 +100,8 @@ def reevaluate(
         "error": pl.Float64,
     }
     if points:
-        schema |= {"point": pl.Int64, "nearest": pl.Int64}
-    return pl.DataFrame(rows, schema=schema)
+        schema |= {"point": pl.Int64, "nearest": pl.Int64, "stored": pl.Int64}
+    return schema
 
 
 def _replay(mv: pl.DataFrame, when: pl.DataFrame, env, spaces, bench, rule, points, key) -> list[dict]:
@@ -115,6 +120,7 @@ def _replay(mv: pl.DataFrame, when: pl.DataFrame, env, spaces, bench, rule, poin
         for kind, pts in bench.items():
             err, ids = memory.inverse_errors(spaces[kind], pts, rule)
             if points:
+                stored = memory.count(kind)
                 out += [
                     {
                         **key,
@@ -124,6 +130,7 @@ def _replay(mv: pl.DataFrame, when: pl.DataFrame, env, spaces, bench, rule, poin
                         "error": float(e),
                         "point": j,
                         "nearest": int(n),
+                        "stored": stored,
                     }
                     for j, (e, n) in enumerate(zip(err, ids, strict=True))
                 ]
@@ -164,3 +171,40 @@ def benchmark_part(
         raise ReevaluationError(f"no {kind} benchmark point has normalised coordinate {dim} in [{low}, {high})")
     out[kind] = keep
     return out
+
+
+def reevaluate_records(
+    records: Iterable,
+    benchmark: Mapping[str, Iterable[Iterable[float]]] | None = None,
+    *,
+    rule: str = "diagonal",
+    points: bool = False,
+    at: str = "all",
+) -> pl.DataFrame:
+    """:func:`reevaluate` over runs (:class:`~sgim_repro.analysis.runs.RunRecord`), one archive at a time (a
+    run's movements are read, replayed and dropped before the next), each in its own world; ``benchmark``
+    (default: each run's world's own) replaces the benchmark of every run."""
+    from ..archive.tables import run_ids, tables
+    from ..experiment import load_world, world_id
+
+    records = list(records)
+    ids = run_ids([r.archive for r in records])
+    worlds: dict = {}
+    parts = []
+    for rec, rid in zip(records, ids, strict=True):
+        key = world_id(rec.config)
+        if key not in worlds:
+            worlds[key] = load_world(rec.config)
+        world = worlds[key]
+        t = tables([rec.archive], only=("movements", "evaluations"))
+        t = {k: v.with_columns(pl.lit(rid).alias("run")) for k, v in t.items()}  # the id among all the runs
+        parts.append(
+            reevaluate(
+                t, world.env, benchmark if benchmark is not None else world.benchmark, rule=rule, points=points, at=at
+            )
+        )
+    return (
+        pl.concat(parts)
+        if parts
+        else reevaluate({"movements": pl.DataFrame(), "evaluations": pl.DataFrame()}, None, {})
+    )
