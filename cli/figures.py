@@ -359,19 +359,37 @@ def report_command(
     cache: CacheOpt = None,
     group_by: GroupByOpt = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing report in --out.")] = False,
+    exploratory: Annotated[
+        Path | None,
+        typer.Option(
+            "--exploratory",
+            help="A study (sweep file or folder of point folders) whose base is reported beside the headline as "
+            "the exploratory verdicts, with its atlas and every variant's tests.",
+        ),
+    ] = None,
+    world: Annotated[
+        Path | None,
+        typer.Option(
+            "--world",
+            help="The world study (docs/study/world.toml): its atlas, its registered views, gaps and tests.",
+        ),
+    ] = None,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Write the reproduction report: for each of the paper's result sentences, our figure, the claim's
-    statistic and verdict, its row of the claims atlas (with --group-by over a study), and the runs'
-    provenance. Markdown (figures beside it) and one self-contained HTML page; the same runs give the same bytes.
+    statistic and verdict (also under the other empty-subspace readings), its row of the claims atlas (with
+    --group-by over a study), the runs' provenance, and with --exploratory and --world those studies.
+    Markdown (figures beside it) and one self-contained HTML page; the same runs give the same bytes.
 
     Examples:
       sgim-repro report --dataset quick --out report/
-      sgim-repro report --runs docs/study/paper.toml --group-by variant --out docs/
+      sgim-repro report --runs docs/study/confirm.toml --group-by variant --exploratory docs/study/paper.toml
+        --world docs/study/world.toml --out docs/
     """
     from sgim_repro.paper_figures.report import write_report
+    from sgim_repro.paper_figures.studies import build_extras
 
     refuse_overwrite([out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"], force)
     t0 = time.perf_counter()
@@ -393,10 +411,20 @@ def report_command(
         how = f"--runs {runs.as_posix()}" + (f" --group-by {group_by}" if group_by else "")
     else:
         how = f"--protocol {protocol}" + (f" --seeds {seeds}" if seeds else "")
+    studies = {}
+    for name, study in (("exploratory", exploratory), ("world", world)):
+        if study is not None:
+            how += f" --{name} {study.as_posix()}"
+            studies[name] = (study.as_posix(), list(_points(quiet, runs=study, group_by="variant", cache=cache).points))
     command = f"sgim-repro report {how} --out {out.as_posix()} --force"
-    if runs is not None and runs.suffix == ".toml":
-        command = f"sgim-repro sweep run {runs.as_posix()} --jobs 2 && {command}"
-    for p in write_report(list(sel.points), out, command):
+    sweeps = [p.as_posix() for p in (runs, exploratory, world) if p is not None and p.suffix == ".toml"]
+    if sweeps:
+        command = " && ".join(f"sgim-repro sweep run {f} --jobs 2" for f in sweeps) + f" && {command}"
+    say = (lambda _m: None) if quiet else (lambda m: typer.echo(m, err=True))
+    extras = build_extras(
+        list(sel.points), headline_source=how.split()[1] if runs is not None else how, say=say, **studies
+    )
+    for p in write_report(list(sel.points), out, command, extras=extras):
         typer.echo(f"wrote {p}")
     typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 

@@ -111,3 +111,26 @@ def test_report_is_byte_stable_and_never_overwrites_without_force(study, tmp_pat
     assert digest(tmp_path / "a") == a
     res = runner.invoke(app, [*args, "--out", str(tmp_path / "a"), "--force"])
     assert res.exit_code == 0
+
+
+def test_report_with_an_exploratory_study_and_the_other_readings(study, tmp_path):
+    """The headline beside the exploratory study, the empty-subspace readings, every variant's tests folded."""
+    f, cache = study
+    args = ["report", "--runs", str(f), "--group-by", "variant", "--cache", str(cache), "-q"]
+    res = runner.invoke(app, [*args, "--exploratory", str(f), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 0, res.output
+    md = (tmp_path / "r" / "reproduction.md").read_text()
+    assert f"--exploratory {f.as_posix()}" in md.splitlines()[2]  # the regeneration command says it
+    assert "| empty subspace: rest | flat from first stored |" in md and "exploratory (seeds 0-1)" in md
+    assert "Confirmatory and exploratory verdicts agree for every claim." in md  # the same runs twice
+    assert "Verdicts that depend on the empty-subspace reading" in md
+    assert "<summary>Claim 3 evaluated under the rest rule" in md and "fig3b-rest.png" in md
+    assert (
+        "## The ablation study's claims atlas" in md and "<summary>Ablation variant signed: every test</summary>" in md
+    )
+    assert "## Mechanisms of claims 7 and 8" in md and "## Every run" in md
+    assert "change of throw error" in md  # H5's measure, among every variant's measures
+    page = (tmp_path / "r" / "reproduction.html").read_text()
+    assert (
+        "<details>" in page and "<summary>Claim 3 evaluated under the rest rule" in page and "&lt;details" not in page
+    )

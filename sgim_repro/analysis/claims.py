@@ -405,10 +405,16 @@ class _Runs:
         self.auc = ev.group_by("run", "algorithm", "kind").agg(pl.col("error").mean())
         self.from_stored = None
         if cfg.flat_from == "first-stored":
-            if "movements" not in tables:
-                raise ValueError("ClaimsConfig.flat_from = 'first-stored' needs the movements table")
+            if "first_stored" in tables:
+                firsts = tables["first_stored"]
+            elif "movements" in tables:
+                firsts = first_stored(tables["movements"])
+            else:
+                raise ValueError(
+                    "ClaimsConfig.flat_from = 'first-stored' needs the movements table (or its first_stored summary)"
+                )
             # an evaluation at movement m has movements 0..m-1 in memory: the kind is stored when first < m
-            stored = ev.join(first_stored(tables["movements"]), on=["run", "kind"]).filter(
+            stored = ev.join(firsts, on=["run", "kind"]).filter(
                 (pl.col("movement") >= cfg.early_fraction * pl.col("movements"))
                 & (pl.col("first") < pl.col("movement"))
             )

@@ -137,7 +137,8 @@ def mechanism_table(point_errors: pl.DataFrame, world) -> pl.DataFrame:
         dd = demo_distances(world, kind)
         rho, near, far = math.nan, math.nan, math.nan
         if np.isfinite(dd).all() and len(dd) == len(by_point):
-            rho = float(sps.spearmanr(dd, by_point).statistic)
+            if np.ptp(dd) > 0 and np.ptp(by_point) > 0:  # a constant column has no rank correlation
+                rho = float(sps.spearmanr(dd, by_point).statistic)
             order = np.argsort(dd, kind="stable")
             third = len(order) // 3
             near, far = float(by_point[order[:third]].mean()), float(by_point[order[-third:]].mean())

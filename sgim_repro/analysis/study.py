@@ -97,7 +97,8 @@ def _budget(t: dict[str, pl.DataFrame]) -> int:
 
 # ----- per-run measures for the predictions ----------------------------------------------------------
 def run_measures(point: Point) -> pl.DataFrame:
-    """Per run of the point's own algorithms: final errors, stored movements per kind and, for
+    """Per run of the point's own algorithms: final errors, stored movements per kind, the change of each
+    kind's error from early (the first evaluation at or after 10% of the budget) to final and, for
     SGIM-ACTS, its shares (autonomous, chosen places in the last 20%, |emulation-2 - emulation-3|).
 
     Columns: run, algorithm, seed, measure, value.
@@ -115,9 +116,19 @@ def run_measures(point: Point) -> pl.DataFrame:
         rows.append((rid, r.algorithm, r.seed, "final error", float(last["mean_error"])))
         for kind, n in last["stored"].items():
             rows.append((rid, r.algorithm, r.seed, f"stored {kind}s", float(n)))
+    own_ids = {ids[id(r)] for r in own}
+    ev = point.tables["evaluations"].join(point.tables["runs"].select("run", "movements"), on="run")
+    early = ev.filter(pl.col("movement") >= 0.1 * pl.col("movements"))
+    early = early.filter(pl.col("movement") == pl.col("movement").min().over("run"))
+    final = ev.filter(pl.col("movement") == pl.col("movement").max().over("run"))
+    change = final.join(early, on=["run", "kind"], suffix="_early")
+    for r in change.filter(pl.col("kind") != "mean").iter_rows(named=True):
+        if r["run"] in own_ids:
+            rows.append(
+                (r["run"], r["algorithm"], r["seed"], f"change of {r['kind']} error", r["error"] - r["error_early"])
+            )
     dec = point.tables["decisions"].filter(pl.col("algorithm") == "sgim-acts")
     dec = dec.join(point.tables["runs"].select("run", "movements"), on="run")  # the budget
-    own_ids = {ids[id(r)] for r in own}
     for (rid,), d in sorted(dec.group_by("run"), key=lambda kv: kv[0]):
         if rid not in own_ids:
             continue
