@@ -1,6 +1,5 @@
 """SAGG-RIAC and random exploration on the reaching arm: error after 5,000 and 20,000 movements, in raw
-hand units (as explauto measures it) and normalised (as the learner reports it), and speed, beside
-explauto 1.4's figures.
+hand units (as explauto measures it) and normalised (as the learner reports it), and speed.
 
     python benchmarks/bench_reach.py [--seeds 3] [--quick]
 
@@ -12,9 +11,9 @@ the ``Movement`` events, and every evaluation of the run is redone with the run'
 generator, so the raw and the normalised error come from the same executed commands (the normalised one
 is checked against the run's ``Evaluation`` event).
 
-Variants: our arm (``ReachConfig`` defaults: links shrink by 1.5) and explauto's ``mid_dimensional``
-arm (links shrink by 3); noise 0.02 (default) and 0; ``learner.episode_movements`` 10 (default: one goal
-per 10-movement episode) and 1 (one movement per goal, as explauto).
+Variants: noise 0.02 (default) and 0; ``learner.episode_movements`` 10 (default: one goal per 10-movement
+episode) and 1 (one movement per goal, as explauto). The arm (``ReachConfig`` defaults) is explauto 1.4's
+``mid_dimensional`` arm: 7 joints, links shrinking by 3/2.
 """
 
 from __future__ import annotations
@@ -34,8 +33,6 @@ from sgim_repro.learner.memory import Memory
 from sgim_repro.seeding import generator
 
 MOVEMENTS, EVAL_EVERY, AT = 20_000, 5_000, (5_000, 20_000)
-#: explauto 1.4, tree interest model + nearest neighbour, 7-joint arm, 100 evenly spread points: raw error.
-EXPLAUTO = {(0.02, 5_000): 0.0359, (0.02, 20_000): 0.0344, (0.0, 20_000): 0.0054}
 
 
 class _Record:
@@ -107,12 +104,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="only the defaults (our arm, 10-movement episodes)")
     args = ap.parse_args()
-    arms = {"ours (ratio 1.5)": 1.5} if args.quick else {"ours (ratio 1.5)": 1.5, "explauto (ratio 3)": 3.0}
+    arms = {"ours (ratio 1.5)": 1.5}
     episodes = (10,) if args.quick else (10, 1)
     print(f"{args.seeds} seeds, mean ± sd; raw: hand units (arm length 1); norm: fraction of the diagonal")
     head = (
         f"{'arm':19s} {'noise':>5s} {'N_ep':>4s} {'algorithm':10s} {'raw @5k':>15s} {'raw @20k':>15s} "
-        f"{'norm @5k':>15s} {'norm @20k':>15s} {'mov/s':>7s}  explauto raw @5k, @20k"
+        f"{'norm @5k':>15s} {'norm @20k':>15s} {'mov/s':>7s}"
     )
     print(head)
     print("-" * len(head))
@@ -122,17 +119,12 @@ def main() -> None:
             for n_ep in episodes:
                 for algorithm in ("sagg-riac", "random"):
                     r = measure(algorithm, reach, n_ep, args.seeds)
-                    ref = ", ".join(f"{EXPLAUTO[(noise, a)]:.4f}" if (noise, a) in EXPLAUTO else "-" for a in AT)
                     print(
                         f"{arm:19s} {noise:5.2f} {n_ep:4d} {algorithm:10s} "
                         + " ".join(f"{_f(r[k][a]):>15s}" for k in ("raw", "norm") for a in AT)
-                        + f" {r['speed']:7.0f}  {ref if algorithm == 'sagg-riac' else ''}",
+                        + f" {r['speed']:7.0f}",
                         flush=True,
                     )
-    print(
-        "explauto 1.4 reference: tree interest model + nearest neighbour, 7-joint arm (explauto's mid_dimensional,"
-        " links shrink by 3), 100 evenly spread points, one movement per goal"
-    )
 
 
 if __name__ == "__main__":
