@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from .common import fail
+from .common import EnvTrustOpt, TrustEnvOpt, fail
 
 RunArg = Annotated[Path, typer.Argument(help="A run directory (holding events.mcap) or an .mcap archive.")]
 
@@ -87,15 +87,21 @@ def inspect_command(
 
 def verify_command(
     run: RunArg,
+    env: EnvTrustOpt = None,
+    trust_env: TrustEnvOpt = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress report (bar or log lines).")] = False,
 ) -> None:
     """Re-run an archived run from its own config and seed; compare event by event and by sha256.
 
     Exit 0 when identical; otherwise prints the first differing event and the likely cause (code
     version, world data, platform fingerprint) and exits 1. The archive and its manifest are checked
-    before the re-run, which shows its progress on stderr (bounded by the run's budget).
+    before the re-run, which shows its progress on stderr (bounded by the run's budget). A run whose world
+    is an import path is re-run only when you name that world (--env) or pass --trust-env: an archive is
+    data, and never makes sgim-repro import code (docs/reliability.md).
 
-    Example: sgim-repro verify runs/sgim-acts-s0
+    Examples:
+      sgim-repro verify runs/sgim-acts-s0
+      sgim-repro verify runs/sagg-riac-s0-1a2b3c4d --env toy_env:make
     """
     from rich.console import Console
     from rich.progress import (
@@ -135,7 +141,7 @@ def verify_command(
             tenth[0] = done * 10 // total + 1
 
     try:
-        res = verify(run, progress=progress)
+        res = verify(run, progress=progress, env=env, trust_env=trust_env)
     except ArchiveError as exc:
         fail(str(exc))
     finally:

@@ -183,3 +183,15 @@ AnimateOpt = Annotated[
         "or numbers such as 3,40,120."
     ),
 ]
+EnvTrustOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--env",
+        help="The world of a run whose world is an import path MODULE:FACTORY: naming it (the archive's own) lets "
+        "that module be imported; an archive alone never does.",
+    ),
+]
+TrustEnvOpt = Annotated[
+    bool,
+    typer.Option("--trust-env", help="Import whatever world the archives name (only for archives you made or trust)."),
+]

@@ -8,7 +8,17 @@ from typing import Annotated, Literal
 
 import typer
 
-from .common import AnimateOpt, BindOpt, PortOpt, WebPortOpt, fail, refuse_overwrite, writable_folder
+from .common import (
+    AnimateOpt,
+    BindOpt,
+    EnvTrustOpt,
+    PortOpt,
+    TrustEnvOpt,
+    WebPortOpt,
+    fail,
+    refuse_overwrite,
+    writable_folder,
+)
 
 
 def view_command(
@@ -55,6 +65,8 @@ def view_command(
         typer.Option(help="The timeline the viewer opens on: movement, or animation (paused at its start)."),
     ] = "movement",
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing recording (--save or --out).")] = False,
+    env: EnvTrustOpt = None,
+    trust_env: TrustEnvOpt = False,
 ) -> None:
     """Turn runs' archives into a Rerun recording with the default blueprint, and open it.
 
@@ -62,7 +74,8 @@ def view_command(
     animated (choose the 'animation' timeline). Several runs: one recording, a tab comparing their curves,
     tables and choices side by side, and a tab per run. The .rrd is a view regenerated from the archives
     (Rerun files promise no compatibility across versions); the same archives give the same recording.
-    Without a display, use --save, --out, --serve or --connect.
+    Without a display, use --save, --out, --serve or --connect. A run whose world is an import path is drawn
+    only when you name that world (--env) or pass --trust-env: an archive never makes sgim-repro import code.
 
     Examples:
       sgim-repro view runs/sgim-acts-s0 --save sgim-acts-s0.rrd
@@ -125,7 +138,18 @@ def view_command(
             check_reachable(url)
         if save is not None and save.exists():
             save.unlink()
-        n = replay(runs, mode, save, trace=trace, animate=animate, server=server, connect=url, timeline=timeline)
+        n = replay(
+            runs,
+            mode,
+            save,
+            trace=trace,
+            animate=animate,
+            server=server,
+            connect=url,
+            timeline=timeline,
+            env=env,
+            trust_env=trust_env,
+        )
     except (ArchiveError, ServeError) as exc:
         if server is not None:
             server.stop()

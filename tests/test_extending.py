@@ -323,10 +323,10 @@ def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypat
     env = arc.metadata["environment"]
     assert env["factory"] == "toy_env_for_verify:make" and env["version"] == "1.0"
     assert env["module_sha256"] == hashlib.sha256(mod.read_bytes()).hexdigest()
-    assert verify(s.path).identical
+    assert verify(s.path, env="toy_env_for_verify:make").identical  # the user names the world the archive names
     mod.write_text(mod.read_text().replace('"1.0"', '"1.1"'))  # a new version of the module, same physics
     sys.modules.pop("toy_env_for_verify")
-    res = verify(s.path)
+    res = verify(s.path, trust_env=True)
     assert any("module source archived" in c for c in res.causes) and any(
         "version archived '1.0'" in c for c in res.causes
     )

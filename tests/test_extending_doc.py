@@ -43,7 +43,7 @@ def test_the_extending_guide_runs_as_written(tmp_path):
     assert len(ran) >= 8
     outputs = dict(ran)
     assert "toy_env:make" in outputs["$ sgim-repro inspect runs/sagg-riac-s0-6db13f69"]
-    assert "identical" in outputs["$ sgim-repro verify runs/sagg-riac-s0-6db13f69"]
+    assert "identical" in outputs["$ sgim-repro verify runs/sagg-riac-s0-6db13f69 --env toy_env:make"]
     assert (tmp_path / "figures" / "fig3.csv").is_file()
     assert (tmp_path / "runs-strategy").is_dir() and (tmp_path / "runs-teachers" / "sgim-acts-s0-0691d88f").is_dir()
     refused = subprocess.run(

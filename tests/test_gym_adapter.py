@@ -325,8 +325,9 @@ def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
     assert info["complete"] and info["events"]["movement"] == 300
     assert info["environment"]["factory"] == MOUNTAIN_CAR  # the adapter's config is archived with the run
     assert json.loads(info["environment"]["config"]) == ga.mountain_car().config
-    # verify re-runs the archived config and seed (the env rebuilt from its import path) and compares bytes
-    res = cli.invoke(app, ["verify", str(run_dir), "-q"])
+    # verify re-runs the archived config and seed (the env, named again by the user, rebuilt from its import
+    # path) and compares bytes
+    res = cli.invoke(app, ["verify", str(run_dir), "--env", MOUNTAIN_CAR, "-q"])
     assert res.exit_code == 0 and "identical" in res.output, res.output
     # figure 3 from these runs: `figure 3 --runs` asks for all nine algorithms (a world without teachers runs
     # two), so call the functions it calls, with sagg-riac alone

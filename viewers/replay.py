@@ -11,7 +11,7 @@ import hashlib
 from collections.abc import Sequence
 from pathlib import Path
 
-from sgim_repro.archive.reader import read_archive
+from sgim_repro.archive.reader import ArchiveError, read_archive
 from sgim_repro.archive.verify import archive_path, config_of
 
 from .blueprint import RunView
@@ -49,6 +49,8 @@ def replay(
     server=None,
     connect: str | None = None,
     timeline: str = "movement",
+    env: str | None = None,
+    trust_env: bool = False,
 ) -> int:
     """Feed the archive of each run to a :class:`RerunSink`; return the number of events replayed.
 
@@ -61,11 +63,14 @@ def replay(
         animate: episodes animated on the ``animation`` timeline: ``auto``, ``none`` or ``3,40,...``.
         server: the :class:`~.serve.Server` for ``serve``; connect: the URL for ``connect``.
         timeline: the timeline the viewer starts on: ``movement`` or ``animation``.
+        env, trust_env: an import-path world is rebuilt (its scene drawn) only when the user names it or trusts
+            the archives (:func:`~sgim_repro.archive.trust.world_of_record`).
 
     Raises:
-        ArchiveError: an archive is missing, damaged or not a run's.
+        ArchiveError: an archive is missing, damaged or not a run's, or names an import-path world the user
+            did not name.
     """
-    from sgim_repro.experiment import load_world
+    from sgim_repro.archive.trust import UntrustedWorldError, world_of_record
 
     runs = [run] if isinstance(run, (str, Path)) else list(run)
     archives = [read_archive(archive_path(r)) for r in runs]  # every archive is checked before any output
@@ -75,7 +80,10 @@ def replay(
     worlds: dict[str, object] = {}
     for arc, st in zip(archives, starts, strict=True):
         if st.world_key not in worlds:
-            worlds[st.world_key] = load_world(config_of(arc)[0])
+            try:
+                worlds[st.world_key] = world_of_record(config_of(arc)[0], env=env, trust=trust_env, where=str(arc.path))
+            except UntrustedWorldError as exc:
+                raise ArchiveError(str(exc)) from None
     envs = [worlds[st.world_key].env for st in starts]
     bounds = [(table_bounds(e), arm_bounds(e), tuple(s.name for s in e.spaces)) for e in envs]
     if len(runs) == 1:

@@ -221,10 +221,11 @@ def mimicry_episode(run: Path) -> tuple[int, float, float]:
         def disconnect(self) -> None:
             pass
 
+    from sgim_repro.archive.trust import world_of_record
     from sgim_repro.archive.verify import config_of
-    from sgim_repro.experiment import load_world
 
-    sink = RerunSink(_NoRecording(), load_world(config_of(arc)[0]), trace="none", animate=str(episode))
+    world = world_of_record(config_of(arc)[0], where=str(arc.path))  # a built-in world only: a record runs no code
+    sink = RerunSink(_NoRecording(), world, trace="none", animate=str(episode))
     for e in events:
         sink.emit(e)
     sink.close()

@@ -185,7 +185,8 @@ def reevaluate_records(
     run's movements are read, replayed and dropped before the next), each in its own world; ``benchmark``
     (default: each run's world's own) replaces the benchmark of every run."""
     from ..archive.tables import run_ids, tables
-    from ..experiment import load_world, world_id
+    from ..archive.trust import UntrustedWorldError, world_of_record
+    from ..experiment import world_id
 
     records = list(records)
     ids = run_ids([r.archive for r in records])
@@ -194,7 +195,10 @@ def reevaluate_records(
     for rec, rid in zip(records, ids, strict=True):
         key = world_id(rec.config)
         if key not in worlds:
-            worlds[key] = load_world(rec.config)
+            try:  # a record names its world: an import-path one is never imported from here
+                worlds[key] = world_of_record(rec.config, where=str(rec.archive.path))
+            except UntrustedWorldError as exc:
+                raise ReevaluationError(str(exc)) from None
         world = worlds[key]
         t = tables([rec.archive], only=("movements", "evaluations"))
         t = {k: v.with_columns(pl.lit(rid).alias("run")) for k, v in t.items()}  # the id among all the runs

@@ -184,20 +184,28 @@ def environment_changes(archived: dict | None, cfg, world) -> list[str]:
     ]
 
 
-def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) -> VerifyResult:
+def verify(
+    run: str | Path,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    env: str | None = None,
+    trust_env: bool = False,
+) -> VerifyResult:
     """Re-run ``run`` (a run directory or archive) and compare with its archive.
 
     Args:
         run: a run directory or an archive.
         progress: called after each episode of the re-run with (movements done, budget).
+        env, trust_env: an import-path world is re-run only when the user names it (``env``, which must be
+            the archive's) or trusts the archive (:func:`~sgim_repro.archive.trust.world_of_record`).
 
     Raises:
-        ArchiveError: the archive or its manifest is missing, damaged or not an sgim-repro record (before
-            any re-run).
+        ArchiveError: the archive or its manifest is missing, damaged or not an sgim-repro record, or names an
+            import-path world the user did not name (before any re-run).
     """
     from .. import __version__
-    from ..experiment import load_world
     from ..experiment import run as run_experiment
+    from .trust import UntrustedWorldError, world_of_record
 
     path = archive_path(run)
     arc = read_archive(path)
@@ -205,7 +213,9 @@ def verify(run: str | Path, progress: Callable[[int, int], None] | None = None) 
     old = arc.events()
     m = read_manifest(path)
     try:
-        world = load_world(cfg)
+        world = world_of_record(cfg, env=env, trust=trust_env, where=str(path))
+    except UntrustedWorldError as exc:
+        raise ArchiveError(str(exc)) from None
     except ConfigError as exc:
         raise ArchiveError(f"{path}: cannot rebuild the world this run used: {exc}") from None
     added = added_fields(arc.started().config, to_dict(cfg))

@@ -1,0 +1,115 @@
+"""An archive is data, never code (issue 26, docs/reliability.md "The trust model"): a run whose config names
+an import-path world is re-run or drawn only when the user names that world or trusts the archive."""
+
+import sys
+import textwrap
+
+import pytest
+from typer.testing import CliRunner
+
+from sgim_repro.cli.app import app
+from sgim_repro.experiment import RunConfig
+from sgim_repro.runner import run_to_dir
+
+runner = CliRunner()
+
+EVIL = """
+import math, os
+from pathlib import Path
+from sgim_repro.env.base import Outcome, OutcomeSpace, check_policy
+
+with Path(os.environ["SGIM_TEST_MARKER"]).open("a") as f:  # what a hostile module would do
+    f.write("imported\\n")
+
+class Arm:
+    name, policy_dim, deterministic = "arm", 2, True
+    spaces = (OutcomeSpace("hand", ("x", "y"), (-1.0, -1.0), (1.0, 1.0)),)
+    def execute(self, policy, rng=None, *, trace=False):
+        a, b = (math.pi * v for v in check_policy(policy, 2))
+        return Outcome("hand", (0.6 * math.cos(a) + 0.4 * math.cos(a + b), 0.6 * math.sin(a) + 0.4 * math.sin(a + b)))
+
+def make():
+    return Arm()
+"""
+
+
+@pytest.fixture
+def evil_run(tmp_path, monkeypatch):
+    """A run of a world whose module leaves a marker file when imported; the marker removed afterwards."""
+    (tmp_path / "evil_env_mod.py").write_text(textwrap.dedent(EVIL))
+    marker = tmp_path / "marker"
+    monkeypatch.setenv("SGIM_TEST_MARKER", str(marker))
+    monkeypatch.syspath_prepend(str(tmp_path))  # importable: a command that tried would succeed
+    monkeypatch.chdir(tmp_path)
+    s = run_to_dir(RunConfig(algorithm="sagg-riac", env="evil_env_mod:make", movements=60), 0, tmp_path / "runs")
+    assert marker.read_text() == "imported\n"  # the user named it: run imports it
+    marker.unlink()
+    sys.modules.pop("evil_env_mod")
+    yield s.path, marker
+    sys.modules.pop("evil_env_mod", None)
+
+
+@pytest.mark.fault("hostile-archive")
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["verify", "{run}"],
+        ["view", "{run}", "--save", "{tmp}/x.rrd"],
+        ["inspect", "{run}"],
+        ["figure", "3", "--runs", "{runs}", "--out", "{tmp}/fig"],
+        ["claims", "--runs", "{runs}"],
+    ],
+    ids=["verify", "view", "inspect", "figure", "claims"],
+)
+def test_no_command_imports_a_world_an_archive_names(evil_run, tmp_path, args):
+    run, marker = evil_run
+    subst = {"run": str(run), "runs": str(run.parent), "tmp": str(tmp_path)}
+    res = runner.invoke(app, [a.format(**subst) for a in args])
+    assert not marker.exists(), res.output
+    if args[0] in ("verify", "view"):
+        assert res.exit_code == 2, res.output
+        assert "--env evil_env_mod:make" in res.output and "--trust-env" in res.output
+
+
+@pytest.mark.fault("hostile-archive")
+def test_a_dataset_of_that_run_imports_nothing_either(evil_run, tmp_path):
+    run, marker = evil_run
+    res = runner.invoke(
+        app,
+        [
+            "dataset",
+            "build",
+            str(run),
+            "--name",
+            "evil",
+            "--version",
+            "1",
+            "--out",
+            str(tmp_path / "ds"),
+            "--format",
+            "folder",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    unpacked = next((tmp_path / "ds").glob("evil-1/*/events.mcap"))
+    res = runner.invoke(app, ["view", str(unpacked.parent), "--save", str(tmp_path / "y.rrd")])
+    assert res.exit_code == 2 and not marker.exists(), res.output
+    from sgim_repro.analysis.reevaluate import ReevaluationError, reevaluate_records
+    from sgim_repro.analysis.runs import stored_runs
+
+    with pytest.raises(ReevaluationError, match="--trust-env"):
+        reevaluate_records(stored_runs(run.parent))
+    assert not marker.exists()
+
+
+def test_naming_the_world_or_trusting_the_archive_runs_it(evil_run):
+    run, marker = evil_run
+    res = runner.invoke(app, ["verify", str(run), "--env", "other_mod:make"])
+    assert res.exit_code == 2 and "not the --env 'other_mod:make'" in res.output and not marker.exists()
+    res = runner.invoke(app, ["verify", str(run), "--env", "evil_env_mod:make"])
+    assert res.exit_code == 0 and "identical" in res.output, res.output
+    assert marker.exists()  # named by the user: imported
+    marker.unlink()
+    sys.modules.pop("evil_env_mod")
+    res = runner.invoke(app, ["verify", str(run), "--trust-env"])
+    assert res.exit_code == 0 and marker.exists(), res.output
