@@ -9,6 +9,7 @@ from pathlib import Path
 import polars as pl
 
 from sgim_repro.experiment import ALGORITHMS
+from sgim_repro.storage import write_bytes_atomic
 
 from . import fig3, fig4, fig5
 from .style import save
@@ -37,9 +38,10 @@ def make(number: str, tables: dict[str, pl.DataFrame], out: Path, groups: dict[s
         raise ValueError("--group-by is for figure 3")
     table = module.data(tables, groups) if groups else module.data(tables)
     out.mkdir(parents=True, exist_ok=True)
+    figures = module.plot(table)  # everything computed before the first file is written
     csv = out / f"fig{number}.csv"
-    table.write_csv(csv)
+    write_bytes_atomic(csv, table.write_csv().encode())  # a link at the path is replaced, never followed
     paths = [csv]
-    for stem, fig in module.plot(table).items():
+    for stem, fig in figures.items():
         paths += save(fig, out, stem)
     return paths

@@ -624,32 +624,33 @@ def write_report(
 
     The figures are drawn from the first point's runs; with ``extras.readings``, Fig. 3 also under the rest
     rule (``fig3a-rest``, ``fig3b-rest``)."""
+    from sgim_repro.plotting import render
+    from sgim_repro.storage import atomic_folder, write_bytes_atomic
+
     from . import FIGURES, fig3
-    from .style import save
 
     files = out / f"{stem}_files"
-    figures: dict[str, Path] = {}
-    written: list[Path] = []
+    images: dict[str, bytes] = {}  # file name -> bytes: everything is made before anything is written
+    tables: dict[str, bytes] = {}
     base = points[0]
-    files.mkdir(parents=True, exist_ok=True)
 
-    def draw(module, tables, suffix: str, csv_name: str) -> None:
-        table = module.data(tables)
-        table.write_csv(files / csv_name)
-        written.append(files / csv_name)
+    def draw(module, source, suffix: str, csv_name: str) -> None:
+        table = module.data(source)
+        tables[csv_name] = table.write_csv().encode()
         for name, fig in module.plot(table).items():
-            paths = save(fig, files, name + suffix)
-            (files / f"{name}{suffix}.svg").unlink()  # the PNG is what the pages show
-            figures[name + suffix] = paths[0]
-            written.append(paths[0])
+            images[f"{name}{suffix}.png"] = render(fig)["png"]  # the PNG is what the pages show
 
     for number, (module, _) in FIGURES.items():
         draw(module, base.tables, "", f"fig{number}.csv")
     if extras is not None and "rest" in extras.readings:
         draw(fig3, extras.readings["rest"][0], "-rest", "fig3-rest.csv")
+    figures = {Path(n).stem: files / n for n in images}
     md = markdown(points, figures, command, files.name, extras)
-    md_path = out / f"{stem}.md"
-    md_path.write_text(md)
-    html_path = out / f"{stem}.html"
-    html_path.write_text(to_html(md, {p.name: p.read_bytes() for p in figures.values()}))
-    return [md_path, html_path, *written]
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_folder(files) as tmp:  # the figures' folder replaced as a whole (a link there: replaced)
+        for name, data in {**tables, **images}.items():
+            (tmp / name).write_bytes(data)
+    md_path, html_path = out / f"{stem}.md", out / f"{stem}.html"
+    write_bytes_atomic(md_path, md.encode())
+    write_bytes_atomic(html_path, to_html(md, images).encode())
+    return [md_path, html_path, *(files / n for n in tables), *(files / n for n in images)]

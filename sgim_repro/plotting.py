@@ -17,13 +17,33 @@ def new_figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
     return fig, [ax for row in axes for ax in row]
 
 
-def save(fig, out: Path, stem: str, dpi: int = 110) -> list[Path]:
-    """Write ``stem.png`` and ``stem.svg`` with fixed metadata and SVG ids: the same figure, the same bytes."""
+def render(fig, dpi: int = 110) -> dict[str, bytes]:
+    """The figure as PNG and SVG bytes (``{"png": ..., "svg": ...}``), with fixed metadata and SVG ids: the
+    same figure, the same bytes."""
+    import io
+
     import matplotlib
 
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / f"{stem}.png", out / f"{stem}.svg"]
+    out = {}
     with matplotlib.rc_context({"svg.hashsalt": "sgim-repro", "svg.fonttype": "path"}):
-        fig.savefig(paths[0], dpi=dpi, metadata={"Software": None})
-        fig.savefig(paths[1], metadata={"Date": None, "Creator": None})
+        for fmt, kw in (
+            ("png", {"dpi": dpi, "metadata": {"Software": None}}),
+            ("svg", {"metadata": {"Date": None, "Creator": None}}),
+        ):
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, **kw)
+            out[fmt] = buf.getvalue()
+    return out
+
+
+def save(fig, out: Path, stem: str, dpi: int = 110) -> list[Path]:
+    """Write ``stem.png`` and ``stem.svg`` (:func:`render`), each through a temporary and a rename: a link at
+    either path is replaced, never written through, and a file is never left half-written."""
+    from .storage import write_bytes_atomic
+
+    out.mkdir(parents=True, exist_ok=True)
+    data = render(fig, dpi)
+    paths = [out / f"{stem}.png", out / f"{stem}.svg"]
+    for path, fmt in zip(paths, ("png", "svg"), strict=True):
+        write_bytes_atomic(path, data[fmt])
     return paths

@@ -113,3 +113,54 @@ def test_naming_the_world_or_trusting_the_archive_runs_it(evil_run):
     sys.modules.pop("evil_env_mod")
     res = runner.invoke(app, ["verify", str(run), "--trust-env"])
     assert res.exit_code == 0 and marker.exists(), res.output
+
+
+# ----- writes never follow a link (issue 26, case 3) ----------------------------------------------------------
+@pytest.mark.fault("symlinked-output")
+def test_figure_force_replaces_a_link_never_writes_through_it(tmp_path):
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "fig5.csv").write_text("the user's own table\n")
+    out = tmp_path / "f"
+    out.mkdir()
+    (out / "fig5.csv").symlink_to(user / "fig5.csv")
+    (out / "fig5.png").symlink_to(user / "nothing-yet.png")  # a dangling link is replaced too
+    res = runner.invoke(app, ["figure", "5", "--dataset", "quick", "--out", str(out), "--force", "-q"])
+    assert res.exit_code == 0, res.output
+    assert (user / "fig5.csv").read_text() == "the user's own table\n" and not (user / "nothing-yet.png").exists()
+    assert not (out / "fig5.csv").is_symlink() and (out / "fig5.csv").read_text().startswith("kind,")
+    assert not (out / "fig5.png").is_symlink() and (out / "fig5.png").stat().st_size > 1000
+
+
+@pytest.mark.fault("symlinked-output")
+def test_env_show_force_replaces_a_link(tmp_path):
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / "world.png").write_bytes(b"the user's picture")
+    out = tmp_path / "es"
+    out.mkdir()
+    (out / "world.png").symlink_to(user / "world.png")
+    res = runner.invoke(app, ["env", "show", "--out", str(out), "--force"])
+    assert res.exit_code == 0, res.output
+    assert (user / "world.png").read_bytes() == b"the user's picture" and not (out / "world.png").is_symlink()
+
+
+# ----- names from files stay in their folder (issue 26, case 5) ----------------------------------------------
+@pytest.mark.fault("path-name")
+@pytest.mark.parametrize("name", ["../../escaped_variant", "/tmp/abs_variant", "a/b", "..", ".hidden", "x\\\\y"])
+def test_a_sweep_variant_name_cannot_be_a_path(tmp_path, name):
+    f = tmp_path / "s.toml"
+    f.write_text(
+        f'protocol = "tiny"\nalgorithms = ["random"]\nseeds = "0"\n[[variant]]\nname = {name!r}\n'.replace("'", '"')
+    )
+    res = runner.invoke(app, ["sweep", "run", str(f), "--out", str(tmp_path / "vout"), "--cache", str(tmp_path / "c")])
+    assert res.exit_code == 2 and "plain folder name" in res.output, res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]  # nothing written anywhere
+
+
+@pytest.mark.fault("path-name")
+def test_a_grid_value_with_a_separator_cannot_name_a_folder(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('protocol = "tiny"\nalgorithms = ["random"]\nseeds = "0"\n[grid]\n"env" = ["../../x:make"]\n')
+    res = runner.invoke(app, ["sweep", "status", str(f)])
+    assert res.exit_code == 2 and "cannot name a folder" in res.output, res.output

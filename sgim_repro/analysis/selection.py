@@ -369,9 +369,12 @@ def copy_runs(result: SweepRun, out: str | Path) -> list[Path]:
     import shutil
 
     from ..storage import staging_folder
+    from .sweep import SweepError, is_folder_name
 
     written = []
     for r, label in zip(result.records, result.labels, strict=True):
+        if not is_folder_name(label):  # load_sweep refuses such labels; a Sweep built by hand may not
+            raise SweepError(f"sweep point {label!r} cannot name a folder inside {out}")
         dest = Path(out) / label / f"{r.algorithm}-s{r.seed}"
         if dest.exists():
             continue

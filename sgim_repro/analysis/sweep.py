@@ -20,6 +20,7 @@ rerun of the same sweep does only what is missing.
 from __future__ import annotations
 
 import itertools
+import re
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,6 +40,14 @@ from .runs import (
     protocol_config,
     world_hashes,
 )
+
+#: A variant's name: its folder under ``sweep run --out`` (as dataset names, plus ``=``, ``,`` and ``+``).
+VARIANT_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._=,+-]{0,99}")
+
+
+def is_folder_name(label: str) -> bool:
+    """``label`` names one folder inside another: no separator or NUL, not ``.`` or ``..``, not empty."""
+    return bool(label) and label not in (".", "..") and not any(c in label for c in ("/", "\\", "\0"))
 
 
 class SweepError(ValueError):
@@ -148,6 +157,11 @@ def load_sweep(path: str | Path) -> Sweep:
             name = v.get("name")
             if not isinstance(name, str) or not name or name in seen:
                 raise SweepError(f"{p}: variant {i + 1}: needs a unique non-empty 'name' (got {name!r})")
+            if not VARIANT_NAME.fullmatch(name) or ".." in name:
+                raise SweepError(
+                    f"{p}: variant {i + 1}: name {name!r} must be a plain folder name (letters, digits, '.', '_', "
+                    "'-', '=', ',', '+', at most 100, not starting with '.' or '-'): it names the variant's folder"
+                )
             seen.add(name)
             algs = v.get("algorithms", algorithms)
             algs = [algs] if isinstance(algs, str) else list(algs)
@@ -173,6 +187,11 @@ def load_sweep(path: str | Path) -> Sweep:
         for combo in itertools.product(*(grid[f] for f in fields)):
             values = dict(zip(fields, combo, strict=True))
             label = ",".join(f"{f}={v}" for f, v in values.items()) or "base"
+            if not is_folder_name(label):
+                raise SweepError(
+                    f"{p}: grid point {label!r} cannot name a folder (a value holds a path separator, a NUL or "
+                    "is '.' or '..'): give it as a [[variant]] with a plain name"
+                )
             points.append((Point(label, values), tuple(algorithms), tuple(seeds)))
     jobs = []
     for point, algs, pseeds in points:
