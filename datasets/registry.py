@@ -81,6 +81,10 @@ def resolve(spec: str) -> dict:
     return max(found, key=lambda e: int(e["version"]))
 
 
+#: The folder (inside the datasets cache) fetch downloads into: fetch's own, the only place it deletes files.
+DOWNLOADS = ".downloads"
+
+
 def datasets_dir() -> Path:
     """Where fetched datasets live (``$XDG_CACHE_HOME/sgim-repro/datasets``)."""
     return user_cache_dir() / "datasets"
@@ -132,7 +136,7 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
             if url.startswith("package:"):
                 tar = _package_file(url.removeprefix("package:"))
             elif url.startswith(("http://", "https://")):
-                tar = _download(url, entry, root, progress)
+                tar = _download(url, entry, ensure_dir(root / DOWNLOADS), progress)
             else:
                 tar = Path(url.removeprefix("file://"))
             if not tar.is_file():
@@ -148,13 +152,24 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
             errors.append(f"{url}: {exc}")
         except Exception as exc:  # noqa: BLE001 - a network library may raise anything; try the next URL
             errors.append(f"{url}: {type(exc).__name__}: {exc}")
-    for leftover in root.glob(f"{stem}.tar*"):
-        try:
-            if leftover.is_file() and not leftover.is_symlink() and sha256_file(leftover) != entry["sha256"]:
-                leftover.unlink()
-        except OSError:
-            pass  # best effort: a partial download that cannot be read is left to the next fetch
+    _clean_downloads(root / DOWNLOADS, f"{stem}.tar", entry["sha256"])
     raise DatasetError(f"could not fetch {entry['name']}@{entry['version']}: " + "; ".join(errors))
+
+
+def _clean_downloads(folder: Path, fname: str, sha256: str) -> None:
+    """Remove what fetch itself left in its own downloads folder: ``fname`` if its hash is not the registry's,
+    and pooch's temporaries (``tmp*``, a download killed midway). Nothing outside that folder, no link, nothing
+    else: a file of the user's is never deleted, whatever its name."""
+    if not folder.is_dir() or folder.is_symlink():
+        return
+    for f in folder.iterdir():
+        try:
+            if f.is_symlink() or not f.is_file():
+                continue
+            if (f.name == fname and sha256_file(f) != sha256) or f.name.startswith("tmp"):
+                f.unlink()
+        except OSError:
+            pass  # best effort: what cannot be read or removed is left to the next fetch
 
 
 def entry_for_tar(tar: Path, *, name: str, version: str, urls: list[str], description: str = "") -> dict:

@@ -125,7 +125,8 @@ def test_download_from_loopback_with_the_right_and_a_wrong_hash(tar, server, tmp
         fetch("mine@2")
     cache = folder.parent
     assert not (cache / "mine-2").exists()
-    assert not [p for p in cache.glob("mine-2.tar*") if p.is_file()]
+    assert not [p for p in cache.rglob("mine-2.tar*") if p.is_file()]  # its bad download removed
+    assert [p.name for p in (cache / ".downloads").iterdir()] == ["mine-1.tar"]  # the good one kept
 
 
 def test_an_interrupted_transfer_is_retried_and_never_left_half_written(tar, server, tmp_path, monkeypatch):
@@ -136,13 +137,14 @@ def test_an_interrupted_transfer_is_retried_and_never_left_half_written(tar, ser
     folder = fetch("mine@1")
     assert handler.requests >= 2 and (folder / "dataset.json").is_file()
     shutil.rmtree(folder)
-    for p in folder.parent.glob("mine-1.tar*"):
+    for p in folder.parent.rglob("mine-1.tar*"):
         p.unlink()
     handler.requests, handler.truncate_first = 0, 100  # always cut: every retry fails
     with pytest.raises(DatasetError, match="could not fetch mine@1"):
         fetch("mine@1")
     assert not folder.exists()
-    assert not [p for p in folder.parent.glob("mine-1.tar*") if p.is_file()]
+    assert not [p for p in folder.parent.rglob("mine-1.tar*") if p.is_file()]
+    assert not [p for p in (folder.parent / ".downloads").iterdir() if p.name.startswith("tmp")]
 
 
 def test_the_shipped_quick_dataset_works_offline():

@@ -164,3 +164,56 @@ def test_a_grid_value_with_a_separator_cannot_name_a_folder(tmp_path):
     f.write_text('protocol = "tiny"\nalgorithms = ["random"]\nseeds = "0"\n[grid]\n"env" = ["../../x:make"]\n')
     res = runner.invoke(app, ["sweep", "status", str(f)])
     assert res.exit_code == 2 and "cannot name a folder" in res.output, res.output
+
+
+# ----- fetch deletes only its own downloads (issue 26, case 2) ------------------------------------------------
+@pytest.mark.fault("stale-registry")
+def test_a_failed_fetch_deletes_nothing_of_the_users(tmp_path, monkeypatch):
+    import json
+
+    from sgim_repro.datasets.registry import datasets_dir
+
+    cache = datasets_dir()  # the isolated user cache of the tests
+    cache.mkdir(parents=True)
+    # the user's own dataset, built into the cache folder, and a backup beside it
+    r0, r1 = (str(run_to_dir(RunConfig(algorithm="random", movements=30), s, tmp_path / "runs").path) for s in (0, 1))
+    res = runner.invoke(
+        app,
+        [
+            "dataset",
+            "build",
+            r0,
+            r1,
+            "--name",
+            "mine2",
+            "--version",
+            "1",
+            "--out",
+            str(cache),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    (tmp_path / "registry.json").write_text(res.stdout)  # the registry of that build
+    res = runner.invoke(
+        app,
+        [
+            "dataset",
+            "build",
+            r0,
+            "--name",
+            "mine2",
+            "--version",
+            "1",
+            "--out",
+            str(cache),
+            "--force",
+        ],
+    )
+    assert res.exit_code == 0, res.output  # rebuilt from fewer runs: the registry above is now stale
+    (cache / "mine2-1.tar.bak").write_bytes(b"the user's backup")
+    before = {p.name: p.read_bytes() for p in cache.iterdir() if p.is_file()}
+    monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(tmp_path / "registry.json"))
+    res = runner.invoke(app, ["dataset", "fetch", "mine2"])
+    assert res.exit_code == 2 and "the registry says" in res.output, res.output
+    assert {p.name: p.read_bytes() for p in cache.iterdir() if p.is_file()} == before
+    assert json.loads((tmp_path / "registry.json").read_text())["datasets"][0]["name"] == "mine2"
