@@ -217,3 +217,33 @@ def test_a_failed_fetch_deletes_nothing_of_the_users(tmp_path, monkeypatch):
     assert res.exit_code == 2 and "the registry says" in res.output, res.output
     assert {p.name: p.read_bytes() for p in cache.iterdir() if p.is_file()} == before
     assert json.loads((tmp_path / "registry.json").read_text())["datasets"][0]["name"] == "mine2"
+
+
+@pytest.mark.fault("foreign-folder")
+def test_a_cache_folder_of_the_users_is_never_tagged(tmp_path):
+    from sgim_repro.analysis.runs import CACHE_TAG
+
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("\\\\documentclass{article}")
+    new = tmp_path / "new-cache"
+    for cache in (mine, new):
+        res = runner.invoke(
+            app,
+            [
+                "figure",
+                "4",
+                "--protocol",
+                "tiny",
+                "--seeds",
+                "0",
+                "--cache",
+                str(cache),
+                "--out",
+                str(tmp_path / f"f-{cache.name}"),
+                "-q",
+            ],
+        )
+        assert res.exit_code == 0, res.output
+    assert not (mine / CACHE_TAG).exists() and (mine / "thesis.tex").is_file()  # backups still see the user's files
+    assert (new / CACHE_TAG).read_text().startswith("Signature: 8a477f597d28d172789f06886806bc55")  # made here: tagged

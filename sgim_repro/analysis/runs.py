@@ -33,7 +33,7 @@ from ..archive.verify import config_of
 from ..config import ConfigError, config_hash, get_value
 from ..experiment import ALGORITHMS, RunConfig, load_world, world_id
 from ..runner import ARCHIVE, MANIFEST
-from ..storage import staging_folder, user_cache_dir
+from ..storage import staging_folder, user_cache_dir, write_bytes_atomic
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
 PROTOCOLS: dict[str, dict] = {
@@ -187,9 +187,9 @@ def store_run(root: Path, key: str, cfg: RunConfig, seed: int, rb, world_data_ha
     ):
         raise RunSelectionError(f"a worker returned the wrong or an incomplete run for {cfg.algorithm} seed {seed}")
     manifest["cache"] = {"key": key, **key_inputs(cfg, seed, world_data_hash)}
-    root.mkdir(parents=True, exist_ok=True)
-    if not (root / CACHE_TAG).exists():
-        (root / CACHE_TAG).write_text(_TAG_TEXT)
+    if not root.exists():  # a folder this tool makes is tagged as a cache; one the user had, never
+        root.mkdir(parents=True, exist_ok=True)
+        write_bytes_atomic(root / CACHE_TAG, _TAG_TEXT.encode())
     tmp = staging_folder(final)  # then renamed into place: the first writer wins, an entry is never replaced
     try:
         (tmp / ARCHIVE).write_bytes(rb.archive)
