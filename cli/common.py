@@ -38,6 +38,13 @@ def build_config(algorithm: str | None, config: Path | None, overrides: list[str
 
     if algorithm is not None and not is_algorithm(algorithm):
         fail(f"unknown algorithm {algorithm!r}; expected {ALGORITHM_EXPECT}")
+    from sgim_repro.inputs import InputError, read_input
+
+    if config is not None:
+        try:
+            read_input(config, "--config")  # a regular file of bounded size: a FIFO or /dev/zero is refused
+        except InputError as exc:
+            fail(str(exc))
     try:
         cfg = load_toml(RunConfig, config) if config is not None else RunConfig()
         sets = [f"algorithm={algorithm!r}".replace("'", '"')] if algorithm is not None else []

@@ -35,7 +35,8 @@ SchedulerOpt = Annotated[
     str | None, typer.Option("--scheduler", help="Dask scheduler address (default: a local cluster on loopback).")
 ]
 SeedsOpt = Annotated[
-    str | None, typer.Option("--seeds", help="Fresh runs for these seeds (0-9 or 0,3,5); default: the protocol's.")
+    str | None,
+    typer.Option("--seeds", help="Fresh runs for these seeds (0-9 or 0,3,5; at most 10,000); default: the protocol's."),
 ]
 ProtocolOpt = Annotated[
     Literal["quick", "paper", "tiny"],

@@ -33,7 +33,7 @@ def run_command(
             "--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."
         ),
     ] = None,
-    seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5.")] = "0",
+    seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5 (at most 10,000).")] = "0",
     movements: Annotated[
         int | None,
         typer.Option(min=1, help=f"Movement budget per run (default: the config's, 10000; at most {MAX_MOVEMENTS:_})."),
@@ -88,10 +88,11 @@ def run_command(
 
       sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0   # watch it live, any free ports
     """
-    from sgim_repro.runner import RunInterrupted, parse_seeds, run_dir_name
+    from sgim_repro.inputs import parse_seed_list
+    from sgim_repro.runner import RunInterrupted, run_dir_name
 
     try:
-        seed_list = parse_seeds(seeds)
+        seed_list = parse_seed_list(seeds, "the list")
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--seeds") from None
     cfgs = _distinct([build_config(a, config, set_, movements=movements, env=env) for a in (algorithm or [None])])

@@ -16,6 +16,7 @@ import tempfile
 from importlib import resources
 from pathlib import Path
 
+from sgim_repro.inputs import InputError, read_input
 from sgim_repro.storage import user_cache_dir
 
 from .folder import read_index, sha256_file, unpack, verify_folder
@@ -45,9 +46,9 @@ def registry() -> list[dict]:
     seen: dict[tuple[str, str], tuple[dict, Path]] = {}
     for f in registry_files():
         try:
-            raw = f.read_bytes()
-        except OSError as exc:
-            raise DatasetError(f"registry file {f} is unreadable: {exc}") from None
+            raw = read_input(f, "registry file")
+        except InputError as exc:
+            raise DatasetError(str(exc)) from None
         for e in check_registry(parse_json(raw, f"registry file {f}"), str(f)):
             key = (e["name"], e["version"])
             if key in seen:

@@ -247,3 +247,45 @@ def test_a_cache_folder_of_the_users_is_never_tagged(tmp_path):
         assert res.exit_code == 0, res.output
     assert not (mine / CACHE_TAG).exists() and (mine / "thesis.tex").is_file()  # backups still see the user's files
     assert (new / CACHE_TAG).read_text().startswith("Signature: 8a477f597d28d172789f06886806bc55")  # made here: tagged
+
+
+# ----- bounded input reads (issue 26, case 6) ----------------------------------------------------------------
+@pytest.mark.fault("special-file")
+@pytest.mark.parametrize("what", ["config", "sweep", "registry"])
+def test_a_fifo_or_a_device_is_refused_not_read(tmp_path, monkeypatch, what):
+    import os
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    for special in (fifo, "/dev/zero"):
+        if what == "config":
+            res = runner.invoke(app, ["run", "-a", "random", "--config", str(special), "--out", str(tmp_path / "o")])
+        elif what == "sweep":
+            res = runner.invoke(app, ["sweep", "status", str(special)])
+        else:
+            monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(special))
+            res = runner.invoke(app, ["dataset", "list"])
+        assert res.exit_code == 2 and "not a regular file: refused" in res.output and str(special) in res.output
+
+
+@pytest.mark.fault("bounded-input")
+def test_seed_lists_are_bounded_before_they_are_built(tmp_path):
+    from sgim_repro.inputs import MAX_SEEDS, InputError, parse_seed_list
+
+    assert parse_seed_list("0-2,5") == [0, 1, 2, 5] and parse_seed_list([3, 1]) == [1, 3]
+    assert len(parse_seed_list(f"0-{MAX_SEEDS - 1}")) == MAX_SEEDS
+    for bad, needle in (
+        (f"0-{MAX_SEEDS}", "at most"),
+        ("0-99999999999", "at most"),
+        (5, "a string like"),
+        ([1.5], "integers only"),
+        ("x", "0-9"),
+    ):
+        with pytest.raises(InputError, match=needle):
+            parse_seed_list(bad)
+    res = runner.invoke(app, ["figure", "3", "--seeds", "0-1000000", "--out", str(tmp_path / "f")])
+    assert res.exit_code == 2 and "at most 10,000 seeds" in res.output
+    f = tmp_path / "s.toml"
+    f.write_text('protocol = "tiny"\nalgorithms = ["random"]\nseeds = 5\n')
+    res = runner.invoke(app, ["sweep", "status", str(f)])
+    assert res.exit_code == 2 and 'a string like "0-9"' in res.output and str(f) in res.output

@@ -290,15 +290,15 @@ def _present_if_other_world(recs: Sequence[RunRecord], explicit: bool, wanted: t
 
 def _seeds(seeds: str | Sequence[int] | None, protocol: str) -> tuple[list[int], str]:
     """The seed list and its text for the source line (the text as given, else the list's)."""
-    from ..runner import parse_seeds
+    from ..inputs import InputError, parse_seed_list
 
     if seeds is None or (isinstance(seeds, str) and not seeds):
         out = list(PROTOCOLS[protocol]["seeds"])
         return out, seed_text(set(out))
     if isinstance(seeds, str):
         try:
-            return parse_seeds(seeds), seeds
-        except ValueError as exc:
+            return parse_seed_list(seeds, "--seeds"), seeds
+        except InputError as exc:
             raise RunSelectionError(str(exc)) from None
     vals = list(seeds)
     if not vals or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in vals):

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ..config import ConfigError, apply_values
 from ..experiment import ALGORITHM_EXPECT, RunConfig, is_algorithm, world_id
-from ..runner import parse_seeds
+from ..inputs import InputError, parse_seed_list, read_input
 from .runs import (
     ARCHIVE,
     PROTOCOLS,
@@ -104,9 +104,11 @@ def load_sweep(path: str | Path) -> Sweep:
     """
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise SweepError(f"sweep file {p} does not exist") from None
+        data = tomllib.loads(read_input(p, "sweep file").decode("utf-8"))
+    except InputError as exc:
+        raise SweepError(str(exc)) from None
+    except UnicodeDecodeError:
+        raise SweepError(f"sweep file {p} is not UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"sweep file {p} is not valid TOML: {exc}") from None
     known = {"name", "algorithms", "seeds", "protocol", "set", "grid", "variant", "description"}
@@ -122,15 +124,10 @@ def load_sweep(path: str | Path) -> Sweep:
     protocol = data.get("protocol", "quick")
     if protocol not in PROTOCOLS:
         raise SweepError(f"{p}: unknown protocol {protocol!r}; expected {', '.join(PROTOCOLS)}")
-    seeds_raw = data.get("seeds", list(PROTOCOLS[protocol]["seeds"]))
     try:
-        seeds = (
-            parse_seeds(seeds_raw)
-            if isinstance(seeds_raw, str)
-            else parse_seeds(",".join(str(int(s)) for s in seeds_raw))
-        )
-    except (ValueError, TypeError) as exc:
-        raise SweepError(f"{p}: seeds: {exc}") from None
+        seeds = parse_seed_list(data.get("seeds", list(PROTOCOLS[protocol]["seeds"])), f"{p}: seeds")
+    except InputError as exc:
+        raise SweepError(str(exc)) from None
     fixed = data.get("set", {})
     grid = data.get("grid", {})
     if not isinstance(fixed, dict) or not isinstance(grid, dict):
@@ -177,10 +174,9 @@ def load_sweep(path: str | Path) -> Sweep:
             vseeds = seeds
             if "seeds" in v:
                 try:
-                    raw = v["seeds"]
-                    vseeds = parse_seeds(raw if isinstance(raw, str) else ",".join(str(int(x)) for x in raw))
-                except (ValueError, TypeError) as exc:
-                    raise SweepError(f"{p}: variant {name!r}: seeds: {exc}") from None
+                    vseeds = parse_seed_list(v["seeds"], f"{p}: variant {name!r}: seeds")
+                except InputError as exc:
+                    raise SweepError(str(exc)) from None
             points.append((Point(name, dict(values)), tuple(algs), tuple(vseeds)))
         fields = tuple(sorted(fset))
     else:
