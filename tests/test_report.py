@@ -134,3 +134,35 @@ def test_report_with_an_exploratory_study_and_the_other_readings(study, tmp_path
     assert (
         "<details>" in page and "<summary>Claim 3 evaluated under the rest rule" in page and "&lt;details" not in page
     )
+
+
+WORLD = """
+name = "tiny-world"
+protocol = "tiny"
+seeds = "0-1"
+algorithms = ["random", "sagg-riac", "mimicry-1", "mimicry-2", "mimicry-3", "emulation-1", "emulation-2", "emulation-3", "sgim-acts", "sgim-d"]
+[[variant]]
+name = "base"
+[[variant]]
+name = "narrow-sets"
+set = { "world.throw_demo_distance" = [0.0, 0.5], "world.place_demo_angle" = [0.0, 0.5] }
+"""
+
+
+@pytest.mark.slow
+def test_report_with_a_world_study(tmp_path):
+    """The world study's views (W2's halves, W5's far tail), gaps, levels and SGIM-D rows, on a tiny study."""
+    f = tmp_path / "world.toml"
+    f.write_text(WORLD)
+    cache = tmp_path / "cache"
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--jobs", "2", "-q"])
+    assert res.exit_code == 0, res.output
+    args = ["report", "--runs", str(f), "--group-by", "variant", "--cache", str(cache), "-q"]
+    res = runner.invoke(app, [*args, "--world", str(f), "--out", str(tmp_path / "r")])
+    assert res.exit_code == 0, res.output
+    md = (tmp_path / "r" / "reproduction.md").read_text()
+    for view in ("base @ far tail", "narrow-sets @ covered halves", "base @ uncovered halves"):
+        assert f"`{view}`" in md and f"<summary>World point {view}: every test</summary>" in md
+    assert "### Gaps" in md and "| narrow-sets @ uncovered halves | base @ uncovered halves | mimicry-2 (place) |" in md
+    assert "### W2, uncovered halves: narrow-sets against base" in md
+    assert "## Active choice against a schedule" in md and "| world | narrow-sets |" in md
