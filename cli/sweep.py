@@ -73,8 +73,13 @@ def run(
         fail(str(exc))
     typer.echo(f"{res.made} runs made in {time.perf_counter() - t0:.0f} s; {res.total} of {res.total} done")
     if out is not None:
-        copy_runs(res, out)
-        typer.echo(f"runs copied to {out}")
+        from sgim_repro.analysis.sweep import SweepError
+
+        try:
+            n = len(copy_runs(res, out))
+        except (SweepError, OSError) as exc:
+            fail(f"copying the runs to {out}: {exc}")
+        typer.echo(f"runs copied to {out} ({n} new, {res.total - n} there already)")
 
 
 @app.command("status")

@@ -289,3 +289,25 @@ def test_seed_lists_are_bounded_before_they_are_built(tmp_path):
     f.write_text('protocol = "tiny"\nalgorithms = ["random"]\nseeds = 5\n')
     res = runner.invoke(app, ["sweep", "status", str(f)])
     assert res.exit_code == 2 and 'a string like "0-9"' in res.output and str(f) in res.output
+
+
+@pytest.mark.fault("foreign-folder")
+def test_sweep_out_over_a_foreign_run_folder_is_refused_and_an_emptied_entry_is_not_done(tmp_path):
+    from sgim_repro.analysis.sweep import load_sweep, status
+
+    f = tmp_path / "s.toml"
+    f.write_text('protocol = "tiny"\nalgorithms = ["random"]\nseeds = "0-1"\n')
+    cache, out = tmp_path / "c", tmp_path / "vout"
+    foreign = out / "base" / "random-s1"
+    foreign.mkdir(parents=True)
+    (foreign / "events.mcap").write_bytes(b"someone else's run")
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--out", str(out), "-q"])
+    assert res.exit_code == 2 and f"{foreign} exists and is not this sweep's run" in res.output, res.output
+    assert (foreign / "events.mcap").read_bytes() == b"someone else's run"
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--out", str(tmp_path / "v2"), "-q"])
+    assert res.exit_code == 0 and "(2 new, 0 there already)" in res.output, res.output
+    res = runner.invoke(app, ["sweep", "run", str(f), "--cache", str(cache), "--out", str(tmp_path / "v2"), "-q"])
+    assert res.exit_code == 0 and "(0 new, 2 there already)" in res.output, res.output
+    entry = next(p for p in cache.iterdir() if (p / "events.mcap").is_file())
+    (entry / "events.mcap").write_bytes(b"")  # emptied
+    assert status(load_sweep(f), cache)[0] == 1

@@ -361,8 +361,9 @@ def run_sweep(
 
 
 def copy_runs(result: SweepRun, out: str | Path) -> list[Path]:
-    """Copy a sweep's runs to ``out/<grid point>/<algorithm>-s<seed>/``; an existing copy is kept (the same
-    cache key is the same run). Each copy is staged beside its destination and renamed into place.
+    """Copy a sweep's runs to ``out/<grid point>/<algorithm>-s<seed>/``; an existing copy of the same run (the
+    same archive bytes) is kept, any other folder there is refused (SweepError). Each copy is staged beside its
+    destination and renamed into place.
 
     Returns the run folders written now.
     """
@@ -376,8 +377,13 @@ def copy_runs(result: SweepRun, out: str | Path) -> list[Path]:
         if not is_folder_name(label):  # load_sweep refuses such labels; a Sweep built by hand may not
             raise SweepError(f"sweep point {label!r} cannot name a folder inside {out}")
         dest = Path(out) / label / f"{r.algorithm}-s{r.seed}"
-        if dest.exists():
-            continue
+        if dest.exists() or dest.is_symlink():
+            if _same_archive(dest / r.archive.path.name, r.archive.path):
+                continue  # this run, copied before
+            raise SweepError(
+                f"{dest} exists and is not this sweep's run (its {r.archive.path.name} differs): move it away, or "
+                "give another --out"
+            )
         dest.parent.mkdir(parents=True, exist_ok=True)
         tmp = staging_folder(dest)
         try:
@@ -387,6 +393,16 @@ def copy_runs(result: SweepRun, out: str | Path) -> list[Path]:
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
     return written
+
+
+def _same_archive(a: Path, b: Path) -> bool:
+    """Both are regular files (no link) with the same bytes."""
+    try:
+        if a.is_symlink() or not a.is_file() or a.stat().st_size != b.stat().st_size:
+            return False
+        return a.read_bytes() == b.read_bytes()
+    except OSError:
+        return False
 
 
 def _executor(executor: str | Executor, jobs: int | None, scheduler: str | None) -> tuple[Executor, bool]:

@@ -31,6 +31,7 @@ from ..experiment import ALGORITHM_EXPECT, RunConfig, is_algorithm, world_id
 from ..inputs import InputError, parse_seed_list, read_input
 from .runs import (
     ARCHIVE,
+    MANIFEST,
     PROTOCOLS,
     RunRecord,
     RunSelectionError,
@@ -218,9 +219,17 @@ def status(sweep: Sweep, cache_dir: Path | None = None) -> tuple[int, int, list[
     wh = world_hashes(c for c, _, _ in sweep.jobs)
     missing = []
     for c, s, label in sweep.jobs:
-        if not (root / cache_key(c, s, wh[world_id(c)]) / ARCHIVE).is_file():
+        if not _looks_done(root / cache_key(c, s, wh[world_id(c)])):
             missing.append((label, c.algorithm, s))
     return len(sweep.jobs) - len(missing), len(sweep.jobs), missing
+
+
+def _looks_done(entry: Path) -> bool:
+    """An entry with a non-empty archive and a manifest (a cheap look: every hit is checked when it is used)."""
+    try:
+        return (entry / ARCHIVE).stat().st_size > 0 and (entry / MANIFEST).is_file()
+    except OSError:
+        return False
 
 
 def cached_runs(
