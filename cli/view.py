@@ -158,6 +158,16 @@ def view_command(
         if server is not None:
             server.stop()
         raise
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.verify import archive_path
+
+    for r in runs:  # a cut or appended archive is drawn up to its last good record, and says so
+        arc = read_archive(archive_path(r))
+        if not arc.complete:
+            typer.echo(
+                f"note: {arc.path} is incomplete ({arc.problem}): the recording holds its {arc.n_events} events",
+                err=True,
+            )
     what = f"{len(runs)} runs" if len(runs) > 1 else "1 run"
     if mode == "save":
         typer.echo(f"wrote {save} ({what}, {n} events)")

@@ -131,6 +131,7 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
             return folder
         except DatasetError:
             pass  # damaged in the cache: fetch again; unpack replaces it once the new copy is verified
+    _clean_downloads(root / DOWNLOADS, f"{stem}.tar", entry["sha256"], temporaries_only=True)  # a killed fetch's
     errors = []
     for url in entry["urls"]:
         try:
@@ -157,17 +158,18 @@ def fetch(spec: str, *, progress: bool = False) -> Path:
     raise DatasetError(f"could not fetch {entry['name']}@{entry['version']}: " + "; ".join(errors))
 
 
-def _clean_downloads(folder: Path, fname: str, sha256: str) -> None:
+def _clean_downloads(folder: Path, fname: str, sha256: str, *, temporaries_only: bool = False) -> None:
     """Remove what fetch itself left in its own downloads folder: ``fname`` if its hash is not the registry's,
-    and pooch's temporaries (``tmp*``, a download killed midway). Nothing outside that folder, no link, nothing
-    else: a file of the user's is never deleted, whatever its name."""
+    and pooch's temporaries (``tmp*``, a download killed midway; ``temporaries_only``: those alone, as every
+    fetch does first). Nothing outside that folder, no link, nothing else: a file of the user's is never
+    deleted, whatever its name."""
     if not folder.is_dir() or folder.is_symlink():
         return
     for f in folder.iterdir():
         try:
             if f.is_symlink() or not f.is_file():
                 continue
-            if (f.name == fname and sha256_file(f) != sha256) or f.name.startswith("tmp"):
+            if f.name.startswith("tmp") or (not temporaries_only and f.name == fname and sha256_file(f) != sha256):
                 f.unlink()
         except OSError:
             pass  # best effort: what cannot be read or removed is left to the next fetch

@@ -67,10 +67,15 @@ def atomic_open(path: Path, *, mode: int = 0o644, temp: str | None = None) -> It
         tmp = path.parent / temp
         f = open(tmp, "wb")  # noqa: SIM115 - closed below, before the rename
     try:
-        with f:
-            yield f
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
+        try:
+            with f:
+                yield f
+            os.chmod(tmp, mode)
+            os.replace(tmp, path)
+        except OSError as exc:
+            if exc.filename is None:  # "No space left on device" names no file of itself
+                raise OSError(exc.errno, f"{exc.strerror or exc} (writing {path})") from None
+            raise
     finally:
         tmp.unlink(missing_ok=True)  # gone already when it was moved into place
 
