@@ -171,7 +171,7 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bo
         TimeRemainingColumn,
     )
 
-    from sgim_repro.experiment import world_id
+    from sgim_repro.experiment import WorldError, world_id
     from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
     console = Console(stderr=True)
@@ -204,6 +204,9 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bo
                         )
                 except RunExistsError as exc:
                     fail(str(exc))
+                except WorldError as exc:  # the world broke mid-run: its record is a flagged prefix
+                    d = state["current"]
+                    fail(f"{exc}; {d / 'events.mcap'} keeps every event before it, flagged incomplete")
                 state["done"].append(summary.path)
                 state["current"] = None
                 bar.remove_task(task)

@@ -6,6 +6,8 @@ as a typed event to a sink. It never imports a viewer or a file format.
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -211,6 +213,26 @@ def load_world(cfg: RunConfig, progress: Callable[[str], None] | None = None) ->
         raise ConfigError(f"RunConfig.env: {exc}") from None
 
 
+class WorldError(ValueError):
+    """The environment failed or broke its contract mid-run (raised, exited, or returned an outcome it did not
+    declare); the run stops there and its record keeps every event before it, flagged with this cause."""
+
+
+def _outcome_problem(o, spaces: dict[str, OutcomeSpace]) -> str:
+    """What is wrong with an environment's return value (empty when it is a declared, finite Outcome)."""
+    if not isinstance(o, Outcome):
+        return f"{type(o).__name__}, not an Outcome"
+    space = spaces.get(o.kind)
+    if space is None:
+        return f"an outcome of type {o.kind!r}, which it does not declare (its types: {', '.join(spaces)})"
+    v = o.value
+    if not isinstance(v, (tuple, list)) or len(v) != space.dim:
+        return f"a {o.kind} outcome {v!r}: expected {space.dim} numbers"
+    if not all(isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+        return f"a {o.kind} outcome with a non-finite or non-numeric value {tuple(v)!r}"
+    return ""
+
+
 class _Episode:
     """The strategies' view of the run: executes movements within the budget, stores, logs, evaluates."""
 
@@ -244,9 +266,26 @@ class _Run:
         self.last_eval: Evaluation | None = None
 
     # ----- one movement ---------------------------------------------------------------------------
+    def execute(self, policy: np.ndarray, rng) -> Outcome:
+        """The environment's outcome for ``policy``, checked against what it declared (:class:`WorldError`
+        otherwise, naming the world and the movement): nothing it returns reaches the record unchecked."""
+        i = len(self.memory)
+        try:
+            o = self.env.execute(policy, rng)
+        except (KeyboardInterrupt, WorldError):
+            raise
+        except SystemExit as exc:
+            raise WorldError(f"{self.cfg.env}: execute called sys.exit({exc.code!r}) at movement {i}") from None
+        except Exception as exc:
+            raise WorldError(f"{self.cfg.env}: execute raised {type(exc).__name__} at movement {i}: {exc}") from exc
+        problem = _outcome_problem(o, self.spaces)
+        if problem:
+            raise WorldError(f"{self.cfg.env}: execute returned {problem} at movement {i}")
+        return o
+
     def move(self, policy: np.ndarray) -> Outcome:
         p = np.asarray(policy, dtype=np.float64)
-        o = self.env.execute(p, self.rng_env)
+        o = self.execute(p, self.rng_env)
         i = self.memory.add(p, o)
         self.sink.emit(Movement(index=i, episode=self.episode, policy=tuple(p.tolist()), kind=o.kind, value=o.value))
         if (i + 1) % self.cfg.eval_every == 0:
@@ -292,7 +331,7 @@ class _Run:
         rest-position distance (``by_rest``: an empty subspace under the ``rest`` rule); 1.0 when ``i`` < 0."""
         if i < 0:
             return 1.0
-        o = self.env.execute(self.memory.policy(i), self.rng_eval)
+        o = self.execute(self.memory.policy(i), self.rng_eval)
         return rest_distance(space, tuple(point), o.value) if by_rest else normalised_distance(space, tuple(point), o)
 
     def evaluate(self) -> None:

@@ -610,7 +610,7 @@ def test_many_cuts_and_appends(recorded, data):
 
 
 #: The other suites whose ``fault``-marked tests inject faults (one per case): the run cache, the datasets.
-ALSO = ("test_cache.py", "test_datasets.py", "test_trust.py")
+ALSO = ("test_cache.py", "test_datasets.py", "test_trust.py", "test_world_faults.py")
 
 if __name__ == "__main__":  # the tally: python tests/test_faults.py [--slow]
     from collections import Counter

@@ -72,6 +72,8 @@ def _import(module: str, spec: str):
             ) from None
         sys.path.append(cwd)
         return _import(module, spec)
+    except SystemExit as exc:  # user code that exits must not make the command look done
+        raise EnvError(f"environment {spec!r}: importing {module!r} called sys.exit({exc.code!r})") from None
     except Exception as exc:  # user code: any error is named (--debug shows its traceback)
         raise EnvError(f"environment {spec!r}: importing {module!r} raised {type(exc).__name__}: {exc}") from exc
 
@@ -145,6 +147,8 @@ def build_env(spec: str, options: Mapping[str, Any] | None = None) -> Any:
     factory = load_factory(spec)
     try:
         env = factory(**dict(options))
+    except SystemExit as exc:
+        raise EnvError(f"environment {spec!r}: the factory called sys.exit({exc.code!r})") from None
     except Exception as exc:  # user code: any error is named
         raise EnvError(f"environment {spec!r}: the factory raised {type(exc).__name__}: {exc}") from exc
     _remember(env, spec, options)
@@ -321,6 +325,8 @@ def _farthest(space: OutcomeSpace, cloud: list[tuple[float, ...]], n: int) -> li
 def _factory_benchmark(env: Any, n: int, world_seed: int, spec: str) -> dict[str, tuple[tuple[float, ...], ...]]:
     try:
         raw = env.benchmark(generator(world_seed, "benchmark"), n)
+    except SystemExit as exc:
+        raise EnvError(f"environment {spec!r}: benchmark(rng, n) called sys.exit({exc.code!r})") from None
     except Exception as exc:  # user code: any error is named (--debug shows its traceback)
         raise EnvError(f"environment {spec!r}: benchmark(rng, n) raised {type(exc).__name__}: {exc}") from exc
     if not isinstance(raw, Mapping) or not raw:

@@ -204,10 +204,20 @@ def packaged_world_file(key: str) -> Path | None:
 
 
 def _read_world_file(path: Path, key: str) -> dict:
+    from ..inputs import MAX_INPUT_BYTES, InputError, read_input
+
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = json.loads(read_input(path, "world data file", 4 * MAX_INPUT_BYTES).decode("utf-8"))
+    except (InputError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"world data file {path} is unreadable ({exc}); delete it to rebuild") from None
+    if (
+        not isinstance(data, dict)
+        or not isinstance(data.get("teachers"), list)
+        or not isinstance(data.get("benchmark"), dict)
+    ):
+        raise ValueError(
+            f"world data file {path} is not a world (a JSON object with teachers and a benchmark); delete it to rebuild"
+        )
     if data.get("key") != key or data.get("format") != WORLD_FORMAT:
         raise ValueError(f"world data file {path} does not match its name (key {data.get('key')!r}, expected {key!r})")
     if data.get("data_hash") != data_hash(data):
