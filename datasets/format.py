@@ -35,6 +35,7 @@ from sgim_repro.archive import tables as archive_tables
 from sgim_repro.archive.reader import Archive, ArchiveError, read_archive, read_archive_bytes
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.config import canonical_json
+from sgim_repro.inputs import read_input
 from sgim_repro.runner import ARCHIVE, MANIFEST
 from sgim_repro.storage import atomic_folder, atomic_open, user_cache_dir
 
@@ -324,8 +325,8 @@ class Dataset:
         if not d.is_dir():
             return None
         try:
-            manifest = json.loads((d / CACHE_MANIFEST).read_bytes())
-            if manifest.get("key") != self.cache_key():
+            manifest = json.loads(read_input(d / CACHE_MANIFEST, "table cache manifest"))
+            if not isinstance(manifest, dict) or manifest.get("key") != self.cache_key():
                 raise ValueError("its manifest names another key")
             files = {n: d / f"{n}.parquet" for n in TABLE_NAMES}
             want = schemas()
@@ -335,7 +336,15 @@ class Dataset:
                     raise ValueError(f"{f.name} does not match its size and sha256 in the manifest")
                 if dict(pl.read_parquet_schema(f)) != dict(want[n]):
                     raise ValueError(f"{f.name} does not have the {n} table's schema")
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, pl.exceptions.PolarsError) as exc:
+        except (
+            OSError,
+            ValueError,
+            KeyError,
+            TypeError,
+            AttributeError,
+            RecursionError,
+            pl.exceptions.PolarsError,
+        ) as exc:
             why = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
             warnings.warn(
                 f"{d}: the cached tables of {self.name} are damaged ({why}); rebuilding them from the archives",

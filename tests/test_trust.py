@@ -311,3 +311,18 @@ def test_sweep_out_over_a_foreign_run_folder_is_refused_and_an_emptied_entry_is_
     entry = next(p for p in cache.iterdir() if (p / "events.mcap").is_file())
     (entry / "events.mcap").write_bytes(b"")  # emptied
     assert status(load_sweep(f), cache)[0] == 1
+
+
+@pytest.mark.fault("bounded-input")
+@pytest.mark.parametrize("content", [b"[]", b"[" * 100_000 + b"]" * 100_000, b'{"key": 1}'])
+def test_a_bad_table_cache_manifest_is_rebuilt_with_a_warning(content):
+    from sgim_repro.datasets import load
+    from sgim_repro.datasets.format import CACHE_MANIFEST, TableCacheWarning
+
+    ds = load("quick")
+    ds.table("runs")  # builds and caches the tables
+    d = ds.cache_dir()
+    (d / CACHE_MANIFEST).write_bytes(content)
+    again = load("quick")
+    with pytest.warns(TableCacheWarning, match="damaged"):
+        assert again.table("runs").height == 72
