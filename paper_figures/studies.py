@@ -17,7 +17,7 @@ import polars as pl
 from scipy import stats as sps
 
 from sgim_repro.analysis.claims import ClaimResult, ClaimsConfig, check_claims, first_stored
-from sgim_repro.analysis.mechanisms import gaps, mechanism_table, schedule_test
+from sgim_repro.analysis.mechanisms import gaps, mechanism_table, paired_gap_change, schedule_test
 from sgim_repro.analysis.reevaluate import reevaluate_records
 from sgim_repro.analysis.stats import welch_interval
 from sgim_repro.analysis.study import Point
@@ -150,6 +150,14 @@ def gap_table(points: list[Point], views: list[Point]) -> pl.DataFrame:
         if ref is None:
             continue
         g = gaps([(ref.label, ref.tables), (v.label, v.tables)], GAP_PAIRS).filter(pl.col("variant") == v.label)
+        if v.label == "base @ far tail":  # the same runs: each run paired with itself (docs/study/world.md, W5)
+            paired = [paired_gap_change(v.tables, ref.tables, other, kind) for other, kind in GAP_PAIRS]
+            g = g.with_columns(
+                pl.Series("change", [x[0] for x in paired]),
+                pl.Series("change_low", [x[1] for x in paired]),
+                pl.Series("change_high", [x[2] for x in paired]),
+                pl.Series("shrinks", [x[3] + " (paired)" for x in paired]),
+            )
         parts.append(g.with_columns(pl.lit(ref.label).alias("against")))
     parts[0] = parts[0].with_columns(pl.lit(base.label).alias("against"))
     return pl.concat(parts)
@@ -261,6 +269,13 @@ def build_extras(
         ex.world_views = world_views(ex.world, cfg, say)
         ex.world_gaps = gap_table(ex.world, ex.world_views)
         by = {v.label: v for v in ex.world_views}
+        if "demos-16 @ default benchmark" in by:
+            ex.levels.append(
+                (
+                    "W1 on the default benchmark against base",
+                    level_table(by["demos-16 @ default benchmark"], ex.world[0]),
+                )
+            )
         for side in ("covered", "uncovered"):
             a, b = by.get(f"narrow-sets @ {side} halves"), by.get(f"base @ {side} halves")
             if a is not None and b is not None:

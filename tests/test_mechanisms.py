@@ -83,3 +83,13 @@ def test_mechanism_table_by_hand(world):
     t = mechanism_table(pl.DataFrame(rows), world).row(0, named=True)
     assert t["runs"] == 2 and t["stored"] == 100 and t["rho_demo"] == pytest.approx(1.0)
     assert t["far_third"] > t["near_third"] and t["error_sqrt_n"] == pytest.approx(dd.mean() * 10)
+
+
+def test_paired_gap_change_by_hand():
+    from sgim_repro.analysis.mechanisms import paired_gap_change
+
+    # the same runs evaluated twice: SGIM-ACTS's errors halve on the part, sgim-d's stay
+    whole = _tables([0.02, 0.04, 0.03], [0.01, 0.02, 0.03])
+    part = _tables([0.01, 0.02, 0.015], [0.01, 0.02, 0.03])
+    d, lo, hi, word = paired_gap_change(part, whole, "sgim-d", "mean")
+    assert d == pytest.approx(math.log(0.5)) and lo == pytest.approx(d) == pytest.approx(hi) and word == "shown"

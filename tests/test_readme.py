@@ -9,7 +9,7 @@ this Python first on ``PATH``, ``XDG_CACHE_HOME`` in the scratch folder, and bud
 states one (:func:`small`): ``--movements`` at most 200 (and 200 for a ``run`` that gives none); a
 ``--seeds`` range at most four long (``0-9`` -> ``0-3``, so the README's ``--seeds 0,3`` stay covered), a
 list at most two; ``--protocol paper`` or ``quick`` (and a ``figure``, ``claims`` or ``report`` of fresh
-runs) at ``tiny``; the ablation study at two seeds and three variants. A run folder the README names
+runs) at ``tiny``; every study of docs/study/ at two seeds and three variants. A run folder the README names
 (``runs/sgim-acts-s0``) that a cut budget renamed (``runs/sgim-acts-s0-<hash8>``: not the default config any
 more) is replaced by that one. The files the README takes from docs/extending.md (``toy_env.py``) are written
 first. Each command must exit 0, or the code its comment states as ``(exits N``; a command whose budget was
@@ -111,13 +111,17 @@ def scratch(tmp_path: Path) -> dict:
             (tmp_path / name).write_text(body)
     import tomli_w
 
-    study = tomllib.loads((ROOT / "docs" / "study" / "paper.toml").read_text())
-    study.update(protocol="tiny", seeds="0-1", variant=study["variant"][:3])
-    for v in study["variant"]:
-        if "seeds" in v:
-            v["seeds"] = "0-1"
     (tmp_path / "docs" / "study").mkdir(parents=True)
-    (tmp_path / "docs" / "study" / "paper.toml").write_text(tomli_w.dumps(study))
+    for f in sorted((ROOT / "docs" / "study").glob("*.toml")):  # every study, cut: tiny, 2 seeds, 3 variants
+        study = tomllib.loads(f.read_text())
+        study.update(protocol="tiny", seeds="0-1")
+        if "variant" in study:
+            study["variant"] = study["variant"][:3]
+        for v in study.get("variant", []):
+            if "seeds" in v:
+                v["seeds"] = "0-1"
+            v.get("set", {}).pop("movements", None)  # a budget variant at the tiny budget
+        (tmp_path / "docs" / "study" / f.name).write_text(tomli_w.dumps(study))
     return {
         **os.environ,
         "PATH": f"{EXE.parent}{os.pathsep}{os.environ.get('PATH', '')}",

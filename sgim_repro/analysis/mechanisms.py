@@ -84,6 +84,31 @@ def gaps(
     )
 
 
+def paired_gap_change(
+    view: dict[str, pl.DataFrame], whole: dict[str, pl.DataFrame], other: str, kind: str, of: str = "sgim-acts"
+) -> tuple[float, float, float, str]:
+    """The change of the gap of ``of`` to ``other`` between two evaluations of the *same* runs (``view``, e.g.
+    a part of the benchmark, against ``whole``): per run r = ln(view error / whole error), the change is
+    mean r of ``of``'s runs - mean r of ``other``'s, with its normal 95% interval (the two algorithms' runs
+    independent, each run paired with itself; docs/study/world.md, W5), and the word of :func:`gap_change`."""
+
+    def ratios(alg: str) -> np.ndarray:
+        fin_v = (
+            final_errors(view).filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).select("run", "error")
+        )
+        fin_w = (
+            final_errors(whole).filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).select("run", "error")
+        )
+        j = fin_v.join(fin_w, on="run", suffix="_whole")
+        return np.log(j["error"].to_numpy() / j["error_whole"].to_numpy())
+
+    a, b = ratios(of), ratios(other)
+    d = float(a.mean() - b.mean())
+    half = Z95 * math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+    lo, hi = d - half, d + half
+    return d, lo, hi, "shown" if hi < 0 else "contradicted" if lo > 0 else "not shown"
+
+
 def schedule_test(tables: dict[str, pl.DataFrame], alpha: float = 0.01, kind: str = "mean") -> dict | None:
     """SGIM-ACTS against SGIM-D (docs/study/world.md, "Active choice against a schedule"): final error of
     ``kind``, the difference of means SGIM-ACTS - SGIM-D with its 95% Welch interval, the one-sided exact
