@@ -101,7 +101,7 @@ def rule_readings(point: Point, cfg: ClaimsConfig | None = None) -> dict[str, tu
 def _first_of(rec) -> pl.DataFrame:
     from sgim_repro.archive.tables import run_ids, tables
 
-    t = tables([rec.archive], only=("movements",))["movements"]
+    t = tables([rec.archive.path], only=("movements",))["movements"]
     return first_stored(t.with_columns(pl.lit(run_ids([rec.archive])[0]).alias("run")))
 
 

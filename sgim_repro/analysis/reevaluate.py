@@ -200,7 +200,7 @@ def reevaluate_records(
             except UntrustedWorldError as exc:
                 raise ReevaluationError(str(exc)) from None
         world = worlds[key]
-        t = tables([rec.archive], only=("movements", "evaluations"))
+        t = tables([rec.archive.path], only=("movements", "evaluations"))  # read again, chunk by chunk
         t = {k: v.with_columns(pl.lit(rid).alias("run")) for k, v in t.items()}  # the id among all the runs
         parts.append(
             reevaluate(

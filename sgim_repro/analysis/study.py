@@ -88,7 +88,28 @@ def build_points(points: list[tuple[str, list[RunRecord]]], cfg: ClaimsConfig | 
         p = Point(label, full, borrowed if label != base_label else (), t)
         p.claims = check_claims(t, cfg, protocol="paper" if _budget(t) == 10_000 else None)
         out.append(p)
+    light: dict[Path, object] = {}  # a run shared by points (a borrowed one) is lightened once
+    for p in out:
+        p.records = [_lighten(r, light) for r in p.records]
     return out
+
+
+def _lighten(r: RunRecord, done: dict) -> RunRecord:
+    """``r`` with an archive that keeps only its start and end events, and of the others their counts and
+    last messages (what the measures, provenance and the report read from a run once its tables are built):
+    a study of thousands of runs is then not held in memory whole. Whatever needs every message again reads
+    the file (``tables([path])``)."""
+    from dataclasses import replace
+
+    from ..archive.reader import read_archive_streaming
+    from ..events import TOPICS
+
+    path = r.archive.path
+    if path not in done:
+        streamed = [t for t in TOPICS if t not in ("run_started", "run_finished")]
+        arc = read_archive_streaming(path, streamed, lambda *_: None)
+        done[path] = arc if arc is not None and arc.complete == r.archive.complete else r.archive
+    return replace(r, archive=done[path])
 
 
 def _budget(t: dict[str, pl.DataFrame]) -> int:
