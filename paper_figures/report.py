@@ -212,7 +212,7 @@ def markdown(
         lines += [f"Exploratory runs (`{ex.exploratory_source}`, point `{explo.label}`):", ""]
         lines += [_table(["what", "value"], provenance(explo)), ""]
     lines += ["## The claims at a glance", ""]
-    header = ["claim", "what is tested", f"{base.label}" + (" (confirmatory)" if explo else "")]
+    header = ["claim", "what is tested", f"`{base.label}` (seeds {_seed_span(base)})"]
     if explo is not None:
         header.append("exploratory (seeds " + _seed_span(explo) + ")")
     if rest is not None:
@@ -238,10 +238,18 @@ def markdown(
             "",
         ]
     if rest is not None:
-        dep = sorted(set(_differs(base.claims, rest)) | set(_differs(base.claims, firsts)))
+        verdicts = sorted(
+            {x.claim for alt in (rest, firsts) for x, y in zip(base.claims, alt, strict=True) if x.verdict != y.verdict}
+        )
+        parts = sorted(set(_differs(base.claims, rest)) | set(_differs(base.claims, firsts)))
         lines += [
             "Verdicts that depend on the empty-subspace reading (docs/claims.md): "
-            + (f"claim(s) {', '.join(map(str, dep))}." if dep else "none."),
+            + (f"claim(s) {', '.join(map(str, verdicts))}" if verdicts else "none")
+            + (
+                f"; tests that do: in claim(s) {', '.join(map(str, parts))} (the readings' columns above)."
+                if parts
+                else "."
+            ),
             "",
         ]
     for c in base.claims:
