@@ -186,10 +186,13 @@ def run_to_dir(
             signal than SIGINT); the archive and manifest were finalised as incomplete.
     """
     d = out / run_dir_name(cfg, seed)
-    if d.exists():
+    if d.exists() or d.is_symlink():
         if not force:
             raise RunExistsError(f"run directory {d} exists; pass --force to overwrite it")
-        shutil.rmtree(d)
+        if d.is_symlink() or not d.is_dir():
+            d.unlink()  # a link (or a file) in the way is replaced, never followed
+        else:
+            shutil.rmtree(d)
     d.mkdir(parents=True)
     started = time.time()
     manifest = {
