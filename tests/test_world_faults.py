@@ -137,9 +137,7 @@ def test_run_force_replaces_a_linked_run_folder_never_empties_it(tmp_path):
     (runs / "random-s0").symlink_to(user)
     res = runner.invoke(app, ["run", "-a", "random", "--seeds", "0", "--out", str(runs), "-q"])
     assert res.exit_code == 2 and "exists; pass --force" in res.output
-    res = runner.invoke(
-        app, ["run", "-a", "random", "--seeds", "0", "--movements", "50", "--out", str(runs), "--force", "-q"]
-    )
+    res = runner.invoke(app, ["run", "-a", "random", "--seeds", "0", "--out", str(runs), "--force", "-q"])
     assert res.exit_code == 0, res.output
     assert (user / "thesis.tex").read_text() == "precious" and sorted(p.name for p in user.iterdir()) == ["thesis.tex"]
-    assert not (runs / "random-s0").is_symlink() and (runs / "random-s0" / "events.mcap").is_file()
+    assert not (runs / "random-s0").is_symlink() and (runs / "random-s0" / "events.mcap").is_file(), res.output
