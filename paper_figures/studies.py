@@ -14,13 +14,11 @@ from collections.abc import Callable
 
 import numpy as np
 import polars as pl
-from scipy import stats as sps
 
 from sgim_repro.analysis.claims import ClaimResult, ClaimsConfig, check_claims, first_stored
 from sgim_repro.analysis.mechanisms import gaps, mechanism_table, paired_gap_change, schedule_test
 from sgim_repro.analysis.reevaluate import reevaluate_records
-from sgim_repro.analysis.stats import welch_interval
-from sgim_repro.analysis.study import Point
+from sgim_repro.analysis.study import Point, compare
 from sgim_repro.env.world import tabletop_world
 
 #: The gaps claims 7 and 8 turn on (docs/study/world.md, "A gap"): SGIM-ACTS against each, per kind.
@@ -176,9 +174,7 @@ def level_table(a: Point, b: Point, kinds=("throw", "place")) -> pl.DataFrame:
             y = fb.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind))["error"].to_numpy()
             if not len(x) or not len(y):
                 continue
-            d, lo, hi = welch_interval(x, y)
-            p = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if np.ptp(np.r_[x, y]) > 0 else 1.0
-            rows.append((alg, kind, float(x.mean()), float(y.mean()), d, lo, hi, p))
+            rows.append((alg, kind, float(x.mean()), float(y.mean()), *compare(x, y)))
     return pl.DataFrame(
         rows,
         schema={

@@ -176,6 +176,14 @@ def run_measures(point: Point) -> pl.DataFrame:
     )
 
 
+def compare(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float, float]:
+    """Per-run values of a variant (``x``) against the base's (``y``): the difference of means, its 95% Welch
+    t interval, and the two-sided Mann-Whitney p (1 when every value is the same)."""
+    d, lo, hi = welch_interval(x, y)
+    p = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if np.ptp(np.r_[x, y]) > 0 else 1.0
+    return d, lo, hi, p
+
+
 def compare_to_base(points: list[Point]) -> pl.DataFrame:
     """Every measure of every variant's own algorithms against the same measure in the base point.
 
@@ -192,9 +200,7 @@ def compare_to_base(points: list[Point]) -> pl.DataFrame:
             y = y.to_numpy()
             if len(x) == 0 or len(y) == 0:
                 continue
-            d, lo, hi = welch_interval(x, y)
-            pv = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if np.ptp(np.r_[x, y]) > 0 else 1.0
-            rows.append((p.label, alg, measure, len(x), float(x.mean()), len(y), float(y.mean()), d, lo, hi, pv))
+            rows.append((p.label, alg, measure, len(x), float(x.mean()), len(y), float(y.mean()), *compare(x, y)))
     return pl.DataFrame(
         rows,
         schema={
