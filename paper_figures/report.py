@@ -14,7 +14,6 @@ import html
 import json
 import math
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import polars as pl
@@ -22,6 +21,8 @@ import polars as pl
 from sgim_repro.analysis.claims import ClaimResult
 from sgim_repro.analysis.study import Point, atlas, compare_to_base, final_error_table, run_measures
 from sgim_repro.experiment import ALGORITHMS
+
+from .studies import Extras, view_description
 
 #: The figure that shows each claim (spec §6-7).
 CLAIM_FIGURE = {1: "fig3a", 2: "fig3b", 3: "fig3b", 4: "fig4a", 5: "fig4b", 6: "fig5", 7: "fig3b", 8: "fig3b"}
@@ -111,34 +112,6 @@ TEST_HEADER = [
     "verdict",
     "note",
 ]
-
-
-@dataclass
-class Extras:
-    """What the report shows beyond the headline point (each part optional).
-
-    Attributes:
-        readings: the headline's tables and claims under the other empty-subspace readings
-            (:func:`~sgim_repro.paper_figures.studies.rule_readings`).
-        exploratory: the points of the exploratory study (its base first), and its sweep file.
-        world: the points of the world study (its base first), its views, its gap table and its sweep file.
-        schedule: SGIM-ACTS against SGIM-D: (study, point, result) rows.
-        mechanisms: per (study label, table) the mechanism tables of claims 7 and 8.
-        runs: the listing of every run (:func:`~sgim_repro.paper_figures.studies.run_listing`).
-        levels: (title, table) of per-algorithm level comparisons (W2's halves).
-    """
-
-    readings: dict = field(default_factory=dict)
-    exploratory: list[Point] = field(default_factory=list)
-    exploratory_source: str = ""
-    world: list[Point] = field(default_factory=list)
-    world_views: list[Point] = field(default_factory=list)
-    world_gaps: pl.DataFrame | None = None
-    world_source: str = ""
-    schedule: list = field(default_factory=list)
-    mechanisms: list = field(default_factory=list)
-    runs: list = field(default_factory=list)
-    levels: list = field(default_factory=list)
 
 
 def _verdict_cell(c: ClaimResult | None) -> str:
@@ -431,8 +404,6 @@ def _mechanism_section(ex: Extras) -> list[str]:
 
 
 def _world_section(ex: Extras) -> list[str]:
-    from .studies import view_description
-
     pts = ex.world + ex.world_views
     h, r = _atlas_rows(pts)
     out = [

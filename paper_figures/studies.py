@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
@@ -45,6 +46,34 @@ WORLD_VIEWS: list[tuple[str, str, Part | None, str]] = [
     ("base @ uncovered halves", "base", UNCOVERED, "W2's reference: base's runs on the other halves"),
     ("narrow-sets @ uncovered halves", "narrow-sets", UNCOVERED, "W2 on the halves no teacher covers"),
 ]
+
+
+@dataclass
+class Extras:
+    """What the report shows beyond the headline point (each part optional).
+
+    Attributes:
+        readings: the headline's tables and claims under the other empty-subspace readings
+            (:func:`~sgim_repro.paper_figures.studies.rule_readings`).
+        exploratory: the points of the exploratory study (its base first), and its sweep file.
+        world: the points of the world study (its base first), its views, its gap table and its sweep file.
+        schedule: SGIM-ACTS against SGIM-D: (study, point, result) rows.
+        mechanisms: per (study label, table) the mechanism tables of claims 7 and 8.
+        runs: the listing of every run (:func:`~sgim_repro.paper_figures.studies.run_listing`).
+        levels: (title, table) of per-algorithm level comparisons (W2's halves).
+    """
+
+    readings: dict = field(default_factory=dict)
+    exploratory: list[Point] = field(default_factory=list)
+    exploratory_source: str = ""
+    world: list[Point] = field(default_factory=list)
+    world_views: list[Point] = field(default_factory=list)
+    world_gaps: pl.DataFrame | None = None
+    world_source: str = ""
+    schedule: list = field(default_factory=list)
+    mechanisms: list = field(default_factory=list)
+    runs: list = field(default_factory=list)
+    levels: list = field(default_factory=list)
 
 
 def _own(point: Point):
@@ -241,12 +270,10 @@ def build_extras(
     cfg: ClaimsConfig | None = None,
     say: Callable[[str], None] | None = None,
 ):
-    """Everything the report shows beyond the headline point's claims (:class:`~sgim_repro.paper_figures.report.Extras`):
+    """Everything the report shows beyond the headline point's claims (:class:`Extras`):
     the other empty-subspace readings of the headline, the exploratory and world studies (with the world's
     views, gaps and W2's halves), SGIM-ACTS against SGIM-D, the mechanisms of claims 7 and 8 (headline and
     exploratory base) and the run listing. ``exploratory`` and ``world``: (source, points)."""
-    from .report import Extras
-
     say = say or (lambda _m: None)
     base = points[0]
     ex = Extras()
