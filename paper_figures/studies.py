@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import polars as pl
-from scipy import stats as sps
 
 from sgim_repro.analysis.claims import ClaimResult, ClaimsConfig, check_claims, first_stored
 from sgim_repro.analysis.mechanisms import gaps, mechanism_table, paired_gap_change, schedule_test
 from sgim_repro.analysis.reevaluate import reevaluate_records
-from sgim_repro.analysis.stats import welch_interval
-from sgim_repro.analysis.study import Point
+from sgim_repro.analysis.study import Point, compare
 from sgim_repro.env.world import tabletop_world
 
 #: The gaps claims 7 and 8 turn on (docs/study/world.md, "A gap"): SGIM-ACTS against each, per kind.
@@ -47,6 +46,34 @@ WORLD_VIEWS: list[tuple[str, str, Part | None, str]] = [
     ("base @ uncovered halves", "base", UNCOVERED, "W2's reference: base's runs on the other halves"),
     ("narrow-sets @ uncovered halves", "narrow-sets", UNCOVERED, "W2 on the halves no teacher covers"),
 ]
+
+
+@dataclass
+class Extras:
+    """What the report shows beyond the headline point (each part optional).
+
+    Attributes:
+        readings: the headline's tables and claims under the other empty-subspace readings
+            (:func:`~sgim_repro.paper_figures.studies.rule_readings`).
+        exploratory: the points of the exploratory study (its base first), and its sweep file.
+        world: the points of the world study (its base first), its views, its gap table and its sweep file.
+        schedule: SGIM-ACTS against SGIM-D: (study, point, result) rows.
+        mechanisms: per (study label, table) the mechanism tables of claims 7 and 8.
+        runs: the listing of every run (:func:`~sgim_repro.paper_figures.studies.run_listing`).
+        levels: (title, table) of per-algorithm level comparisons (W2's halves).
+    """
+
+    readings: dict = field(default_factory=dict)
+    exploratory: list[Point] = field(default_factory=list)
+    exploratory_source: str = ""
+    world: list[Point] = field(default_factory=list)
+    world_views: list[Point] = field(default_factory=list)
+    world_gaps: pl.DataFrame | None = None
+    world_source: str = ""
+    schedule: list = field(default_factory=list)
+    mechanisms: list = field(default_factory=list)
+    runs: list = field(default_factory=list)
+    levels: list = field(default_factory=list)
 
 
 def _own(point: Point):
@@ -176,9 +203,7 @@ def level_table(a: Point, b: Point, kinds=("throw", "place")) -> pl.DataFrame:
             y = fb.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind))["error"].to_numpy()
             if not len(x) or not len(y):
                 continue
-            d, lo, hi = welch_interval(x, y)
-            p = float(sps.mannwhitneyu(x, y, alternative="two-sided").pvalue) if np.ptp(np.r_[x, y]) > 0 else 1.0
-            rows.append((alg, kind, float(x.mean()), float(y.mean()), d, lo, hi, p))
+            rows.append((alg, kind, float(x.mean()), float(y.mean()), *compare(x, y)))
     return pl.DataFrame(
         rows,
         schema={
@@ -245,12 +270,10 @@ def build_extras(
     cfg: ClaimsConfig | None = None,
     say: Callable[[str], None] | None = None,
 ):
-    """Everything the report shows beyond the headline point's claims (:class:`~sgim_repro.paper_figures.report.Extras`):
+    """Everything the report shows beyond the headline point's claims (:class:`Extras`):
     the other empty-subspace readings of the headline, the exploratory and world studies (with the world's
     views, gaps and W2's halves), SGIM-ACTS against SGIM-D, the mechanisms of claims 7 and 8 (headline and
     exploratory base) and the run listing. ``exploratory`` and ``world``: (source, points)."""
-    from .report import Extras
-
     say = say or (lambda _m: None)
     base = points[0]
     ex = Extras()
