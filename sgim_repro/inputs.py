@@ -52,6 +52,27 @@ def read_input(path: str | Path, what: str, limit: int = MAX_INPUT_BYTES) -> byt
     return data
 
 
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"`` -> 0..9, ``"0,3,5"`` -> [0, 3, 5], ``"2"`` -> [2]; a clear error otherwise."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                a, b = part.split("-", 1)
+                lo, hi = int(a), int(b)
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise ValueError(f"seeds must look like 0-9 or 0,3,5 (non-negative integers), got {text!r}") from None
+    if any(s < 0 for s in seeds) or not seeds:
+        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
+    return sorted(set(seeds))
+
+
 def parse_seed_list(value, what: str = "seeds") -> list[int]:
     """Seeds from ``"0-9"``, ``"0,3,5"`` or a list of integers, at most :data:`MAX_SEEDS` of them, sorted and
     distinct.
@@ -59,8 +80,6 @@ def parse_seed_list(value, what: str = "seeds") -> list[int]:
     Raises:
         InputError: another type, a malformed or negative entry, or more than :data:`MAX_SEEDS` seeds.
     """
-    from .runner import parse_seeds
-
     if isinstance(value, (list, tuple)):
         if not all(isinstance(s, int) and not isinstance(s, bool) for s in value):
             raise InputError(f"{what}: a list of seeds holds integers only, got {value!r}")

@@ -75,27 +75,6 @@ def signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``"0-9"`` -> 0..9, ``"0,3,5"`` -> [0, 3, 5], ``"2"`` -> [2]; a clear error otherwise."""
-    seeds: list[int] = []
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                a, b = part.split("-", 1)
-                lo, hi = int(a), int(b)
-                if hi < lo:
-                    raise ValueError
-                seeds.extend(range(lo, hi + 1))
-            else:
-                seeds.append(int(part))
-    except ValueError:
-        raise ValueError(f"seeds must look like 0-9 or 0,3,5 (non-negative integers), got {text!r}") from None
-    if any(s < 0 for s in seeds) or not seeds:
-        raise ValueError(f"seeds must be non-negative integers, got {text!r}")
-    return sorted(set(seeds))
-
-
 ARCHIVE = "events.mcap"
 MANIFEST = "manifest.json"
 
