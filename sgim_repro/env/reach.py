@@ -21,7 +21,7 @@ from .base import Outcome, OutcomeSpace, Trace, check_policy
 
 @dataclass(frozen=True)
 class ReachConfig(Config):
-    """The reaching arm (explauto's ``simple_arm`` "mid_dimensional" values, but links shrink by 1.5, not 3)."""
+    """The reaching arm (explauto 1.4's ``simple_arm`` "mid_dimensional" values: its links shrink by 3/2, as here)."""
 
     n_joints: int = option(7, "Number of joints.", "lineage", check=lambda v: 1 <= v <= 100, expect="1..100")
     joint_limit_deg: float = option(
