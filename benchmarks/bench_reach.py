@@ -61,9 +61,9 @@ def replay(world, seed: int, rec: _Record) -> dict[int, tuple[float, float]]:
     rng = generator(seed, "evaluation")  # the run's evaluation stream: same draws, same order
     out, done = {}, 0
     for ev in rec.evals:
-        for m in rec.movements[done : ev.movement]:
+        for m in rec.movements[done : ev.movements_after]:
             memory.add(np.asarray(m.policy), Outcome(m.kind, m.value))
-        done = ev.movement
+        done = ev.movements_after
         _, ids = memory.inverse_errors(space, pts)
         if (ids < 0).any():  # nothing stored yet (movement 0): the run executes nothing either
             continue
@@ -71,8 +71,8 @@ def replay(world, seed: int, rec: _Record) -> dict[int, tuple[float, float]]:
         raw = math.fsum(math.dist(tuple(p), o.value) for p, o in zip(pts, reached, strict=True)) / len(pts)
         norm = float(np.mean([normalised_distance(space, tuple(p), o) for p, o in zip(pts, reached, strict=True)]))
         if not math.isclose(norm, ev.mean_error, rel_tol=1e-9, abs_tol=1e-12):
-            raise RuntimeError(f"replay diverged at movement {ev.movement}: {norm} != {ev.mean_error}")
-        out[ev.movement] = (raw, norm)
+            raise RuntimeError(f"replay diverged at movement {ev.movements_after}: {norm} != {ev.mean_error}")
+        out[ev.movements_after] = (raw, norm)
     return out
 
 

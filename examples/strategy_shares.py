@@ -24,7 +24,7 @@ args = ap.parse_args()
 decisions = load(args.dataset).table("decisions").filter(pl.col("algorithm") == args.algorithm)
 strategies = sorted(decisions["strategy"].unique())
 shares = (
-    decisions.with_columns(bin_start=pl.col("movement") // args.bin * args.bin)
+    decisions.with_columns(bin_start=pl.col("movements_before") // args.bin * args.bin)
     .group_by("run", "bin_start")
     .agg((pl.col("strategy") == s).mean().alias(s) for s in strategies)  # each run's shares in the bin
     .group_by("bin_start")

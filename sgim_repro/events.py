@@ -1,37 +1,50 @@
 """Typed events: everything a run decides, asks, does and measures (STYLE principle 5).
 
-The core emits these to a :class:`~sgim_repro.sinks.Sink`; writers (JSON lines now, MCAP and Rerun
-later) are pluggable. Topic names are defined here once. Values are plain JSON-able types: tuples of
-floats for vectors, ``None`` where a field does not apply. No wall-clock time ever appears here.
+Each event type is declared once, here, as a :class:`msgspec.Struct`; from that declaration come the MCAP
+channel's JSON Schema (:func:`json_schema`), the reader's validation and decoding (:func:`decoder`), the polars
+schema of its table (``sgim_repro.archive.tables``), the Rerun sink's handler lookup and docs/record.md. The
+core emits events to a :class:`~sgim_repro.sinks.Sink`. Topic names are defined here once. Values are plain
+JSON-able types: tuples of floats for vectors, ``None`` where a field does not apply. No wall-clock time ever
+appears here.
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
-import dataclasses
 import math
 import struct
-from dataclasses import dataclass
 from functools import cache
-from typing import Any, ClassVar
+from typing import Annotated, Any, ClassVar
 
-SCHEMA_VERSION = 3
+import msgspec
+
+SCHEMA_VERSION = 4
 """The record's version, written by default.
 
 Version 2 changed only the MCAP clock (``log_time`` and ``publish_time``: one movement = one millisecond,
-:data:`NS_PER_MOVEMENT`) and added ``schema_version`` and ``clock`` to the ``run`` metadata; every message's
-fields are the same as in version 1. Version 3 keeps version 2's clock and writes every float vector field
-(``tuple[float, ...]``: policies, outcomes, goals, region bounds) as a JSON string, :func:`pack_vector`'s
-base64 of its float64 bytes in byte planes, instead of an array of numbers; every other field is as in
-version 2."""
-READABLE_SCHEMA_VERSIONS = (1, 2, 3)
+:data:`NS_PER_MOVEMENT`) and added ``schema_version`` and ``clock`` to the ``run`` metadata. Version 3 writes
+every float vector field (``tuple[float, ...]``: policies, outcomes, goals, region bounds) as a JSON string,
+:func:`pack_vector`'s base64 of its float64 bytes in byte planes. Version 4 renames the field ``movement``,
+which meant "before the episode" in decisions and demonstrations, "after it" in episodes and "when evaluated"
+in evaluations: :data:`RENAMED` gives each its unambiguous name; and it stores a columnar copy of each event
+table as a Parquet attachment (``sgim_repro.archive.tables``). Every other field is as in version 3."""
+READABLE_SCHEMA_VERSIONS = (1, 2, 3, 4)
 """The versions this sgim-repro reads (and re-writes byte for byte, for ``verify``)."""
-NS_PER_MOVEMENT = {1: 1, 2: 1_000_000, 3: 1_000_000}
+NS_PER_MOVEMENT = {1: 1, 2: 1_000_000, 3: 1_000_000, 4: 1_000_000}
 """``log_time`` units (nanoseconds) per movement, per schema version: version 1 wrote the bare movement index,
-which MCAP tools read as nanoseconds since 1970; versions 2 and 3 write one movement as one millisecond."""
+which MCAP tools read as nanoseconds since 1970; later versions write one movement as one millisecond."""
 PACKED_VECTORS = 3
 """The first schema version whose float vectors are packed (:func:`pack_vector`)."""
+RENAMED_IN = 4
+"""The schema version that renamed the fields of :data:`RENAMED`."""
+RENAMED: dict[str, dict[str, str]] = {
+    "decision": {"movements_before": "movement"},
+    "demonstration": {"movements_before": "movement"},
+    "episode": {"movements_after": "movement"},
+    "evaluation": {"movements_after": "movement"},
+}
+"""Per topic, each field renamed in :data:`RENAMED_IN`: its name there -> its name in earlier versions."""
 VECTOR_ENCODING = (
     "base64 (RFC 4648, padded) of the vector's float64 little-endian bytes in byte planes: byte 0 of every "
     "element, then byte 1 of every element, ..., byte 7 (8 x n bytes for n elements; the empty vector is '')"
@@ -84,36 +97,20 @@ def unpack_vector(text: str) -> list[float]:
     return out
 
 
-@dataclass(frozen=True, kw_only=True)
-class Event:
+class Event(msgspec.Struct, frozen=True, kw_only=True):
     """Base of all events; ``TOPIC`` names the stream."""
 
     TOPIC: ClassVar[str] = ""
 
     def to_dict(self) -> dict[str, Any]:
         """Fields as a JSON-able dict (tuples become lists)."""
-        return _plain(self.fields())
+        return msgspec.to_builtins(self)
 
     def fields(self) -> dict[str, Any]:
         """Fields as a shallow dict (tuples stay tuples; ``json`` writes them as arrays). Fast."""
-        names = _FIELD_NAMES.get(type(self))
-        if names is None:
-            names = _FIELD_NAMES[type(self)] = tuple(f.name for f in dataclasses.fields(self))
-        return {n: getattr(self, n) for n in names}
+        return {n: getattr(self, n) for n in self.__struct_fields__}
 
 
-_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
-    return v
-
-
-@dataclass(frozen=True, kw_only=True)
 class RunStarted(Event):
     """A run begins: its full resolved config and the hashes of the shared data it uses."""
 
@@ -129,13 +126,12 @@ class RunStarted(Event):
     schema_version: int = SCHEMA_VERSION
 
 
-@dataclass(frozen=True, kw_only=True)
 class Decision(Event):
     """The meta level's choice for an episode: mode, region, strategy (and teacher), goal."""
 
     TOPIC: ClassVar[str] = "decision"
     episode: int
-    movement: int  # movements executed before this episode
+    movements_before: int  # movements executed before this episode
     mode: str  # "p1" | "p2" | "p3"
     region: int
     strategy: str
@@ -145,13 +141,12 @@ class Decision(Event):
     goal: tuple[float, ...]  # in the subspace's units
 
 
-@dataclass(frozen=True, kw_only=True)
 class Demonstration(Event):
     """A teacher's answer to a request."""
 
     TOPIC: ClassVar[str] = "demonstration"
     episode: int
-    movement: int
+    movements_before: int  # movements executed before this episode
     teacher: int
     request: str  # "mimicry" (nearest the goal) | "emulation" (random)
     index: int
@@ -160,7 +155,6 @@ class Demonstration(Event):
     policy: tuple[float, ...]
 
 
-@dataclass(frozen=True, kw_only=True)
 class Movement(Event):
     """One executed (and stored) movement of the learner."""
 
@@ -172,13 +166,12 @@ class Movement(Event):
     value: tuple[float, ...]
 
 
-@dataclass(frozen=True, kw_only=True)
 class EpisodeCompetence(Event):
     """An episode's competence and where it was credited."""
 
     TOPIC: ClassVar[str] = "episode"
     episode: int
-    movement: int  # movements executed after this episode
+    movements_after: int  # movements executed after this episode
     strategy: str
     region: int  # credited region
     kind: str  # credited goal's type (the demonstrated outcome's for social episodes)
@@ -188,7 +181,6 @@ class EpisodeCompetence(Event):
     explored_randomly: bool
 
 
-@dataclass(frozen=True, kw_only=True)
 class InterestUpdate(Event):
     """The interest of a (region, strategy) pair after an episode or a split."""
 
@@ -200,7 +192,6 @@ class InterestUpdate(Event):
     n_episodes: int
 
 
-@dataclass(frozen=True, kw_only=True)
 class RegionSplit(Event):
     """A region cut in two."""
 
@@ -219,19 +210,17 @@ class RegionSplit(Event):
     score: float
 
 
-@dataclass(frozen=True, kw_only=True)
 class Evaluation(Event):
     """Benchmark error of the nearest-neighbour inverse model (fraction of the diagonal)."""
 
     TOPIC: ClassVar[str] = "evaluation"
-    movement: int  # movements executed when evaluated
+    movements_after: int  # movements executed when evaluated (after the episode that preceded it)
     episode: int
     errors: dict[str, float]  # per outcome type, mean over its benchmark points
     mean_error: float  # mean over the outcome types
     stored: dict[str, int]  # distinct stored outcomes per type
 
 
-@dataclass(frozen=True, kw_only=True)
 class RunFinished(Event):
     """A run ends."""
 
@@ -256,71 +245,58 @@ EVENT_TYPES: tuple[type[Event], ...] = (
 TOPICS: dict[str, type[Event]] = {t.TOPIC: t for t in EVENT_TYPES}
 
 
-# ----- JSON Schemas, one per event type (versioned with SCHEMA_VERSION) ----------------------------------
-def _json_type(tp: Any) -> dict[str, Any]:
-    import types
-    import typing
-
-    origin = typing.get_origin(tp)
-    if tp is int:
-        return {"type": "integer"}
-    if tp is float:
-        return {"type": "number"}
-    if tp is str:
-        return {"type": "string"}
-    if tp is bool:
-        return {"type": "boolean"}
-    if tp is dict or origin is dict:
-        args = typing.get_args(tp)
-        return {"type": "object", **({"additionalProperties": _json_type(args[1])} if args else {})}
-    if origin is tuple:
-        args = typing.get_args(tp)
-        return {"type": "array", "items": _json_type(args[0])}
-    if origin in (typing.Union, types.UnionType):
-        kinds = [_json_type(a) for a in typing.get_args(tp)]
-        return {"type": [k["type"] for k in kinds]}
-    if tp is type(None):
-        return {"type": "null"}
-    raise TypeError(f"no JSON Schema type for {tp!r}")
+# ----- the record's forms: what each schema version writes, and how it is read back ----------------------------
+def field_types(cls: type[Event]) -> dict[str, Any]:
+    """``cls``'s fields and their (resolved) types, in declaration order."""
+    return {f.name: f.type for f in msgspec.structs.fields(cls)}
 
 
 @cache
 def vector_fields(cls: type[Event]) -> tuple[str, ...]:
     """The names of ``cls``'s float vector fields (``tuple[float, ...]``), in field order: the fields schema
-    version 3 packs (:func:`pack_vector`)."""
-    import typing
+    version 3 on packs (:func:`pack_vector`)."""
+    return tuple(n for n, tp in field_types(cls).items() if tp == tuple[float, ...])
 
-    hints = typing.get_type_hints(cls)
-    return tuple(
-        f.name
-        for f in dataclasses.fields(cls)
-        if typing.get_origin(hints[f.name]) is tuple and typing.get_args(hints[f.name])[0] is float
-    )
+
+def wire_names(topic: str, version: int) -> dict[str, str]:
+    """Each field of ``topic``'s event: its name -> its name in schema ``version``'s messages."""
+    old = RENAMED.get(topic, {}) if version < RENAMED_IN else {}
+    return {n: old.get(n, n) for n in TOPICS[topic].__struct_fields__}
 
 
 def message_fields(event: Event, version: int = SCHEMA_VERSION) -> dict[str, Any]:
-    """An event's message as schema ``version`` writes it (before JSON): its fields, the float vectors packed
-    from version 3 on (:func:`pack_vector`).
+    """An event's message as schema ``version`` writes it (before JSON): its fields under that version's names,
+    the float vectors packed from version 3 on (:func:`pack_vector`).
 
     Raises:
-        ValueError: a float vector holding a non-finite value (version 3; earlier versions' JSON refuses it).
+        ValueError: a float vector holding a non-finite value (version 3 on; earlier versions' JSON refuses it).
     """
     out = event.fields()
     if version >= PACKED_VECTORS:
         for name in vector_fields(type(event)):
             out[name] = pack_vector(out[name])
+    if version < RENAMED_IN and event.TOPIC in RENAMED:
+        out = {wire_names(event.TOPIC, version)[k]: v for k, v in out.items()}
     return out
 
 
-def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, Any]:
-    """The JSON Schema (draft 2020-12) of one event type's messages, as written by schema ``version``."""
-    import typing
+@cache
+def _legacy_schemas() -> dict[str, dict[str, dict[str, Any]]]:
+    from importlib import resources
 
-    hints = typing.get_type_hints(cls)
-    fields = [f for f in dataclasses.fields(cls)]
-    packed = vector_fields(cls) if version >= PACKED_VECTORS else ()
-    props = {f.name: _json_type(hints[f.name]) for f in fields}
-    for name in packed:
+    return msgspec.json.decode(resources.files("sgim_repro.data").joinpath("record-schemas-v1-v3.json").read_bytes())
+
+
+def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of one event type's messages, as written by schema ``version``: from the
+    event's declaration (msgspec's schema of it, every field required, the packed vectors as base64 strings);
+    versions 1 to 3 as they were written, kept in ``sgim_repro/data/record-schemas-v1-v3.json`` (re-written
+    byte for byte by ``verify``)."""
+    if version < RENAMED_IN:
+        return _legacy_schemas()[str(version)][cls.TOPIC]
+    (body,) = msgspec.json.schema_components([cls])[1].values()
+    props = body["properties"]
+    for name in vector_fields(cls):
         props[name] = {
             "type": "string",
             "contentEncoding": "base64",
@@ -333,21 +309,65 @@ def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, An
         "description": (cls.__doc__ or "").strip(),
         "type": "object",
         "properties": props,
-        "required": [f.name for f in fields],
+        "required": list(cls.__struct_fields__),
         "additionalProperties": False,
     }
 
 
-def from_dict(topic: str, data: dict[str, Any]) -> Event:
-    """Rebuild a typed event from its topic and decoded JSON (lists become tuples)."""
-    import typing
+_FINITE = Annotated[float, msgspec.Meta(ge=-1.7976931348623157e308, le=1.7976931348623157e308)]
 
+
+def _wire_type(tp: Any, packed: bool) -> Any:
+    if tp is float:
+        return _FINITE
+    if tp == tuple[float, ...]:
+        return str if packed else tuple[_FINITE, ...]
+    if tp == dict[str, float]:
+        return dict[str, _FINITE]
+    if tp is dict:
+        return dict[str, Any]
+    return tp
+
+
+class MessageError(ValueError):
+    """A message that does not decode to its event (``str(exc)`` says why, in words)."""
+
+
+@cache
+def decoder(topic: str, version: int):
+    """A function from one of ``topic``'s messages (JSON bytes, as schema ``version`` writes them) to its event:
+    every field present, none unknown, each of its declared type (numbers finite; schema 3's packed vectors
+    canonical base64 of whole float64s), renamed fields under their names in :data:`RENAMED`.
+
+    Raises (from the function):
+        MessageError: a message that does not match (not JSON, not an object, missing or unknown fields, a
+            value of the wrong type).
+    """
     cls = TOPICS[topic]
-    hints = typing.get_type_hints(cls)
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        v = data[f.name]
-        if typing.get_origin(hints[f.name]) is tuple and isinstance(v, list):
-            v = tuple(v)
-        kwargs[f.name] = v
-    return cls(**kwargs)
+    packed = version >= PACKED_VECTORS
+    names = wire_names(topic, version)
+    wire = msgspec.defstruct(
+        f"{cls.__name__}V{version}",
+        [(names[n], _wire_type(tp, packed)) for n, tp in field_types(cls).items()],
+        forbid_unknown_fields=True,
+    )
+    dec = msgspec.json.Decoder(wire)
+    pairs = tuple((n, names[n]) for n in cls.__struct_fields__)
+    vectors = frozenset(vector_fields(cls)) if packed else frozenset()
+
+    def decode(data: bytes) -> Event:
+        try:
+            msg = dec.decode(data)
+        except msgspec.ValidationError as exc:
+            raise MessageError(str(exc)) from None
+        except msgspec.DecodeError as exc:
+            raise MessageError(f"not JSON ({exc})") from None
+        kw = {n: getattr(msg, w) for n, w in pairs}
+        for n in vectors:
+            try:
+                kw[n] = tuple(unpack_vector(kw[n]))
+            except ValueError as exc:
+                raise MessageError(f"{n} is not a packed float64 vector ({exc})") from None
+        return cls(**kw)
+
+    return decode

@@ -315,7 +315,7 @@ class _Run:
         self.sink.emit(
             Demonstration(
                 episode=self.episode,
-                movement=len(self.memory),
+                movements_before=len(self.memory),
                 teacher=teacher,
                 request=request,
                 index=d.index,
@@ -349,7 +349,7 @@ class _Run:
         mean = sum(errors.values()) / len(errors)
         stored = {k: self.memory.count(k) for k in self.spaces}
         self.last_eval = Evaluation(
-            movement=len(self.memory), episode=self.episode, errors=errors, mean_error=mean, stored=stored
+            movements_after=len(self.memory), episode=self.episode, errors=errors, mean_error=mean, stored=stored
         )
         self.sink.emit(self.last_eval)
 
@@ -420,7 +420,7 @@ def run(
         sink.emit(
             Decision(
                 episode=r.episode,
-                movement=len(r.memory),
+                movements_before=len(r.memory),
                 mode=choice.mode,
                 region=choice.region,
                 strategy=strategy.name,
@@ -441,7 +441,7 @@ def run(
         sink.emit(
             EpisodeCompetence(
                 episode=r.episode,
-                movement=len(r.memory),
+                movements_after=len(r.memory),
                 strategy=strategy.name,
                 region=region.id,
                 kind=result.credit_kind,
@@ -461,7 +461,7 @@ def run(
         if progress is not None:
             progress(len(r.memory), cfg.movements)
 
-    if r.last_eval is None or r.last_eval.movement != len(r.memory):
+    if r.last_eval is None or r.last_eval.movements_after != len(r.memory):
         r.evaluate()
     final = RunFinished(
         movements=len(r.memory),

@@ -6,16 +6,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+import msgspec
 import polars as pl
 import pytest
 from mcap.reader import make_reader
 
+from sgim_repro.archive.columnar import EVENT_TABLES, to_parquet
 from sgim_repro.archive.reader import ArchiveError, read_archive
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.archive.verify import verify
 from sgim_repro.archive.writer import McapSink
 from sgim_repro.events import (
     EVENT_TYPES,
+    RENAMED,
     SCHEMA_VERSION,
     Evaluation,
     Movement,
@@ -93,10 +96,10 @@ def test_the_clock_is_stated_in_the_archive_and_reads_as_milliseconds(recorded):
     n = sum(isinstance(e, Movement) for e in events)
     assert stats.message_start_time == 0
     assert stats.message_end_time == n * 1_000_000  # the final evaluation, after the last movement
-    assert meta["run"]["schema_version"] == str(SCHEMA_VERSION) == "3"
+    assert meta["run"]["schema_version"] == str(SCHEMA_VERSION) == "4"
     assert "1 ms" in meta["run"]["clock"]
     assert "byte planes" in meta["run"]["vectors"]
-    assert read_archive(path).started().schema_version == 3
+    assert read_archive(path).started().schema_version == 4
 
 
 def test_a_version_1_archive_is_rewritten_byte_for_byte_and_read_like_version_2(recorded, tmp_path):
@@ -121,9 +124,9 @@ def test_a_version_1_archive_is_rewritten_byte_for_byte_and_read_like_version_2(
     back = read_archive(v1).events()
     assert back[0].schema_version == 1
     assert back[1:] == events[1:]
-    with pytest.raises(ValueError, match="schema_version = 4: expected one of 1, 2, 3"):
-        McapSink(tmp_path / "v4.mcap", schema_version=4)
-    assert not (tmp_path / "v4.mcap").exists()
+    with pytest.raises(ValueError, match="schema_version = 5: expected one of 1, 2, 3, 4"):
+        McapSink(tmp_path / "v5.mcap", schema_version=5)
+    assert not (tmp_path / "v5.mcap").exists()
 
 
 def test_packed_vectors_are_exact_and_hand_computed():
@@ -149,32 +152,90 @@ def test_packed_vectors_are_exact_and_hand_computed():
         pack_vector((1.0, float("nan")))
 
 
-def test_a_version_3_archive_packs_its_vectors_and_reads_like_version_2(recorded, tmp_path):
-    """The same events in versions 2 and 3: version 3's vectors are strings, every other field the same; both
-    read back to the same events (but the start event's version) and the same tables, also read together."""
-    path, events = recorded
-    v2 = tmp_path / "v2" / "events.mcap"
-    v2.parent.mkdir()
-    sink = McapSink(v2, flush_every=500, schema_version=2)
+def _written(events, path, version):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sink = McapSink(path, flush_every=500, schema_version=version)
     for e in events:
         sink.emit(e)
     sink.close()
-    a3, a2 = read_archive(path), read_archive(v2)
-    assert a3.packed == {"decision", "demonstration", "movement", "episode", "split"} and a2.packed == set()
+    return path
+
+
+def test_a_version_3_archive_packs_its_vectors_and_reads_like_version_2(recorded, tmp_path):
+    """The same events in versions 2 and 3: version 3's vectors are strings, every other field the same; both
+    read back to the same events (but the start event's version) and the same tables, also read together."""
+    _, events = recorded
+    v3 = _written(events, tmp_path / "v3" / "events.mcap", 3)
+    v2 = _written(events, tmp_path / "v2" / "events.mcap", 2)
+    a3, a2 = read_archive(v3), read_archive(v2)
+    assert {t for t, f in a3.forms.items() if f == 3} == {"decision", "demonstration", "movement", "episode", "split"}
+    assert set(a2.forms.values()) == {2}
     m3, m2 = json.loads(a3.raw["movement"][4]), json.loads(a2.raw["movement"][4])
     assert m3["policy"] == pack_vector(tuple(m2["policy"])) and type(m2["policy"]) is list
     assert {k: v for k, v in m3.items() if k not in ("policy", "value")} == {
         k: v for k, v in m2.items() if k not in ("policy", "value")
     }
-    assert a3.message("movement", 4) == m2
+    assert a3.decode("movement", 4) == a2.decode("movement", 4)
     assert a2.events()[1:] == a3.events()[1:] == events[1:]
     assert (a2.started().schema_version, a3.started().schema_version) == (2, 3)
-    t3, t2, both = tables([path]), tables([a2]), tables([a2, path])
+    t3, t2, both = tables([v3]), tables([a2]), tables([a2, v3])
     for name in TABLE_NAMES:
         assert t3[name].equals(t2[name]), name
-        # one call, two encodings (batches never mix them); the run names carry the config hash (a clash)
+        # one call, two encodings; the run names carry the config hash (a clash)
         assert both[name].drop("run").equals(pl.concat([t2[name], t3[name]]).drop("run")), name
-    assert path.stat().st_size < 0.9 * v2.stat().st_size
+    assert v3.stat().st_size < 0.9 * v2.stat().st_size
+
+
+def test_version_4_renames_movement_and_stores_a_columnar_copy(recorded, tmp_path):
+    """Version 4: the field ``movement`` has one name per meaning (events.RENAMED), every other field as in
+    version 3; the archive holds each event table as a Parquet attachment, which gives the same tables as the
+    messages and is checked against them (Archive.check)."""
+    path, events = recorded
+    v3 = _written(events, tmp_path / "v3" / "events.mcap", 3)
+    a4, a3 = read_archive(path), read_archive(v3)
+    assert {t for t, f in a4.forms.items() if f == 4} == set(RENAMED) and not a3.attachments
+    assert sorted(a4.attachments) == sorted(f"tables/{n}.parquet" for n in EVENT_TABLES)
+    d4, d3 = json.loads(a4.raw["decision"][0]), json.loads(a3.raw["decision"][0])
+    assert d4.pop("movements_before") == d3.pop("movement") and d4 == d3
+    e4, e3 = json.loads(a4.raw["episode"][0]), json.loads(a3.raw["episode"][0])
+    assert e4.pop("movements_after") == e3.pop("movement") and e4 == e3
+    assert a4.events()[1:] == a3.events()[1:] == events[1:]
+    a4.check()
+    t4, t3 = tables([path]), tables([v3])
+    for name in TABLE_NAMES:
+        assert t4[name].equals(t3[name]), name
+    assert t4["decisions"]["movements_before"].to_list()[:2] == [0, t4["episodes"]["movements"][0]]
+    assert (t4["episodes"]["movements_after"] == t4["episodes"]["movements"].cum_sum()).all()
+    with open(path, "rb") as f:  # MCAP tools see the copy
+        names = [a.name for a in make_reader(f).iter_attachments()]
+    assert names == [f"tables/{n}.parquet" for n in EVENT_TABLES]
+
+
+def test_a_columnar_copy_that_differs_from_the_messages_is_caught(recorded):
+    """A copy with a changed row fails Archive.check (verify's) naming the table; one with other columns, or
+    another number of rows, fails the tables too."""
+    from sgim_repro.archive.columnar import frame
+
+    path, events = recorded
+    moves = [e for e in events if isinstance(e, Movement)]
+    other = [*moves[:-1], msgspec.structs.replace(moves[-1], episode=moves[-1].episode + 1)]
+    cases = {
+        "changed": (frame(Movement, other), "does not hold its movement messages"),
+        "short": (frame(Movement, moves[:-1]), "rows for"),
+        "columns": (frame(Movement, moves).drop("kind"), "its columns are"),
+    }
+    for label, (df, why) in cases.items():
+        arc = read_archive(path)
+        arc.attachments = {**arc.attachments, "tables/movements.parquet": to_parquet(df)}
+        with pytest.raises(ArchiveError, match=why):
+            arc.check()
+        if label != "changed":  # the tables check the copy's shape; its rows are verify's (Archive.check)
+            with pytest.raises(ArchiveError, match=why):
+                tables([arc])
+    arc = read_archive(path)
+    arc.attachments = {k: v for k, v in arc.attachments.items() if k != "tables/splits.parquet"}
+    with pytest.raises(ArchiveError, match="partial"):
+        tables([arc])
 
 
 def test_rerun_cli_reads_the_archive(recorded):
@@ -248,20 +309,28 @@ def test_tables_equal_what_the_run_logged(recorded):
 
 def test_every_event_type_has_a_json_schema():
     for cls in EVENT_TYPES:
-        s = json_schema(cls)
-        assert s["$id"].endswith("/v3") and s["additionalProperties"] is False
+        s, v3 = json_schema(cls), json_schema(cls, 3)
+        assert s["$id"].endswith("/v4") and s["additionalProperties"] is False
+        assert s["title"] == v3["title"] == f"sgim_repro.{cls.__name__}"
         v2, v1 = json_schema(cls, 2), json_schema(cls, 1)  # version 2 changed the clock alone: the same fields
         assert v1["$id"].endswith("/v1") and {**v1, "$id": v2["$id"]} == v2
-        assert set(s["required"]) == set(s["properties"])
+        assert set(s["required"]) == set(s["properties"]) == set(cls.__struct_fields__)
         # version 3 changed the float vectors alone: strings (packed), every other field as before
         vec = set(vector_fields(cls))
-        assert {k: v for k, v in s["properties"].items() if k not in vec} == {
+        assert {k: v for k, v in v3["properties"].items() if k not in vec} == {
             k: v for k, v in v2["properties"].items() if k not in vec
         }
+        # version 4 renamed the fields of RENAMED alone
+        old = {RENAMED.get(cls.TOPIC, {}).get(k, k) for k in s["properties"]}
+        assert old == set(v3["properties"])
         for name in vec:
             assert v2["properties"][name] == {"type": "array", "items": {"type": "number"}}
-            assert s["properties"][name]["type"] == "string" and s["properties"][name]["contentEncoding"] == "base64"
+            for v in (s, v3):
+                assert (
+                    v["properties"][name]["type"] == "string" and v["properties"][name]["contentEncoding"] == "base64"
+                )
     assert vector_fields(Movement) == ("policy", "value") and vector_fields(Evaluation) == ()
+    assert "movement" not in {f for cls in EVENT_TYPES for f in cls.__struct_fields__}
 
 
 def test_run_dir_never_overwritten_and_killed_run_is_incomplete(world, tmp_path):

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from ..events import EVENT_TYPES, Event
 from . import blueprint as bp
 from .animation import Animator, Segment, motion_of, parse_episodes, teacher_body_env
 from .blueprint import ANIMATION, APP_ID, TIMELINE, RunView, default_blueprint
@@ -40,20 +41,8 @@ from .palette import (
 )
 from .rows import Rows, send_static, u8
 
-__all__ = ["APP_ID", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
+__all__ = ["APP_ID", "HANDLERS", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
-#: the event types' names, so that events are recognised by name (they may move between modules)
-_KINDS = (
-    "RunStarted",
-    "Decision",
-    "Demonstration",
-    "Movement",
-    "EpisodeCompetence",
-    "InterestUpdate",
-    "RegionSplit",
-    "Evaluation",
-    "RunFinished",
-)
 # Radii: negative values are screen points (rerun's convention), so that points stay visible at any zoom.
 
 #: the learner's arm in the animation (the teacher's body has the teacher's colour)
@@ -280,12 +269,19 @@ class RerunSink:
         self._rows_of(bp.LOG, rr.TextLog).add(t, text=[text])
 
     # ----- the sink protocol ----------------------------------------------------------------------
-    def emit(self, event) -> None:
-        """Log one event (recognised by its class name; fields read by name)."""
-        kind = type(event).__name__
-        if kind not in _KINDS:
-            return
-        getattr(self, "_on_" + kind)(event)
+    def emit(self, event: Event) -> None:
+        """Log one event with its type's handler (``_on_<type name>``; :data:`HANDLERS`).
+
+        Raises:
+            TypeError: an event of a type that has no handler (not one of :data:`~sgim_repro.events.EVENT_TYPES`).
+        """
+        handler = HANDLERS.get(type(event))
+        if handler is None:
+            raise TypeError(
+                f"the Rerun sink has no handler for {type(event).__name__} events "
+                f"(expected one of {', '.join(t.__name__ for t in HANDLERS)})"
+            )
+        handler(self, event)
 
     def _on_RunStarted(self, ev) -> None:
         self._start(ev)
@@ -294,19 +290,19 @@ class RerunSink:
         self._snapshot_interest()
         self._strategy = ev.strategy
         self._first_of_episode = True
-        t = ev.movement
+        t = ev.movements_before
         colour = self.strategy_colour(ev.strategy)
         self._rows_of(f"{bp.LANES}/strategy", rr.StateChange).add(t, state=[ev.strategy])
         teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
         self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
         self._rows_of(f"{bp.LANES}/kind", rr.StateChange).add(t, state=[ev.kind])
         self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=[colour], radii=[-5.0])
-        self.animator.decision(ev.episode, ev.movement, ev.strategy, self.xy(ev.goal))
+        self.animator.decision(ev.episode, ev.movements_before, ev.strategy, self.xy(ev.goal))
 
     def _on_Demonstration(self, ev) -> None:
         colour = rgb(TEACHER_HEX.get(ev.teacher, "#7f7f7f"))
         self._rows_of(bp.DEMONSTRATION, rr.Points2D).add(
-            ev.movement, positions=[self.xy(ev.outcome)], colors=[colour], radii=[-5.0]
+            ev.movements_before, positions=[self.xy(ev.outcome)], colors=[colour], radii=[-5.0]
         )
         self.animator.demonstration(ev.teacher, ev.policy, self.xy(ev.outcome))
 
@@ -334,7 +330,9 @@ class RerunSink:
         self._first_of_episode = False
 
     def _on_EpisodeCompetence(self, ev) -> None:
-        self._point(ev.movement, f"{bp.COMPETENCE}/{ev.strategy}", ev.competence, self.strategy_colour(ev.strategy))
+        self._point(
+            ev.movements_after, f"{bp.COMPETENCE}/{ev.strategy}", ev.competence, self.strategy_colour(ev.strategy)
+        )
 
     def _on_InterestUpdate(self, ev) -> None:
         t = self._movements
@@ -357,12 +355,12 @@ class RerunSink:
 
     def _on_Evaluation(self, ev) -> None:
         for kind, err in sorted(ev.errors.items()):
-            self._point(ev.movement, f"{bp.ERROR}/{kind}", err, self.kind_colour(kind))
-        self._point(ev.movement, f"{bp.ERROR}/mean", ev.mean_error, self.kind_colour("mean"), width=3.0)
-        if ev.movement - self._flushed_at >= self.flush_every and (
+            self._point(ev.movements_after, f"{bp.ERROR}/{kind}", err, self.kind_colour(kind))
+        self._point(ev.movements_after, f"{bp.ERROR}/mean", ev.mean_error, self.kind_colour("mean"), width=3.0)
+        if ev.movements_after - self._flushed_at >= self.flush_every and (
             self.deterministic or time.monotonic() - self._flushed_clock >= LIVE_SEND_EVERY
         ):
-            self._flushed_at, self._flushed_clock = ev.movement, time.monotonic()
+            self._flushed_at, self._flushed_clock = ev.movements_after, time.monotonic()
             self._flush()
 
     def _on_RunFinished(self, ev) -> None:
@@ -628,6 +626,11 @@ class RerunSink:
             self._worker = None
         if self.close_recording:
             self.rec.disconnect()
+
+
+#: Each event type's handler: the sink's ``_on_<type name>`` method (one for every type of the record: a type
+#: without one fails here, at import).
+HANDLERS = {cls: getattr(RerunSink, f"_on_{cls.__name__}") for cls in EVENT_TYPES}
 
 
 def recording(

@@ -204,7 +204,7 @@ def mimicry_episode(run: Path) -> tuple[int, float, float]:
     arc = read_archive(archive_path(run))
     events = arc.events()
     budget = next(e for e in events if type(e).__name__ == "RunFinished").movements
-    decisions = [e for e in events if type(e).__name__ == "Decision" and e.movement >= budget // 2]
+    decisions = [e for e in events if type(e).__name__ == "Decision" and e.movements_before >= budget // 2]
     for want in ("mimicry-3", "mimicry", ""):
         chosen = [d for d in decisions if d.strategy.startswith(want)]
         if chosen:

@@ -465,7 +465,7 @@ def _trend_per_run(dec: pl.DataFrame, hit: pl.Expr, bins: int) -> np.ndarray:
     taus = []
     for _, d in sorted(dec.group_by("run"), key=lambda kv: kv[0]):
         budget = int(d["movements"].max())
-        b = np.minimum((d["movement"].to_numpy() * bins) // max(budget, 1), bins - 1)
+        b = np.minimum((d["movements_before"].to_numpy() * bins) // max(budget, 1), bins - 1)
         h = d.select(hit.alias("h"))["h"].to_numpy()
         xs, ys = [], []
         for k in range(bins):
@@ -482,7 +482,7 @@ def _trend_per_run(dec: pl.DataFrame, hit: pl.Expr, bins: int) -> np.ndarray:
 
 def _phase_share(dec: pl.DataFrame, hit: pl.Expr, start: float, end: float) -> pl.DataFrame:
     """Per run, the share of ``hit`` among episodes starting in [start, end) of the budget (fractions)."""
-    m, b = pl.col("movement"), pl.col("movements")
+    m, b = pl.col("movements_before"), pl.col("movements")
     return _run_shares(dec, hit, (m >= start * b) & (m < end * b))
 
 

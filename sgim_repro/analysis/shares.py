@@ -26,7 +26,7 @@ def binned_run_shares(dec: pl.DataFrame, hit: pl.Expr, bins: int) -> tuple[list[
     out: list[list[float]] = [[] for _ in range(bins)]
     for rid in sorted(set(dec["run"].to_list())):
         d = dec.filter(pl.col("run") == rid)
-        b = np.minimum(np.searchsorted(edges, d["movement"].to_numpy(), side="right") - 1, bins - 1)
+        b = np.minimum(np.searchsorted(edges, d["movements_before"].to_numpy(), side="right") - 1, bins - 1)
         h = d.select(hit.alias("hit"))["hit"].to_numpy()
         for k in range(bins):
             n = int((b == k).sum())

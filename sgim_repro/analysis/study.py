@@ -156,14 +156,14 @@ def run_measures(point: Point) -> pl.DataFrame:
         seed = int(d["seed"][0])
         budget = int(d["movements"][0])
         s = d["strategy"]
-        late = d.filter(pl.col("movement") >= 0.8 * budget)
+        late = d.filter(pl.col("movements_before") >= 0.8 * budget)
         vals = {
             "autonomous share": float((s == "autonomous").mean()),
             "late place share": float((late["kind"] == "place").mean()) if late.height else float("nan"),
             "|emulation-2 - emulation-3| share": abs(float((s == "emulation-2").mean() - (s == "emulation-3").mean())),
             "teacher 1 share": float(s.is_in(["mimicry-1", "emulation-1"]).mean()),
         }
-        b = np.minimum((d["movement"].to_numpy() * 10) // budget, 9)
+        b = np.minimum((d["movements_before"].to_numpy() * 10) // budget, 9)
         aut = (s == "autonomous").to_numpy()
         ys = [aut[b == k].mean() for k in range(10) if (b == k).any()]
         vals["autonomous share tau"] = 0.0 if len(set(ys)) < 2 else float(sps.kendalltau(range(len(ys)), ys).statistic)

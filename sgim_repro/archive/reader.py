@@ -26,14 +26,10 @@ message index, written by another tool in ways ours never is) is walked again re
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import json
-import math
 import mmap
 import struct
-import types
-import typing
 import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -42,10 +38,10 @@ from typing import Any
 
 import numpy as np
 from mcap.exceptions import EndOfFile
-from mcap.records import Channel, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from ..events import PACKED_VECTORS, TOPICS, Event, RunFinished, RunStarted, json_schema, unpack_vector, vector_fields
+from ..events import TOPICS, Event, MessageError, RunFinished, RunStarted, decoder, json_schema
 from .walk import walk
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -117,21 +113,27 @@ class Archive:
         metadata: MCAP metadata records by name.
         complete: the writer finished (footer present, nothing after it) and the run logged its end.
         problem: why it is incomplete, in words (None when complete).
+        cut: the file ends before its footer (a run killed midway, a partial copy).
         n_events: number of events.
-        packed: the topics whose channel schema packs the float vectors (schema version 3); their messages'
-            vectors are base64 strings in :attr:`raw`, lists of floats from :meth:`message` on.
+        forms: per topic, the schema version whose messages its channel holds (see :func:`_foreign_channel`):
+            3 on, the float vectors are base64 strings in :attr:`raw`; 4 on, the fields of
+            :data:`~sgim_repro.events.RENAMED` have their new names.
+        attachments: the MCAP attachments by name (their data, CRC-checked): a columnar copy of the tables,
+            schema version 4 on.
     """
 
     path: Path
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     complete: bool = False
     problem: str | None = None
+    cut: bool = False
     n_events: int = 0
     _msgs: _Messages = field(default_factory=_Messages, repr=False, compare=False)
     _raw: dict[str, list[bytes]] | None = field(default=None, repr=False, compare=False)
     #: topics handed out while read (read_archive_streaming): their count and last message, nothing else
     _streamed: dict[str, tuple[int, bytes]] = field(default_factory=dict, repr=False, compare=False)
-    packed: frozenset[str] = field(default=frozenset(), repr=False, compare=False)
+    forms: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
+    attachments: dict[str, bytes] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def raw(self) -> dict[str, list[bytes]]:
@@ -176,17 +178,27 @@ class Archive:
         return [self.decode(topic, i) for _, topic, i in self._order]
 
     def check(self) -> None:
-        """Decode every message against its schema (what :meth:`events` does, without keeping them).
+        """Decode every message against its schema (what :meth:`events` does), and check the columnar copy
+        (schema 4 on) against them: the same rows.
 
         Raises:
-            ArchiveError: the first message that does not match, or a run with several start or end events.
+            ArchiveError: the first message that does not match, a run with several start or end events, or a
+                columnar copy that is damaged or differs from the messages.
         """
         for topic in (RunStarted.TOPIC, RunFinished.TOPIC):
             if self.count(topic) > 1:
                 raise ArchiveError(f"{self.path}: {self.count(topic)} {topic} events (a run has one)")
-        for topic, msgs in self.raw.items():
-            for i in range(len(msgs)):
-                self.message(topic, i)
+        from .columnar import EVENT_TABLES, copy_of, frame
+
+        decoded = {topic: self.decoded(topic) for topic in self.raw}
+        try:
+            copy = copy_of(self)
+        except ValueError as exc:
+            raise ArchiveError(f"{self.path}: {exc}") from None
+        for name, df in (copy or {}).items():
+            cls = EVENT_TABLES[name]
+            if not df.equals(frame(cls, decoded.get(cls.TOPIC, []))):
+                raise ArchiveError(f"{self.path}: its attachment's {name} table does not hold its {cls.TOPIC} messages")
 
     def started(self) -> RunStarted | None:
         """The run's start event (config, seed, hashes), if present."""
@@ -203,8 +215,9 @@ class Archive:
             )
         )
 
-    def message(self, topic: str, i: int) -> dict[str, Any]:
-        """Message ``i`` of ``topic`` as a dict, checked against the topic's schema.
+    def decode(self, topic: str, i: int) -> Event:
+        """Message ``i`` of ``topic`` as a typed event, checked against its topic's schema
+        (:func:`~sgim_repro.events.decoder`).
 
         Raises:
             ArchiveError: not JSON, not an object, missing or extra fields, or a value of the wrong type.
@@ -214,134 +227,40 @@ class Archive:
         else:
             raw = self._raw[topic][i] if self._raw is not None else self._msgs.data(topic, i)
         try:
-            obj = json.loads(raw)
-        except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
-            raise ArchiveError(f"{self.path}: {topic} message {i} is not JSON ({exc})") from None
-        why = _unpack(topic, obj) if topic in self.packed and type(obj) is dict else None
-        why = why or _mismatch(topic, obj)
-        if why:
-            raise ArchiveError(f"{self.path}: {topic} message {i} does not match the {topic} schema: {why}")
-        return obj
+            return decoder(topic, self.forms.get(topic, 2))(raw)
+        except MessageError as exc:
+            what = "is not JSON" if str(exc).startswith("not JSON") else f"does not match the {topic} schema"
+            raise ArchiveError(f"{self.path}: {topic} message {i} {what}: {exc}") from None
 
-    def messages(self, topic: str) -> list[dict[str, Any]]:
-        """Every message of ``topic`` as a checked dict (see :meth:`message`)."""
-        return [self.message(topic, i) for i in range(self.count(topic))]
-
-    def decode(self, topic: str, i: int) -> Event:
-        """Message ``i`` of ``topic`` as a typed event (checked, see :meth:`message`)."""
-        cls, fields = _spec(topic)
-        obj = self.message(topic, i)
-        return cls(**{name: tuple(obj[name]) if tup else obj[name] for name, _, _, tup in fields})
+    def decoded(self, topic: str) -> list[Event]:
+        """Every message of ``topic`` as a checked event (see :meth:`decode`)."""
+        return [self.decode(topic, i) for i in range(self.count(topic))]
 
 
-# ----- message schemas: one checker per field, from the event dataclasses' type hints -------------------------
-def _number(v: Any) -> bool:
-    return type(v) is int or (type(v) is float and math.isfinite(v))
+# ----- channels: which are ours, and in which form ----------------------------------------------------------------
+_FORMS = (2, 3, 4)  # the distinct message forms: 1 and 2 write the same messages; 3 packs vectors; 4 renames
+_SCHEMA_FIELDS: dict[str, dict[int, tuple[dict, list]]] = {}  # topic -> form -> (properties, required)
+_SAME_SCHEMA: dict[tuple[str, bytes], int | None] = {}  # (topic, schema bytes) -> form, or None: not ours
 
 
-def _checker(tp: Any) -> tuple[Callable[[Any], bool], str, str]:
-    """A predicate for decoded JSON values of type ``tp``, and its name in words (singular, plural)."""
-    origin = typing.get_origin(tp)
-    if tp is int:
-        return (lambda v: type(v) is int), "an integer", "integers"
-    if tp is float:
-        return _number, "a finite number", "finite numbers"
-    if tp is str:
-        return (lambda v: type(v) is str), "a string", "strings"
-    if tp is bool:
-        return (lambda v: type(v) is bool), "a boolean", "booleans"
-    if tp is dict:
-        return (lambda v: type(v) is dict), "an object", "objects"
-    if origin is dict:
-        inner, _, what = _checker(typing.get_args(tp)[1])
-        return (lambda v: type(v) is dict and all(inner(x) for x in v.values())), f"an object of {what}", "objects"
-    if origin is tuple:
-        inner, _, what = _checker(typing.get_args(tp)[0])
-        return (lambda v: type(v) is list and all(inner(x) for x in v)), f"an array of {what}", "arrays"
-    if origin in (typing.Union, types.UnionType):
-        arg = next(a for a in typing.get_args(tp) if a is not type(None))
-        inner, one, many = _checker(arg)
-        return (lambda v: v is None or inner(v)), f"{one} or null", many
-    raise TypeError(f"no JSON check for {tp!r}")  # pragma: no cover - every event field type is above
-
-
-_SPECS: dict[str, tuple[type[Event], tuple[tuple[str, Callable[[Any], bool], str, bool], ...], frozenset[str]]] = {}
-
-
-def _spec(topic: str):
-    """The event class of a topic and, per field: name, check, expected type in words, list -> tuple."""
-    if topic not in _SPECS:
-        cls = TOPICS[topic]
-        hints = typing.get_type_hints(cls)
-        fields = tuple(
-            (f.name, *_checker(hints[f.name])[:2], typing.get_origin(hints[f.name]) is tuple)
-            for f in dataclasses.fields(cls)
-        )
-        _SPECS[topic] = (cls, fields, frozenset(f[0] for f in fields))  # type: ignore[assignment]
-    cls, fields, _ = _SPECS[topic]
-    return cls, fields
-
-
-def _mismatch(topic: str, obj: Any) -> str | None:
-    """Why a decoded message does not match its topic's schema, or None."""
-    if type(obj) is not dict:
-        return f"expected a JSON object, got {type(obj).__name__}"
-    _, fields = _spec(topic)
-    names = _SPECS[topic][2]
-    if obj.keys() != names:
-        missing, extra = sorted(names - obj.keys()), sorted(obj.keys() - names)
-        return "; ".join(
-            [f"missing field(s) {', '.join(missing)}"] * bool(missing)
-            + [f"unexpected field(s) {', '.join(map(str, extra))}"] * bool(extra)
-        )
-    for name, ok, what, _ in fields:
-        if not ok(obj[name]):
-            return f"{name} = {_short(obj[name])} is not {what}"
-    return None
-
-
-def _unpack(topic: str, obj: dict[str, Any]) -> str | None:
-    """Unpack a schema-3 message's float vectors in place (lists of floats); why one does not unpack, or None
-    (a missing field is left to :func:`_mismatch`)."""
-    for name in vector_fields(TOPICS[topic]):
-        if name not in obj:
-            continue
-        v = obj[name]
-        if type(v) is not str:
-            return f"{name} = {_short(v)} is not a string (a packed float64 vector, schema version {PACKED_VECTORS})"
-        try:
-            obj[name] = unpack_vector(v)
-        except ValueError as exc:
-            return f"{name} = {_short(v)} is not a packed float64 vector ({exc})"
-    return None
-
-
-def _short(v: Any, n: int = 60) -> str:
-    text = repr(v)
-    return text if len(text) <= n else text[: n - 3] + "..."
-
-
-_SCHEMA_FIELDS: dict[str, dict[bool, tuple[dict, list]]] = {}  # topic -> packed -> (properties, required)
-_SAME_SCHEMA: dict[tuple[str, bytes], bool | None] = {}  # (topic, schema bytes) -> packed, or None: not ours
-
-
-def _foreign_channel(ch: Channel, sch: Schema | None) -> tuple[str | None, bool]:
-    """Why a channel is not one of an sgim-repro archive's (or None), and whether its schema packs the float
-    vectors (schema version 3 on)."""
+def _foreign_channel(ch: Channel, sch: Schema | None) -> tuple[str | None, int]:
+    """Why a channel is not one of an sgim-repro archive's (or None), and the form of its messages: the
+    schema version (of :data:`_FORMS`) whose channel schema it has (a topic whose messages are the same in
+    several versions: the first)."""
     cls = TOPICS.get(ch.topic)
     if cls is None:
-        return f"its channel {ch.topic!r} is not an sgim-repro event topic (expected {', '.join(TOPICS)})", False
+        return f"its channel {ch.topic!r} is not an sgim-repro event topic (expected {', '.join(TOPICS)})", 0
     if ch.message_encoding != "json":
-        return f"its channel {ch.topic!r} has message encoding {ch.message_encoding!r} (expected 'json')", False
+        return f"its channel {ch.topic!r} has message encoding {ch.message_encoding!r} (expected 'json')", 0
     if sch is None:
-        return f"its channel {ch.topic!r} has no schema (schema id {ch.schema_id})", False
+        return f"its channel {ch.topic!r} has no schema (schema id {ch.schema_id})", 0
     if sch.encoding != "jsonschema":
-        return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')", False
+        return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')", 0
     if ch.topic not in _SCHEMA_FIELDS:
         shapes = {}
-        for packed, version in ((False, PACKED_VECTORS - 1), (True, PACKED_VECTORS)):
+        for version in _FORMS:
             ours = json_schema(cls, version)
-            shapes[packed] = (ours["properties"], ours["required"])
+            shapes[version] = (ours["properties"], ours["required"])
         _SCHEMA_FIELDS[ch.topic] = shapes
     key = (ch.topic, bytes(sch.data))
     if key not in _SAME_SCHEMA:
@@ -350,15 +269,13 @@ def _foreign_channel(ch: Channel, sch: Schema | None) -> tuple[str | None, bool]
             fields = (theirs["properties"], theirs["required"])
         except (ValueError, TypeError, KeyError, RecursionError):
             fields = None
-        shapes = _SCHEMA_FIELDS[ch.topic]
-        # a topic without vectors has one shape for every version: unpacked
-        _SAME_SCHEMA[key] = False if fields == shapes[False] else True if fields == shapes[True] else None
+        _SAME_SCHEMA[key] = next((v for v, shape in _SCHEMA_FIELDS[ch.topic].items() if fields == shape), None)
         if len(_SAME_SCHEMA) > 256:  # another tool's schemas are not kept without bound
             _SAME_SCHEMA.pop(next(iter(_SAME_SCHEMA)))
-    packed = _SAME_SCHEMA[key]
-    if sch.name != f"sgim_repro.{cls.__name__}" or packed is None:
-        return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema", False
-    return None, packed
+    form = _SAME_SCHEMA[key]
+    if sch.name != f"sgim_repro.{cls.__name__}" or form is None:
+        return f"the schema of its channel {ch.topic!r} ({sch.name!r}) is not sgim-repro's {cls.__name__} schema", 0
+    return None, form
 
 
 # ----- the walk --------------------------------------------------------------------------------------------------
@@ -407,8 +324,8 @@ def read_archive_streaming(
     path: str | Path, topics: Iterable[str], take: Callable[[str, bytes, np.ndarray, np.ndarray, bool], None]
 ) -> Archive | None:
     """:func:`read_archive` of a file that hands the messages of ``topics`` to ``take(topic, data, start,
-    end, packed)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order; ``packed``:
-    their float vectors are schema version 3's strings, :attr:`Archive.packed`) instead of keeping them. The
+    end, form)`` as each chunk is read (``data[start[i]:end[i]]`` the messages, in event order; ``form``:
+    the schema version of their form, :attr:`Archive.forms`) instead of keeping them. The
     archive returned holds the other topics; of these, only their counts and last messages. The file is
     mapped and its pages released as the walk passes them: one chunk at a time is in memory.
 
@@ -477,6 +394,11 @@ def _finish(blob: bytes, p: Path, w: _Walk) -> Archive:
         tail = blob[w.footer_end :]
         if tail[: len(MAGIC)] != MAGIC and not MAGIC.startswith(tail):
             raise _corrupt(p, "the closing MCAP magic after its footer is damaged")
+    for att, end in w.attachments:
+        size = 8 + 8 + 4 + len(att.name.encode()) + 4 + len(att.media_type.encode()) + 8 + len(att.data)
+        crc = int.from_bytes(blob[end - 4 : end], "little")
+        if crc and zlib.crc32(blob[end - 4 - size : end - 4]) != crc:
+            raise _corrupt(p, f"its attachment {att.name!r} fails its CRC")
     if not w.header and (w.n_messages or w.channels or w.footer is not None):
         w.not_ours("it has no header record")
     if w.foreign:  # only now: a damaged file is corrupt (above), an intact one is not ours
@@ -486,6 +408,7 @@ def _finish(blob: bytes, p: Path, w: _Walk) -> Archive:
     arc.n_events = len(arc._msgs.seq) + sum(n for n, _ in arc._streamed.values())
     finished = arc.count(RunFinished.TOPIC) > 0
     arc.complete = w.footer is not None and tail == MAGIC and finished
+    arc.cut = w.footer is None
     if not arc.complete:
         arc.problem = f"{p} is incomplete: {_why(arc, w.footer is not None, w.truncated, tail)}; {_extent(arc)}"
     return arc
@@ -514,6 +437,7 @@ class _Walk:
         self.footer_end = self.data_end = 0
         self.header = self.truncated = False
         self.foreign: str | None = None
+        self.attachments: list[tuple[Attachment, int]] = []  # and the offset just after each
 
     def _code(self, topic: str) -> int:
         if topic not in self._codes:
@@ -562,7 +486,7 @@ class _Walk:
             sel = code == c
             s, e = start[sel], end[sel]
             topic = self.names[c]
-            self.stream(topic, data, s, e, topic in self.arc.packed)
+            self.stream(topic, data, s, e, self.arc.forms.get(topic, 2))
             n = self.streamed.get(c, (0, b""))[0] + len(s)
             self.streamed[c] = (n, data[int(s[-1]) : int(e[-1])])
         self.n_messages += int(out.sum())
@@ -579,14 +503,16 @@ class _Walk:
                 self.not_ours(f"a message on channel {rec.channel_id}, which has no channel record", corrupt=True)
         elif isinstance(rec, Channel):
             self._lut = None
-            why, packed = _foreign_channel(rec, self.schemas.get(rec.schema_id))
+            why, form = _foreign_channel(rec, self.schemas.get(rec.schema_id))
             if why:
                 self.not_ours(why)
                 self.foreign_ids.add(rec.id)
             elif rec.id not in self.foreign_ids:
                 self.channels[rec.id] = rec.topic
-                if packed:
-                    self.arc.packed = self.arc.packed | {rec.topic}
+                self.arc.forms[rec.topic] = form
+        elif isinstance(rec, Attachment):  # its CRC is checked in _finish (mcap's parser skips it)
+            self.attachments.append((rec, pos))
+            self.arc.attachments[rec.name] = bytes(rec.data)
         elif isinstance(rec, Schema):
             self.schemas[rec.id] = rec
         elif isinstance(rec, Metadata):
@@ -628,7 +554,7 @@ def _why(arc: Archive, footer: bool, truncated: bool, tail: bytes) -> str:
 
 def _extent(arc: Archive) -> str:
     moves = arc.count("movement")
-    last = arc.message("movement", moves - 1)["index"] if moves else -1
+    last = arc.decode("movement", moves - 1).index if moves else -1
     return f"it reads back up to movement {last + 1} ({arc.n_events} events)"
 
 

@@ -8,13 +8,14 @@ reports its progress, and for an incomplete archive stops once it is past the ar
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+import msgspec
 
 from ..config import ConfigError, from_nested, to_dict
 from ..events import READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, Event, RunStarted
@@ -111,7 +112,7 @@ class _Compare:
 
     def emit(self, event: Event) -> None:
         if isinstance(event, RunStarted) and event.schema_version != self.schema_version:
-            event = dataclasses.replace(event, schema_version=self.schema_version)
+            event = msgspec.structs.replace(event, schema_version=self.schema_version)
         i, self.n = self.n, self.n + 1
         if self.first is None:
             if i >= len(self.old) and self.prefix:

@@ -8,7 +8,9 @@ movement from time 0 (schema version 2; version 1 wrote the bare index, read by 
 nanoseconds), and ``sequence`` is the event's position in the run. From schema version 3 every float
 vector field is a base64 string (:func:`~sgim_repro.events.pack_vector`: float64 bytes in byte planes). The
 resolved config, seed and package versions are MCAP metadata; the ``run`` record also states the schema
-version and the clock (version 2) and the vectors' encoding (version 3). The writer flushes (closes the
+version and the clock (version 2) and the vectors' encoding (version 3). From version 4, when the archive is
+closed (:meth:`McapSink.close`, also for a run stopped early), each event table's columnar copy is attached
+as Parquet (:mod:`~sgim_repro.archive.columnar`), after the last message. The writer flushes (closes the
 chunk in progress and flushes the file) every ``flush_every`` movements, never by time, so a killed run
 loses at most that many movements. Same config and seed: the same
 bytes. A run stopped by a signal or an error is closed with :meth:`McapSink.close_incomplete`: an
@@ -18,11 +20,12 @@ so far reads back (flagged incomplete: the run logged no end).
 
 from __future__ import annotations
 
-import dataclasses
 import os
 from pathlib import Path
 from typing import IO
 
+import msgspec
+import polars as pl
 from mcap.writer import CompressionType, Writer
 
 from ..config import canonical_json
@@ -39,6 +42,7 @@ from ..events import (
     json_schema,
     message_fields,
 )
+from .columnar import ATTACHMENT, EVENT_TABLES, MEDIA_TYPE, frame, to_parquet
 
 PROFILE = "sgim-repro"
 CLOCK = "log_time = publish_time = movement index x 1 ms from time 0 (a logical clock, not wall-clock time)"
@@ -92,6 +96,10 @@ class McapSink:
         self._since_flush = 0
         self._closed = False
         self._busy = False  # inside emit: if an exception stops it there, the chunk in progress is not trusted
+        # the columnar copy (schema 4 on): per table, the events since the last flush and the frames before them
+        self._tables = {cls.TOPIC: name for name, cls in EVENT_TABLES.items()} if schema_version >= 4 else {}
+        self._pending: dict[str, list[Event]] = {t: [] for t in self._tables}
+        self._frames: dict[str, list] = {t: [] for t in self._tables}
 
     def annotate(self, name: str, fields: dict[str, str]) -> None:
         """Write a metadata record ``name`` (text values), e.g. ``environment`` for an import-path world."""
@@ -102,7 +110,7 @@ class McapSink:
         self._busy = True
         if isinstance(event, RunStarted):
             if event.schema_version != self.schema_version:
-                event = dataclasses.replace(event, schema_version=self.schema_version)
+                event = msgspec.structs.replace(event, schema_version=self.schema_version)
             run = {"algorithm": event.algorithm, "seed": str(event.seed), "config_hash": event.config_hash}
             if self.schema_version >= 2:
                 run |= {"schema_version": str(self.schema_version), "clock": CLOCK}
@@ -117,19 +125,45 @@ class McapSink:
             self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
         )
         self._seq += 1
+        if event.TOPIC in self._pending:
+            self._pending[event.TOPIC].append(event)
         if isinstance(event, Movement):
             self._clock = event.index + 1
             self._since_flush += 1
             if self._since_flush >= self.flush_every:
                 self._w.flush()
                 self._since_flush = 0
+                self._columns()
         self._busy = False
+
+    def _columns(self) -> None:
+        """The pending events into frames (so that a long run keeps columns, not a Python object per event)."""
+        for topic, events in self._pending.items():
+            if events:
+                self._frames[topic].append(frame(EVENT_TABLES[self._tables[topic]], events))
+                self._pending[topic] = []
+
+    def _attach(self) -> None:
+        """Each event table's columnar copy as an attachment (schema 4 on)."""
+        self._columns()
+        clock = self._clock * self._scale
+        for topic, name in self._tables.items():
+            cls = EVENT_TABLES[name]
+            df = pl.concat(self._frames[topic]) if self._frames[topic] else frame(cls, [])
+            self._w.add_attachment(
+                create_time=clock,
+                log_time=clock,
+                name=ATTACHMENT.format(name=name),
+                media_type=MEDIA_TYPE,
+                data=to_parquet(df),
+            )
 
     def close(self) -> None:
         """Write the summary and footer, fsync, close."""
         if self._closed:
             return
         self._closed = True
+        self._attach()
         self._w.finish()
         self._f.flush()
         os.fsync(self._f.fileno())

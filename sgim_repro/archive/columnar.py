@@ -1,0 +1,139 @@
+"""The event tables as columns: each table's polars schema from its event's declaration, a frame from events,
+and the columnar copy a schema-4 archive stores (one Parquet attachment per table, written by
+:class:`~sgim_repro.archive.writer.McapSink`, read back by :mod:`~sgim_repro.archive.tables`).
+
+The copy is what the writer made of the very events it wrote as messages, with :func:`frame` (the function the
+reader applies to the decoded messages of an archive that has no copy): ``Archive.check`` (and so ``verify``)
+compares the two; the messages stay the source of truth.
+"""
+
+from __future__ import annotations
+
+import io
+import types
+import typing
+from functools import cache
+
+import polars as pl
+
+from ..events import (
+    Decision,
+    Demonstration,
+    EpisodeCompetence,
+    Event,
+    InterestUpdate,
+    Movement,
+    RegionSplit,
+    field_types,
+)
+
+#: table name -> event type (the evaluations and runs tables are built from their events by ``tables``)
+EVENT_TABLES: dict[str, type[Event]] = {
+    "decisions": Decision,
+    "demonstrations": Demonstration,
+    "movements": Movement,
+    "episodes": EpisodeCompetence,
+    "interest": InterestUpdate,
+    "splits": RegionSplit,
+}
+#: The attachment that holds table ``name``'s columnar copy.
+ATTACHMENT = "tables/{name}.parquet"
+MEDIA_TYPE = "application/vnd.apache.parquet"
+#: Parquet's compression of the copy (zstd at this level: measured in benchmarks/bench_tables.py).
+COMPRESSION, LEVEL = "zstd", 9
+
+_DTYPES: dict[typing.Any, pl.DataType] = {
+    int: pl.Int64(),
+    float: pl.Float64(),
+    str: pl.String(),
+    bool: pl.Boolean(),
+    tuple[float, ...]: pl.List(pl.Float64()),
+    int | None: pl.Int64(),
+}
+
+
+@cache
+def _schema(cls: type[Event]) -> tuple[tuple[str, pl.DataType], ...]:
+    out = []
+    for name, tp in field_types(cls).items():
+        if tp not in _DTYPES:
+            raise TypeError(f"{cls.__name__}.{name}: no column type for {tp!r}")
+        out.append((name, _DTYPES[tp]))
+    return tuple(out)
+
+
+def event_schema(cls: type[Event]) -> dict[str, pl.DataType]:
+    """The polars schema of an event type's table (its fields, in declaration order; ``int | None`` is a
+    nullable Int64, a float vector a List(Float64))."""
+    return dict(_schema(cls))
+
+
+def nullable(cls: type[Event]) -> frozenset[str]:
+    """The fields of ``cls`` that may be null."""
+    return frozenset(
+        n for n, tp in field_types(cls).items() if typing.get_origin(tp) in (typing.Union, types.UnionType)
+    )
+
+
+def frame(cls: type[Event], events: list[Event]) -> pl.DataFrame:
+    """The events (all of type ``cls``) as a frame with :func:`event_schema`'s columns, one row per event."""
+    schema = event_schema(cls)
+    return pl.DataFrame({n: [getattr(e, n) for e in events] for n in schema}, schema=schema)
+
+
+def to_parquet(df: pl.DataFrame) -> bytes:
+    """A table's columnar copy: deterministic Parquet bytes (the same frame, the same bytes)."""
+    buf = io.BytesIO()
+    df.write_parquet(buf, compression=COMPRESSION, compression_level=LEVEL, statistics=False)
+    return buf.getvalue()
+
+
+def from_parquet(data: bytes, cls: type[Event]) -> pl.DataFrame:
+    """A columnar copy read back, its schema checked against ``cls``'s.
+
+    Raises:
+        ValueError: not Parquet, or not this table's columns and types (in words).
+    """
+    try:
+        df = pl.read_parquet(io.BytesIO(data))
+    except (pl.exceptions.PolarsError, OSError) as exc:
+        raise ValueError(
+            f"not a Parquet table ({(str(exc).strip().splitlines() or [type(exc).__name__])[0]})"
+        ) from None
+    want = event_schema(cls)
+    if dict(df.schema) != want:
+        raise ValueError(f"its columns are {dict(df.schema)}, expected {want}")
+    for name in set(want) - nullable(cls):
+        if df[name].null_count():
+            raise ValueError(f"{name} is null in {df[name].null_count()} row(s)")
+    return df
+
+
+def copy_of(arc: typing.Any) -> dict[str, pl.DataFrame] | None:
+    """An archive's columnar copy (an :class:`~sgim_repro.archive.reader.Archive`'s attachments), each table
+    schema-checked and holding one row per message of its topic; None if it has none (schema 1 to 3, or a run
+    killed before its archive was closed), or if the file was cut before all of it (its messages then decide).
+
+    Raises:
+        ValueError: a copy that is partial, is not Parquet, has other columns or types, or another number of rows.
+    """
+    names = {n: ATTACHMENT.format(name=n) for n in EVENT_TABLES}
+    if not any(a in arc.attachments for a in names.values()):
+        return None
+    if arc.cut and not all(a in arc.attachments for a in names.values()):
+        return None
+    out = {}
+    for name, att in names.items():
+        cls = EVENT_TABLES[name]
+        if att not in arc.attachments:
+            raise ValueError(f"its columnar copy is partial: no attachment {att!r}")
+        try:
+            df = from_parquet(arc.attachments[att], cls)
+        except ValueError as exc:
+            raise ValueError(f"its attachment {att!r}: {exc}") from None
+        if df.height != arc.count(cls.TOPIC):
+            raise ValueError(
+                f"its attachment {att!r} has {df.height} rows for {arc.count(cls.TOPIC)} {cls.TOPIC} messages"
+            )
+        out[name] = df
+    return out
