@@ -1,30 +1,28 @@
-"""Tables at the speed of the data (issue 14): a dataset's eight tables cold and cached, a million movements
+"""Tables at the speed of the data (issues 14, 27): a dataset's eight tables cold and cached, a million movements
 into a table, peak memory, archive size.
 
 In one run, on one machine, interleaved (the median of ``--repeat`` rounds; the machines are shared):
 
 1. The eight tables of a dataset (default: the shipped ``quick``), cold (``cache=False``: every archive read,
    hashed and decoded), beside the time to walk the same archives' records with ``mcap``'s stream reader
-   with CRC checks (each file read from disk in both), and their ratio (the issue's target: 0.5 or less):
+   with CRC checks (each file read from disk in both), and their ratio (issue 27's target: 0.5 or less):
    the ratio of the medians, each round's own, a 95% bootstrap interval over the rounds, and what else ran on
-   the machine meanwhile (other processes' CPU and steal, from ``/proc/stat``). Where the canonical decoder's
-   C pass was built (``archive/_scan.c``), the cold build with the regex pass instead, interleaved, and the
-   ratio of the two.
+   the machine meanwhile (other processes' CPU and steal, from ``/proc/stat``).
 2. Warm loads from the Parquet cache: all eight tables as DataFrames, and as LazyFrames (the scans, then
    collected).
-3. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
+3. The dataset's runs re-written in the current record schema (4: each event table's columnar copy attached
+   as Parquet; its tables come from the copy) and in schema 3 (no copy: its tables come from its messages,
+   each decoded and checked by msgspec): cold tables against the walk, and the archives' size per 10,000
+   movements (target: 2 MB or less, copy included), the copy's share.
+4. A million movements into a table: a synthetic archive (real event types, random policies and outcomes,
    flushed every 10,000 movements as a long run would be) written once to ``--million-archive``, then
-   ``tables([path])`` (read chunk by chunk; target: 2 s or less), beside the same stream-reader walk, and
-   ``read_archive`` then ``tables([archive])``, and the previous decoder (``read_ndjson``) on its messages.
-4. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
-   before, polars and the package imported, against the tables' in-memory size; target: at most twice), in a
-   fresh process and after a warm-up on one archive; and a fresh process's setup alone (the dataset's first
-   archive: polars' first queries and the threads, a fixed cost).
-5. Archive size per 10,000 movements (the dataset's archives, and the synthetic one).
-6. The dataset's runs re-written in the current record schema (the same events; the shipped ``quick`` is
-   schema 1, whose float vectors are JSON numbers): cold tables against the walk, and their size.
+   ``tables([path])`` (target: 1 s or less), beside the same stream-reader walk, ``read_archive`` alone, and
+   the tables from its messages instead of its copy.
+5. Peak memory of building the tables (each in a fresh ``python -P`` process: its peak RSS minus its peak
+   before, polars and the package imported, against the tables' in-memory size), in a fresh process and
+   after a warm-up on one archive.
 
-Parts 1, 3 and 6 each say what else ran on the machine during their rounds.
+Parts 1, 3 and 4 each say what else ran on the machine during their rounds.
 
     python benchmarks/bench_tables.py [--dataset quick] [--repeat 5] [--million 1000000]
 
@@ -84,28 +82,27 @@ def walk(paths: list[Path]) -> int:
     return n
 
 
-def previous(blobs: list[tuple[bytes, Path]]) -> None:
-    """The pipeline before issue 14, for reference: every archive walked record by record with mcap's stream
-    reader (the reader's reference walk), then each table of each run decoded by ``read_ndjson`` with its
-    schema and checked (the previous table builder's decoder, kept as the general decoder)."""
-    from sgim_repro.archive import reader
-    from sgim_repro.archive.columns import checked_ndjson
-    from sgim_repro.archive.tables import EVENT_TABLES
-
-    for blob, p in blobs:
-        arc = reader._finish(blob, p, reader._reference_walk(blob, p))
-        for cls in EVENT_TABLES.values():
-            checked_ndjson(arc.raw.get(cls.TOPIC, []), cls, p, cls.TOPIC in arc.packed)
-        arc.messages("evaluation")
-
-
-def rewrite(paths: list[Path], root: Path) -> list[Path]:
-    """Each archive's events written again by today's writer (the current schema) under ``root``."""
+def rewrite(paths: list[Path], root: Path, version: int | None = None) -> list[Path]:
+    """Each archive's events written again by today's writer under ``root``, in schema ``version`` (default:
+    the current one)."""
     out = []
     for p in paths:
         (root / p.parent.name).mkdir(parents=True)
-        out.append(rewritten(p, root / p.parent.name / "events.mcap"))
+        out.append(rewritten(p, root / p.parent.name / "events.mcap", version))
     return out
+
+
+def from_messages(paths: list[Path]) -> None:
+    """The tables of archives built from their messages, their columnar copies ignored."""
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.tables import tables
+
+    def bare(p: Path):
+        arc = read_archive(p)
+        arc.attachments = {}
+        return arc
+
+    tables(bare(p) for p in paths)
 
 
 def timed(fn) -> float:
@@ -198,159 +195,101 @@ def main() -> None:
         run(args)
 
 
-def regex_pass(fn):
-    """``fn`` with the canonical decoder's regex pass (columns.SCAN off) and that pass's default decoding
-    threads (tables.DECODERS), to compare with the C pass."""
-    from sgim_repro.archive import columns
-    from sgim_repro.archive import tables as T
-
-    def with_regexes():
-        scan, threads = columns.SCAN, T.DECODERS
-        columns.SCAN, T.DECODERS = None, T.default_decoders(c_pass=False)
-        try:
-            return fn()
-        finally:
-            columns.SCAN, T.DECODERS = scan, threads
-
-    return with_regexes
-
-
 def run(args: argparse.Namespace) -> None:
-    from sgim_repro.archive import columns
-    from sgim_repro.archive import tables as T
     from sgim_repro.archive.reader import read_archive
     from sgim_repro.archive.tables import tables
     from sgim_repro.datasets import load
     from sgim_repro.datasets.format import Dataset
+    from sgim_repro.events import SCHEMA_VERSION
 
-    print(
-        f"tables decoded by {T.DECODERS} thread(s), {T.INFLIGHT} batch(es) queued per thread; batches of "
-        f"{T.BATCH / 2**20:g} MiB pending, growing to 1/{T.BATCH_SHARE} of the bytes decoded, at most "
-        f"{T.BATCH_MAX / 2**20:g} MiB ({os.cpu_count()} CPUs); the canonical decoder's pass: "
-        + ("C (archive/_scan.c)" if columns.SCAN is not None else "regexes (the C extension was not built)")
-    )
     ds = load(args.dataset, cache=False)
     paths = [ds.path / r["run"] / "events.mcap" for r in ds.index["runs"]]
     n_moves = ds.table("runs")["movements"].sum()
+    versions = sorted({read_archive(p).started().schema_version for p in paths})
     Dataset(ds.path, ds.index, cache=True).tables()  # the cache, for the warm loads
 
     def lazy_all() -> None:
         for lf in Dataset(ds.path, ds.index).tables(lazy=True).values():
             lf.collect()
 
-    rounds: dict[str, list[float]] = {
-        "walk": [],
-        "previous": [],
-        "cold": [],
-        **({"cold, regex pass": []} if columns.SCAN is not None else {}),
-        "warm": [],
-        "lazy scans": [],
-        "lazy collected": [],
-    }
+    rounds: dict[str, list[float]] = {"walk": [], "cold": [], "warm": [], "lazy scans": [], "lazy collected": []}
     load0, cpu0 = machine(), time.process_time()
     for _ in range(args.repeat):
         rounds["walk"].append(timed(lambda: walk(paths)))
-        rounds["previous"].append(timed(lambda: previous([(p.read_bytes(), p) for p in paths])))
         rounds["cold"].append(timed(lambda: Dataset(ds.path, ds.index, cache=False).tables()))
-        if "cold, regex pass" in rounds:
-            cold = regex_pass(lambda: Dataset(ds.path, ds.index, cache=False).tables())
-            rounds["cold, regex pass"].append(timed(cold))
         rounds["warm"].append(timed(lambda: Dataset(ds.path, ds.index).tables()))
         rounds["lazy scans"].append(timed(lambda: Dataset(ds.path, ds.index).tables(lazy=True)))
         rounds["lazy collected"].append(timed(lazy_all))
     load = beside(load0, time.process_time() - cpu0)
     med = {k: statistics.median(v) for k, v in rounds.items()}
     size = sum(p.stat().st_size for p in paths)
-    print(f"{ds.name}: {len(paths)} runs, {n_moves} movements, {walk(paths)} records, archives {size / 1e6:.1f} MB")
+    print(
+        f"{ds.name}@{ds.index.get('version', '?')}: {len(paths)} runs, {n_moves} movements, {walk(paths)} records, "
+        f"archives {size / 1e6:.1f} MB, record schema {', '.join(map(str, versions))}"
+    )
     print(f"  {'':44s} {'median s':>9s} {'x walk':>7s}   (all rounds)")
     labels = {
         "walk": "walk the records (mcap stream reader, CRCs)",
-        "previous": "previous pipeline (for reference)",
         "cold": "eight tables, cold (no Parquet cache)",
-        "cold, regex pass": "the same with the regex pass (not the C one)",
         "warm": "eight tables, warm (from the Parquet cache)",
         "lazy scans": "eight LazyFrames (cache checked, scans)",
         "lazy collected": "eight LazyFrames, collected",
     }
     for k, label in labels.items():
-        if k in rounds:
-            print(
-                f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})"
-            )
-    if "cold, regex pass" in rounds:
-        lo, hi = interval(rounds["cold"], rounds["cold, regex pass"])
-        print(
-            f"  cold, C pass / regex pass = {med['cold'] / med['cold, regex pass']:.2f} (95% bootstrap interval "
-            f"{lo:.2f}-{hi:.2f})"
-        )
+        print(f"  {label:44s} {med[k]:9.3f} {med[k] / med['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in rounds[k])})")
     ratios = [c / w for c, w in zip(rounds["cold"], rounds["walk"], strict=True)]
-    print(
-        f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less; the median of the rounds' own "
-        f"ratios: {statistics.median(ratios):.2f}); "
-        f"previous / walk = {med['previous'] / med['walk']:.2f}; cold / previous = {med['cold'] / med['previous']:.2f}"
-    )
     lo, hi = interval(rounds["cold"], rounds["walk"])
     print(
-        f"  cold / walk per round: {' '.join(f'{r:.2f}' for r in ratios)} "
-        f"({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or under); the ratio of the medians, 95% "
-        f"bootstrap interval over the rounds: {lo:.2f}-{hi:.2f}"
+        f"  cold / walk = {med['cold'] / med['walk']:.2f} (target 0.5 or less); per round: "
+        f"{' '.join(f'{r:.2f}' for r in ratios)} ({sum(r <= 0.5 for r in ratios)} of {len(ratios)} at 0.5 or "
+        f"under); 95% bootstrap interval of the ratio of the medians: {lo:.2f}-{hi:.2f}"
     )
     print(f"  during these rounds: {load}")
     print(f"  archive size per 10,000 movements: {size / n_moves * 1e4 / 1e6:.2f} MB")
     print(f"  peak memory of the cold tables {peak_memory('dataset', str(ds.path))}")
 
-    from sgim_repro.events import SCHEMA_VERSION
-
     with tempfile.TemporaryDirectory(prefix="sgim-bench-rewrite-") as tmp:
-        again = rewrite(paths, Path(tmp))
-        now: dict[str, list[float]] = {"walk": [], "cold": []}
+        now, v3 = rewrite(paths, Path(tmp) / "now"), rewrite(paths, Path(tmp) / "v3", 3)
+        r: dict[str, list[float]] = {"walk": [], "copy": [], "messages": []}
         load0, cpu0 = machine(), time.process_time()
         for _ in range(args.repeat):
-            now["walk"].append(timed(lambda: walk(again)))
-            now["cold"].append(timed(lambda: tables(again)))
+            r["walk"].append(timed(lambda: walk(now)))
+            r["copy"].append(timed(lambda: tables(now)))
+            r["messages"].append(timed(lambda: tables(v3)))
         load = beside(load0, time.process_time() - cpu0)
-        med2 = {k: statistics.median(v) for k, v in now.items()}
-        size2 = sum(p.stat().st_size for p in again)
-        print(f"the same runs written in record schema {SCHEMA_VERSION}, archives {size2 / 1e6:.1f} MB:")
-        for k, label in (("walk", labels["walk"]), ("cold", "eight tables, cold (tables(paths))")):
-            print(
-                f"  {label:44s} {med2[k]:9.3f} {med2[k] / med2['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in now[k])})"
-            )
+        m = {k: statistics.median(v) for k, v in r.items()}
+        sizes = {"now": sum(p.stat().st_size for p in now), "v3": sum(p.stat().st_size for p in v3)}
+        copy = sum(len(b) for p in now for b in read_archive(p).attachments.values())
+        print(f"the same runs written in record schema {SCHEMA_VERSION} (columnar copy) and 3 (messages alone):")
+        for k, label in (
+            ("walk", f"walk the schema-{SCHEMA_VERSION} records"),
+            ("copy", f"eight tables, cold, schema {SCHEMA_VERSION} (the copy)"),
+            ("messages", "eight tables, cold, schema 3 (messages)"),
+        ):
+            print(f"  {label:44s} {m[k]:9.3f} {m[k] / m['walk']:7.2f}   ({' '.join(f'{t:.2f}' for t in r[k])})")
+        per = {k: v / n_moves * 1e4 / 1e6 for k, v in sizes.items()}
         print(
-            f"  cold / walk = {med2['cold'] / med2['walk']:.2f}; archive size per 10,000 movements: "
-            f"{size2 / n_moves * 1e4 / 1e6:.2f} MB"
+            f"  archive size per 10,000 movements: schema {SCHEMA_VERSION} {per['now']:.2f} MB (target 2 MB or "
+            f"less; its copy {copy / n_moves * 1e4 / 1e6:.2f} MB, {100 * copy / sizes['now']:.0f}%), schema 3 "
+            f"{per['v3']:.2f} MB"
         )
         print(f"  during these rounds: {load}")
 
     if args.million:
         big = args.million_archive
         mark = big.with_name(big.name + ".movements")  # written after the archive: it is whole
-        from sgim_repro.events import SCHEMA_VERSION
-
         key = f"{args.million} movements, schema {SCHEMA_VERSION}"  # another schema's archive is written again
         if not big.is_file() or not mark.is_file() or mark.read_text().strip() != key:
             t = timed(lambda: synthetic_archive(big, args.million))
             mark.write_text(f"{key}\n")
             print(f"wrote {big} ({args.million} movements) in {t:.0f} s")
-        from sgim_repro.archive.columns import checked_ndjson
-        from sgim_repro.events import Movement
-
-        one: dict[str, list[float]] = {"walk": [], "file": [], "read": [], "table": [], "previous table": []}
+        one: dict[str, list[float]] = {"walk": [], "file": [], "read": [], "messages": []}
         load0, cpu0 = machine(), time.process_time()
         for _ in range(max(1, min(args.repeat, 3))):
             one["walk"].append(timed(lambda: walk([big])))
             one["file"].append(timed(lambda: tables([big])))
-            t0 = time.perf_counter()
-            arc = read_archive(big)
-            one["read"].append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            tables([arc])
-            one["table"].append(time.perf_counter() - t0)
-            msgs = arc.message_bytes("movement")
-            t0 = time.perf_counter()
-            checked_ndjson(msgs, Movement, big, Movement.TOPIC in arc.packed)
-            one["previous table"].append(time.perf_counter() - t0)
-            del arc, msgs
+            one["read"].append(timed(lambda: read_archive(big)))
+            one["messages"].append(timed(lambda: from_messages([big])))
         load = beside(load0, time.process_time() - cpu0)
         m1 = {k: statistics.median(v) for k, v in one.items()}
         size = big.stat().st_size
@@ -359,17 +298,15 @@ def run(args: argparse.Namespace) -> None:
         )
         labels = {
             "walk": "walk the records (mcap stream reader, CRCs)",
-            "file": "tables([path]): read chunk by chunk + tables",
-            "read": "read_archive (fast walk, CRCs)",
-            "table": "tables([archive]) after read_archive",
-            "previous table": "previous decoder: read_ndjson + checks",
+            "file": "tables([path]): read + tables from the copy",
+            "read": "read_archive alone (fast walk, CRCs)",
+            "messages": "read + tables from the messages (no copy)",
         }
         for k, label in labels.items():
             print(f"  {label:44s} {m1[k]:8.2f} s   ({' '.join(f'{t:.2f}' for t in one[k])})")
         print(
-            f"  into a table: tables([path]) {m1['file']:.2f} s (target 2 s or less), x walk {m1['file'] / m1['walk']:.2f}; "
-            f"read_archive + tables {m1['read'] + m1['table']:.2f} s; the table step / previous decoder "
-            f"{m1['table'] / m1['previous table']:.2f}"
+            f"  into a table: tables([path]) {m1['file']:.2f} s (target 1 s or less), x walk {m1['file'] / m1['walk']:.2f}; "
+            f"from the messages {m1['messages']:.2f} s"
         )
         print(f"  during these rounds: {load}")
         print(f"  peak memory of tables([path]) {peak_memory('archive', str(big))}")

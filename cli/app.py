@@ -86,11 +86,9 @@ app = typer.Typer(
 def _version(value: bool) -> None:
     if value:
         from sgim_repro import __version__
-        from sgim_repro.archive.columns import SCAN
+        from sgim_repro.events import SCHEMA_VERSION
 
-        # the one build-dependent part: tables decode as fast as the install allows (the same tables either way)
-        built = "with" if SCAN is not None else "without (no C compiler at install: slower table builds)"
-        typer.echo(f"sgim-repro {__version__} ({built} the C extension sgim_repro.archive._scan)")
+        typer.echo(f"sgim-repro {__version__} (record schema {SCHEMA_VERSION})")
         raise typer.Exit()
 
 

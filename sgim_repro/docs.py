@@ -62,10 +62,8 @@ def parameters_page() -> str:
 
 def record_page() -> str:
     """The Markdown page of the record: MCAP topics with their JSON Schemas' fields, and the polars tables."""
-    import typing
-
     from .archive.tables import schemas
-    from .events import EVENT_TYPES, SCHEMA_VERSION, json_schema
+    from .events import EVENT_TYPES, RENAMED, SCHEMA_VERSION, field_types, json_schema
 
     out = [
         "# The record",
@@ -108,15 +106,31 @@ def record_page() -> str:
         "Scalars, strings, integers and the `errors`/`stored` objects are plain JSON. `sgim-repro` itself",
         "(`read_archive`, the tables, `inspect`, the viewers) always hands out the floats.",
         "",
+        "**The columnar copy** (version 4). When the archive is closed (also for a run stopped early, not for one",
+        "killed), each event table below (`decisions` ... `splits`, without the `run`, `algorithm` and `seed`",
+        "columns) is attached as Parquet (MCAP attachment `tables/<table>.parquet`, media type",
+        "`application/vnd.apache.parquet`, zstd): what the writer made of the very events it wrote as messages.",
+        "`tables()` reads it instead of decoding the messages; `Archive.check` and so `verify` check it row by row",
+        "against them. The messages stay the record; an archive without a whole copy (older versions, a run",
+        "killed before its archive was closed) gives the same tables from its messages.",
+        "",
         "**Versions.** `run_started.schema_version` and the `$id` of every channel's schema",
-        "(`sgim-repro/events/<topic>/v<N>`) name the version. Version 3 (current) packs the float vectors (above)",
+        "(`sgim-repro/events/<topic>/v<N>`) name the version. Version 4 (current) renames the field `movement`,",
+        "which meant four things, to one name per meaning: "
+        + "; ".join(f"`{topic}.{old}` is `{new}`" for topic, names in RENAMED.items() for new, old in names.items())
+        + " (`movements_before`: movements executed before the episode; `movements_after`: movements executed",
+        "after it, for an evaluation when it was made), and adds the columnar copy; every other field and the",
+        "clock are as in version 3. Version 3 packs the float vectors (above)",
         "and adds `vectors` to the `run` metadata; every other field and the clock are as in version 2. Version 2",
         "changed only the clock and added `schema_version` and `clock` to the `run` metadata; every message field",
         "is as in version 1. Version 1 (sgim-repro before 2026-12-17, e.g. the shipped `quick` dataset) wrote the",
         'bare movement index as `log_time`, which MCAP tools read as nanoseconds (runs that "start in 1970 and last',
-        "0.0 s\"). All versions read alike (a reader tells a channel's vector encoding from its schema); `verify`",
-        "re-writes an archive in its own version, so an old archive is still compared byte for byte",
-        "(`McapSink(schema_version=1)` or `2`).",
+        "0.0 s\"). All versions read alike (a reader tells a channel's form from its schema, and reads older",
+        "versions' fields under version 4's names); `verify` re-writes an archive in its own version, so an old",
+        "archive is still compared byte for byte (`McapSink(schema_version=1)`, `2` or `3`; versions 1 to 3's",
+        "channel schemas are kept in `sgim_repro/data/record-schemas-v1-v3.json`). Each event type is declared",
+        "once, as a `msgspec.Struct` in `sgim_repro/events.py`: its JSON Schema, the reader's validation, its",
+        "table's polars schema and this page come from it.",
         "",
         "MCAP metadata: `run` (algorithm, seed, config hash; from version 2 `schema_version` and `clock`; from",
         "version 3 `vectors`, the sentence above),",
@@ -132,7 +146,7 @@ def record_page() -> str:
     ]
     for cls in EVENT_TYPES:
         sch = json_schema(cls)
-        hints = typing.get_type_hints(cls)
+        hints = field_types(cls)
         out += [
             f"### `{cls.TOPIC}`: {cls.__name__}",
             "",
@@ -143,7 +157,12 @@ def record_page() -> str:
         ]
         for name, prop in sch["properties"].items():
             tp = _type_name(hints[name])
-            json_type = "string (packed)" if prop.get("contentEncoding") == "base64" else prop["type"]
+            if prop.get("contentEncoding") == "base64":
+                json_type = "string (packed)"
+            elif "anyOf" in prop:
+                json_type = " or ".join(p["type"] for p in prop["anyOf"])
+            else:
+                json_type = prop["type"]
             out.append(f"| `{name}` | `{tp}` | `{json_type}` |")
         out.append("")
     out += [
@@ -151,7 +170,8 @@ def record_page() -> str:
         "",
         "`sgim_repro.archive.tables.tables([read_archive(path), ...])` returns these DataFrames; every one starts",
         "with `run` (`<algorithm>-s<seed>`), `algorithm` and `seed`, so no analysis needs a join (docs/analysis.md).",
-        "`kind` is the outcome type; `evaluations` is long: one row per (evaluation, kind), plus the kind `mean`.",
+        "`kind` is the outcome type; `evaluations` is long: one row per (evaluation, kind), plus the kind `mean`;",
+        "its `movement` is the evaluation's `movements_after` (a learning curve's x).",
         "",
     ]
     for name, sch in schemas().items():

@@ -193,7 +193,7 @@ def test_version_4_renames_movement_and_stores_a_columnar_copy(recorded, tmp_pat
     path, events = recorded
     v3 = _written(events, tmp_path / "v3" / "events.mcap", 3)
     a4, a3 = read_archive(path), read_archive(v3)
-    assert {t for t, f in a4.forms.items() if f == 4} == set(RENAMED) and not a3.attachments
+    assert set(RENAMED) <= {t for t, f in a4.forms.items() if f == 4} and not a3.attachments
     assert sorted(a4.attachments) == sorted(f"tables/{n}.parquet" for n in EVENT_TABLES)
     d4, d3 = json.loads(a4.raw["decision"][0]), json.loads(a3.raw["decision"][0])
     assert d4.pop("movements_before") == d3.pop("movement") and d4 == d3

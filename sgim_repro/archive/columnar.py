@@ -10,11 +10,14 @@ compares the two; the messages stay the source of truth.
 from __future__ import annotations
 
 import io
+import itertools
 import types
 import typing
 from functools import cache
 
+import numpy as np
 import polars as pl
+import pyarrow as pa
 
 from ..events import (
     Decision,
@@ -78,7 +81,21 @@ def nullable(cls: type[Event]) -> frozenset[str]:
 def frame(cls: type[Event], events: list[Event]) -> pl.DataFrame:
     """The events (all of type ``cls``) as a frame with :func:`event_schema`'s columns, one row per event."""
     schema = event_schema(cls)
-    return pl.DataFrame({n: [getattr(e, n) for e in events] for n in schema}, schema=schema)
+    cols = {}
+    for name, dtype in schema.items():
+        values = [getattr(e, name) for e in events]
+        cols[name] = _vectors(values) if dtype == pl.List(pl.Float64()) else pl.Series(name, values, dtype)
+    return pl.DataFrame(cols, schema=schema)
+
+
+def _vectors(values: list[tuple[float, ...]]) -> pl.Series:
+    """Float vectors as a List(Float64) column, from their flat values and offsets (polars' own conversion of a
+    list of tuples is about 8x slower)."""
+    lens = np.fromiter(map(len, values), np.int64, len(values))
+    offsets = np.zeros(len(values) + 1, np.int64)
+    np.cumsum(lens, out=offsets[1:])
+    flat = np.fromiter(itertools.chain.from_iterable(values), np.float64, int(offsets[-1]))
+    return pl.Series(pl.from_arrow(pa.LargeListArray.from_arrays(pa.array(offsets), pa.array(flat))))
 
 
 def to_parquet(df: pl.DataFrame) -> bytes:
