@@ -87,23 +87,43 @@ def view_command(
     """
     from sgim_repro.archive.reader import ArchiveError
     from sgim_repro.viewers.animation import parse_episodes
-    from sgim_repro.viewers.replay import replay
-    from sgim_repro.viewers.serve import ServeError
+    from sgim_repro.viewers.replay import show_runs
+    from sgim_repro.viewers.serve import ServeError, serve_until_interrupted
 
     try:
         parse_episodes(animate)
     except ValueError as exc:
         fail(f"--animate: {exc}")
-    chosen = [
-        name
-        for name, on in (
-            ("--save", save is not None),
-            ("--out", out is not None),
-            ("--serve", serve),
-            ("--connect", connect is not None),
+    mode, save = _destination(save, out, serve, connect, force)
+    for r in runs:
+        if not r.exists():
+            fail(f"{r} does not exist (give a run directory or its events.mcap)")
+    if out is not None:
+        writable_folder(out, "--out")
+    options = {"trace": trace, "animate": animate, "timeline": timeline, "env": env, "trust_env": trust_env}
+    try:
+        shown = show_runs(runs, mode, save, bind=bind, port=port, web_port=web_port, connect=connect, **options)
+    except (ArchiveError, ServeError) as exc:
+        fail(str(exc))
+    for arc in shown.incomplete:
+        typer.echo(
+            f"note: {arc.path} is incomplete ({arc.problem}): the recording holds its {arc.n_events} events", err=True
         )
-        if on
-    ]
+    what = f"{len(runs)} runs" if len(runs) > 1 else "1 run"
+    if mode == "save":
+        typer.echo(f"wrote {save} ({what}, {shown.events} events)")
+    elif mode == "connect":
+        typer.echo(f"sent {what} ({shown.events} events) to {shown.url}")
+    elif mode == "serve":
+        typer.echo(f"replayed {what} ({shown.events} events)")
+        serve_until_interrupted(typer.echo, shown.server)
+
+
+def _destination(save: Path | None, out: Path | None, serve: bool, connect: str | None, force: bool):
+    """(mode, .rrd file) of the options that say where the recording goes: ``save``, ``serve``, ``connect``, or
+    ``spawn`` (a native viewer; none of them given); fails on a bad combination, or on a file not to replace."""
+    given = {"--save": save is not None, "--out": out is not None, "--serve": serve, "--connect": connect is not None}
+    chosen = [name for name, on in given.items() if on]
     if len(chosen) > 1:
         fail(f"choose one of --save, --out, --serve and --connect (got {' and '.join(chosen)})")
     if out is not None:
@@ -119,62 +139,4 @@ def view_command(
     mode = "save" if save is not None else "serve" if serve else "connect" if connect is not None else "spawn"
     if mode == "spawn" and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
         fail("no display for the native viewer: use --save FILE.rrd, --out DIR, --serve or --connect")
-    for r in runs:
-        if not r.exists():
-            fail(f"{r} does not exist (give a run directory or its events.mcap)")
-    if out is not None:
-        writable_folder(out, "--out")
-
-    server = url = None
-    try:
-        if mode == "serve":
-            from sgim_repro.viewers.serve import start_server
-
-            server = start_server(bind, port, web_port)
-        elif mode == "connect":
-            from sgim_repro.viewers.serve import check_reachable, connect_url
-
-            url = connect_url(connect)
-            check_reachable(url)
-        if save is not None and save.exists():
-            save.unlink()
-        n = replay(
-            runs,
-            mode,
-            save,
-            trace=trace,
-            animate=animate,
-            server=server,
-            connect=url,
-            timeline=timeline,
-            env=env,
-            trust_env=trust_env,
-        )
-    except (ArchiveError, ServeError) as exc:
-        if server is not None:
-            server.stop()
-        fail(str(exc))
-    except BaseException:
-        if server is not None:
-            server.stop()
-        raise
-    from sgim_repro.archive.reader import read_archive
-    from sgim_repro.archive.verify import archive_path
-
-    for r in runs:  # a cut or appended archive is drawn up to its last good record, and says so
-        arc = read_archive(archive_path(r))
-        if not arc.complete:
-            typer.echo(
-                f"note: {arc.path} is incomplete ({arc.problem}): the recording holds its {arc.n_events} events",
-                err=True,
-            )
-    what = f"{len(runs)} runs" if len(runs) > 1 else "1 run"
-    if mode == "save":
-        typer.echo(f"wrote {save} ({what}, {n} events)")
-    elif mode == "connect":
-        typer.echo(f"sent {what} ({n} events) to {url}")
-    elif mode == "serve":
-        from sgim_repro.viewers.serve import serve_until_interrupted
-
-        typer.echo(f"replayed {what} ({n} events)")
-        serve_until_interrupted(typer.echo, server)
+    return mode, save

@@ -9,14 +9,19 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from sgim_repro.archive.reader import ArchiveError, read_archive
+from sgim_repro.archive.reader import Archive, ArchiveError, read_archive
 from sgim_repro.archive.verify import archive_path, config_of
 
 from .blueprint import RunView
 from .geometry import arm_bounds, table_bounds
 from .rerun_sink import RerunSink, recording
+
+if TYPE_CHECKING:
+    from .serve import Server
 
 #: movements between two sends when replaying: few, large chunks load faster in a viewer than many small ones
 REPLAY_FLUSH = 20_000
@@ -129,3 +134,61 @@ def replay(
                 ) from None
         rec.disconnect()
     return total
+
+
+@dataclass(frozen=True)
+class Shown:
+    """What :func:`show_runs` did.
+
+    Attributes:
+        events: the number of events replayed.
+        url: where the recording was sent (``connect``).
+        server: the server holding it (``serve``), left running: :func:`.serve.serve_until_interrupted`.
+        incomplete: the archives drawn only up to their last good record (cut, or with bytes after the end).
+    """
+
+    events: int
+    url: str | None
+    server: Server | None
+    incomplete: list[Archive]
+
+
+def show_runs(
+    runs: Sequence[str | Path],
+    mode: str,
+    save: Path | None = None,
+    *,
+    bind: str = "127.0.0.1",
+    port: int = 9876,
+    web_port: int = 9090,
+    connect: str | None = None,
+    **options,
+) -> Shown:
+    """Replay runs' archives into one recording (:func:`replay`, which ``options`` are passed to) and take it
+    where ``mode`` says: ``save`` writes the .rrd ``save`` (replacing it), ``serve`` starts a server on
+    ``bind:port`` with the web viewer on ``web_port``, ``connect`` sends it to the viewer or server at
+    ``connect`` (``PORT``, ``HOST:PORT`` or a URL), ``spawn`` opens a native viewer.
+
+    Raises:
+        ArchiveError: as :func:`replay`.
+        ServeError: the server does not start, or nothing answers at ``connect``. A server started is stopped
+            on any error.
+    """
+    from .serve import check_reachable, connect_url, start_server
+
+    server = url = None
+    try:
+        if mode == "serve":
+            server = start_server(bind, port, web_port)
+        elif mode == "connect":
+            url = connect_url(connect)
+            check_reachable(url)
+        if save is not None and save.exists():
+            save.unlink()
+        n = replay(runs, mode, save, server=server, connect=url, **options)
+    except BaseException:
+        if server is not None:
+            server.stop()
+        raise
+    archives = [read_archive(archive_path(r)) for r in runs]
+    return Shown(n, url, server, [a for a in archives if not a.complete])
