@@ -210,38 +210,6 @@ def _points(quiet: bool, **options):
     return _select(select_points, quiet, **options)
 
 
-def _print_claims(results, protocol: str, source: str) -> None:
-    typer.echo(f"claims on {source} (protocol {protocol})")
-    if protocol != "paper":
-        typer.echo(
-            f"  the {protocol} protocol is for looking: too few seeds or movements to decide claims "
-            "(docs/claims.md); verdicts are reported, none is expected"
-        )
-    for r in results:
-        need = (
-            ""
-            if r.seeds_needed is None
-            else f"; seeds its observed effects would need {r.seeds_needed:.0f}"
-            if r.seeds_needed < 1e9
-            else "; seeds its observed effects would need: inf"
-        )
-        typer.echo(
-            f"\nclaim {r.claim}: {r.verdict.upper()} ({r.parts} tests hold{need}){' (expected)' if r.expected else ''}"
-        )
-        typer.echo(f'  "{r.sentence}"')
-        if r.note:
-            typer.echo(f"  {r.note}")
-        for t in r.tests:
-            p = "" if t.p is None else f" p={t.p:.2g} holm={t.p_holm:.2g}"
-            eff = "" if t.effect is None else f" effect {t.effect:+.3g} [{t.low:+.3g}, {t.high:+.3g}] d={t.d:+.2f}"
-            soi = f" (smallest effect of interest {t.sesoi:.2g})" if t.sesoi else ""
-            nd = (
-                "" if t.needed is None else f"; seeds for it {t.needed:.0f}" if t.needed < 1e9 else "; seeds for it inf"
-            )
-            note = f"; {t.note}" if t.note else ""
-            typer.echo(f"  [{t.verdict[0]}] {t.name} (n={t.n}): mean {t.value:.4g}{p}{eff}{soi}{nd}{note}")
-
-
 def claims_command(
     dataset: DatasetOpt = None,
     runs: RunsOpt = None,
@@ -275,15 +243,12 @@ def claims_command(
       sgim-repro claims --runs docs/study/paper.toml --group-by variant
       sgim-repro claims --dataset quick --out results/    # results/claims.json too
     """
-    import polars as pl
-
-    from sgim_repro.experiment import ALGORITHMS
+    from sgim_repro.analysis.verdicts import Verdicts
 
     from .common import writable_folder
 
     if out is not None:
         refuse_overwrite([out / "claims.json"], force)
-
     sel = _points(
         quiet,
         runs=runs,
@@ -296,53 +261,19 @@ def claims_command(
         jobs=jobs,
         scheduler=scheduler,
     )
-    points, source, protocol = sel.points, sel.source, sel.protocol
-    if group_by is not None:
-        payload = [
-            {"point": p.label, "borrowed": list(p.borrowed), "claims": [c.to_dict() for c in p.claims]} for p in points
-        ]
-        if as_json:
-            typer.echo(json.dumps(payload, indent=2))
-        else:
-            at = sel.atlas()
-            labels = [p.label for p in points]
-            typer.echo(f"claims atlas on {source}: verdict (tests holding) per point")
-            w = max(16, *(len(x) for x in labels))
-            typer.echo(f"  {'claim':5s} " + " ".join(f"{x:>{w}s}" for x in labels))
-            for n in sorted(set(at["claim"].to_list())):
-                cells = []
-                for lab in labels:
-                    x = at.filter((pl.col("claim") == n) & (pl.col("variant") == lab))
-                    cells.append(f"{x['verdict'][0]} {x['parts'][0]}" if x.height else "-")
-                typer.echo(f"  {n:<5d} " + " ".join(f"{c:>{w}s}" for c in cells))
-        failed = [c.claim for c in points[0].claims if c.expected and c.verdict == "fails"]
-    else:
-        results = points[0].claims
-        failed = [r.claim for r in results if r.expected and r.verdict == "fails"]
-        payload = [r.to_dict() for r in results]
-        if as_json:
-            typer.echo(json.dumps(payload, indent=2))
-        else:
-            _print_claims(results, protocol, source)
-            summary = sel.final_errors()
-            typer.echo("\nfinal errors (mean ± s.d. over runs; 'mean' = the mean over the kinds):")
-            kinds = sorted(set(summary["kind"].to_list()), key=lambda k: (k != "mean", k))
-            typer.echo(f"  {'algorithm':12s} " + " ".join(f"{k:>18s}" for k in kinds))
-            for a in [a for a in ALGORITHMS if a in set(summary["algorithm"].to_list())]:
-                cells = []
-                for k in kinds:
-                    row = summary.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
-                    cells.append(f"{row['mean'][0]:.4f} ± {row['sd'][0] or 0:.4f}" if row.height else "")
-                typer.echo(f"  {a:12s} " + " ".join(f"{c:>18s}" for c in cells))
+    verdicts = Verdicts(sel, by_point=group_by is not None)
+    payload = json.dumps(verdicts.to_json(), indent=2)
+    typer.echo(payload if as_json else verdicts.text())
     if out is not None:
         from sgim_repro.storage import write_bytes_atomic
 
         writable_folder(out, "--out")
-        write_bytes_atomic(out / "claims.json", (json.dumps(payload, indent=2) + "\n").encode())
+        write_bytes_atomic(out / "claims.json", (payload + "\n").encode())
         typer.echo(f"wrote {out / 'claims.json'}", err=True)
-    if failed:
+    if verdicts.failed:
         typer.echo(
-            f"claim(s) {failed}, expected on the {protocol} protocol, fail (a finding; see docs/reproduction.md)",
+            f"claim(s) {verdicts.failed}, expected on the {sel.protocol} protocol, fail (a finding; see "
+            "docs/reproduction.md)",
             err=True,
         )
         raise typer.Exit(1)
