@@ -43,6 +43,12 @@ def _tree(max_goals=10, window=4, min_share=0.1):
     )
 
 
+def _credit(tree, kind, goal, strategy, competence, episode, rng):
+    """What the learner does after an episode: credit its leaf, split it if now too full."""
+    r = tree.record(kind, goal, strategy, competence, episode)
+    return r, tree.split_if_full(r, rng)
+
+
 def test_split_cuts_where_the_interests_differ_most():
     tree = _tree(max_goals=12)
     rng = generator(0, "split")
@@ -52,7 +58,7 @@ def test_split_cuts_where_the_interests_differ_most():
         left = i % 2 == 0
         x = 0.1 + 0.3 * (i / 13) if left else 0.6 + 0.3 * (i / 13)
         comp = -0.5 if left else -1.0 + 0.15 * i
-        _, split = tree.add("a", (x, 0.5), "s", comp, i, rng)
+        _, split = _credit(tree, "a", (x, 0.5), "s", comp, i, rng)
     assert split is not None and split.dim == 0
     assert 0.4 < split.value < 0.6
     kinds = [(r.id, r.kind) for r in tree.leaves]
@@ -70,13 +76,13 @@ def test_split_refused_when_no_cut_keeps_enough_goals():
     tree = _tree(max_goals=3, min_share=0.45)
     rng = generator(0, "split")
     for i, x in enumerate([0.1, 0.1, 0.1, 0.9]):
-        _, split = tree.add("a", (x, x), "s", -0.5, i, rng)
+        _, split = _credit(tree, "a", (x, x), "s", -0.5, i, rng)
     assert split is None and len(tree.leaves) == 2
 
 
 def test_goals_outside_bounds_are_credited_to_the_border_region():
     tree = _tree()
-    r, _ = tree.add("a", (1.7, -0.2), "s", -0.3, 0, generator(0, "x"))
+    r = tree.record("a", (1.7, -0.2), "s", -0.3, 0)
     assert r.kind == "a" and r.history["s"][0].goal == (1.0, 0.0)
 
 
@@ -236,7 +242,7 @@ def test_subspace_weight_mean_draws_a_subspace_by_its_mean_interest():
         meta = MetaLevel(LearnerConfig(p1=1.0, p2=0.0, p3=0.0, subspace_weight=rule), (A, B), ("s0",))
         rng = generator(5, "split")
         for i in range(12):
-            meta.tree.add("a", (0.04 + 0.08 * i, 0.5), "s0", -1.0, i, rng)
+            _credit(meta.tree, "a", (0.04 + 0.08 * i, 0.5), "s0", -1.0, i, rng)
         meta.tree.split(meta.tree.leaves[0], rng)
         meta.tree.split(meta.tree.leaves[0], rng)
         assert [r.kind for r in meta.tree.leaves] == ["a", "a", "a", "b"]

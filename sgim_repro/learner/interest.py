@@ -184,25 +184,6 @@ class RegionTree:
             raise KeyError(f"no leaf region {rid}")
         return r
 
-    def add(
-        self,
-        kind: str,
-        goal: tuple[float, ...],
-        strategy: str,
-        competence: float,
-        episode: int,
-        rng: np.random.Generator,
-        *,
-        random: bool = False,
-    ) -> tuple[Region, Split | None]:
-        """Credit an episode (``random``: it explored randomly) to the leaf containing ``goal``; split it if it is
-        now too full.
-
-        Returns the leaf credited (before any split) and the split made, if any.
-        """
-        r = self.record(kind, goal, strategy, competence, episode, random=random)
-        return r, self.split_if_full(r, rng)
-
     def record(
         self,
         kind: str,
