@@ -41,7 +41,9 @@ def run_job(config: dict, seed: int) -> RunBytes:
 
 
 class LocalExecutor:
-    """``jobs`` local worker processes (fork where available), one run each."""
+    """``jobs`` local worker processes, one run each, started by a fork server where there is one (else
+    spawned): never forked from this process, whose polars (used by the archive writer's columnar copy) may
+    have started threads, which a forked child would inherit locked."""
 
     def __init__(self, jobs: int = 1) -> None:
         self.jobs = max(1, jobs)
@@ -53,7 +55,7 @@ class LocalExecutor:
             for i, (c, s) in enumerate(args):
                 on_done(i, run_job(c, s))
             return
-        ctx = get_context("fork") if hasattr(os, "fork") else get_context("spawn")
+        ctx = get_context("forkserver") if hasattr(os, "fork") else get_context("spawn")
         with ProcessPoolExecutor(self.jobs, mp_context=ctx) as pool:
             futs = {pool.submit(run_job, c, s): i for i, (c, s) in enumerate(args)}
             for f in as_completed(futs):
