@@ -1,10 +1,13 @@
 """What a registry file and a ``dataset.json`` may hold, and where the paths built from them may point.
 
-Hand-written checks, not a schema library: the two formats are small, the messages must be one line naming
-the file, the entry and the field with what was expected, and the project declares no validation library.
-Every check returns the value normalised (a version is always its decimal string) or raises
-:class:`DatasetError`; nothing outside this module builds a path from a name, a version or a member path
-that has not been through it.
+The two shapes are declared as :mod:`msgspec` structs (types, required and optional fields, ranges, the
+sha256 pattern) and checked with :func:`msgspec.convert`; its error (``Expected `int` >= 1 - at
+`$.datasets[0].bytes```) is re-raised as one line naming the file, with the offending value. What a struct
+cannot say stays code: the name, version and member-path rules (their messages spell the rule out), and
+the rules across fields (no path listed twice, every run's archive hashed). Keys neither shape declares
+are ignored, as before. Every check returns the value normalised (a version is always its decimal string)
+or raises :class:`DatasetError`; nothing outside this module builds a path from a name, a version or a
+member path that has not been through it.
 """
 
 from __future__ import annotations
@@ -12,7 +15,9 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+import msgspec
 
 from sgim_repro.runner import ARCHIVE
 
@@ -21,9 +26,9 @@ INDEX = "dataset.json"
 
 NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 VERSION_RE = re.compile(r"[1-9][0-9]{0,8}")
-SHA256_RE = re.compile(r"[0-9a-f]{64}")
 ENTRY_SHAPE = '{"name": ..., "version": "1", "sha256": ..., "bytes": ..., "urls": [...]}'
 REGISTRY_SHAPE = '{"datasets": [' + ENTRY_SHAPE + ", ...]}"
+INDEX_SHAPE = '{"format": 1, "name": ..., "version": ..., "files": [{"path", "sha256", "bytes"}, ...], "runs": [...]}'
 NAME_RULE = "a name of letters, digits, '.', '_' and '-' (at most 100, starting with a letter or digit, no '..')"
 VERSION_RULE = 'a positive whole number such as "1" or 1 (no sign, no leading zero, at most 9 digits)'
 
@@ -39,12 +44,6 @@ def show(value: Any, limit: int = 60) -> str:
     """A value from outside, quoted and cut short for a message."""
     text = repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def _kind(value: Any) -> str:
-    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(
-        type(value), "a number" if isinstance(value, int | float) else type(value).__name__
-    )
 
 
 def is_name(value: Any) -> bool:
@@ -99,34 +98,95 @@ def parse_json(raw: bytes, label: str) -> Any:
         raise DatasetError(f"{label} is nested too deeply to be a registry or a dataset index") from None
 
 
-def _field(obj: dict, key: str, where: str, kinds: tuple[type, ...], expected: str, *, required: bool = True) -> Any:
-    if key not in obj:
-        if required:
-            raise DatasetError(f'{where}: field "{key}" is missing (expected {expected})')
-        return None
-    value = obj[key]
-    if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
-        raise DatasetError(f'{where}: field "{key}": expected {expected}, got {_kind(value)} {show(value)}')
-    return value
+Sha256 = Annotated[str, msgspec.Meta(pattern="^[0-9a-f]{64}$")]
+Count = Annotated[int, msgspec.Meta(ge=0)]
+Version = str | int  # a whole number, as a string or a number: check_version normalises it
 
 
-def _count(obj: dict, key: str, where: str, minimum: int) -> int:
-    value = _field(obj, key, where, (int,), f"a whole number >= {minimum}")
-    if value < minimum:
-        raise DatasetError(f'{where}: field "{key}": expected a whole number >= {minimum}, got {value}')
-    return value
+class Entry(msgspec.Struct):
+    """One registry entry: a dataset ``.tar``, its size and hash, and where to get it."""
+
+    name: str
+    version: Version
+    sha256: Sha256
+    bytes: Annotated[int, msgspec.Meta(ge=1)]
+    urls: Annotated[list[Annotated[str, msgspec.Meta(pattern=r"\S")]], msgspec.Meta(min_length=1)]
+    description: str = ""
+    licence: str = ""
 
 
-def _sha256(obj: dict, where: str) -> str:
-    value = _field(obj, "sha256", where, (str,), "64 lowercase hex digits")
-    if not SHA256_RE.fullmatch(value):
-        raise DatasetError(f'{where}: field "sha256": expected 64 lowercase hex digits, got {show(value)}')
-    return value
+class Registry(msgspec.Struct):
+    """A registry file."""
+
+    datasets: list[Entry]
 
 
-def _entry_where(file: str, i: int, e: Any) -> str:
-    name = e.get("name") if isinstance(e, dict) else None
-    return f"registry file {file}: entry {i}" + (f" ({show(name)})" if isinstance(name, str) else "")
+class File(msgspec.Struct):
+    """A file of a dataset, as its ``dataset.json`` lists it."""
+
+    path: str
+    sha256: Sha256
+    bytes: Count
+
+
+class Run(msgspec.Struct):
+    """A run of a dataset."""
+
+    run: str
+    algorithm: str
+    seed: Count
+    config_hash: str = ""
+
+
+class Index(msgspec.Struct):
+    """A ``dataset.json`` (its ``format`` is checked first, in :func:`check_index`)."""
+
+    format: int
+    name: str
+    version: Version
+    files: list[File]
+    runs: Annotated[list[Run], msgspec.Meta(min_length=1)]
+    description: str = ""
+    licence: str = ""
+    protocol: dict[str, Any] = {}
+    configs: dict[str, Any] = {}
+
+
+_STEP = re.compile(r"\.([^.\[]+)|\[(\d+)\]")
+
+
+def _at(data: Any, path: str) -> Any:
+    """The value at a msgspec error path (``$.datasets[0].name``) in ``data``; ``...`` if there is none."""
+    for key, i in _STEP.findall(path):
+        try:
+            data = data[key] if key else data[int(i)]
+        except (KeyError, IndexError, TypeError):
+            return ...
+    return data
+
+
+def _convert(data: Any, shape: type, label: str, expected: str) -> Any:
+    """``data`` as a ``shape`` struct, else a one-line :class:`DatasetError`: ``label``, msgspec's error (what
+    was expected, where), the registry entry's name, the value found there (a string or a number) and, when
+    the whole document is of another shape, ``expected``."""
+    try:
+        return msgspec.convert(data, shape)
+    except msgspec.ValidationError as exc:
+        text, _, at = str(exc).partition(" - at `")
+        at = at.removesuffix("`")
+        msg = label
+        entry = _at(data, m.group(0)) if (m := re.match(r"\$\.datasets\[(\d+)\]", at)) else None
+        if isinstance(entry, dict) and isinstance(entry.get("name"), str):
+            msg += f": entry {m.group(1)} ({show(entry['name'])})"
+        msg += f": {text}" + (f" - at `{at}`" if at else "")
+        value = _at(data, at)
+        if isinstance(value, str | int | float) and not isinstance(value, bool):  # null, true: msgspec says
+            msg += f", found {show(value)}"
+        if not at:
+            if shape is Registry and isinstance(data, dict) and "name" in data and "datasets" not in data:
+                msg += ' (this looks like one entry: wrap it in {"datasets": [...]})'
+            msg += f"; the shape is {expected}"
+        raise DatasetError(msg) from None
 
 
 def check_registry(data: Any, file: str) -> list[dict]:
@@ -136,36 +196,18 @@ def check_registry(data: Any, file: str) -> list[dict]:
     bare entry is refused with a message showing that shape (a file meaning something else by the same
     JSON would be read wrongly in silence otherwise). Keys this version does not know are ignored.
     """
-    if not isinstance(data, dict):
-        raise DatasetError(f"registry file {file}: expected an object {REGISTRY_SHAPE}, got {_kind(data)}")
-    if "datasets" not in data:
-        hint = ' (this looks like one entry: wrap it in {"datasets": [...]})' if "name" in data else ""
-        raise DatasetError(f'registry file {file}: field "datasets" is missing{hint}; expected {REGISTRY_SHAPE}')
-    entries = data["datasets"]
-    if not isinstance(entries, list):
-        raise DatasetError(f'registry file {file}: field "datasets": expected a list of entries, got {_kind(entries)}')
+    reg = _convert(data, Registry, f"registry file {file}", REGISTRY_SHAPE)
     out = []
-    for i, e in enumerate(entries):
-        where = _entry_where(file, i, e)
-        if not isinstance(e, dict):
-            raise DatasetError(f"{where}: expected an object {ENTRY_SHAPE}, got {_kind(e)} {show(e)}")
-        name = check_name(_field(e, "name", where, (str,), NAME_RULE), f'{where}: field "name"')
-        version = check_version(_field(e, "version", where, (str, int), VERSION_RULE), f'{where}: field "version"')
-        sha = _sha256(e, where)
-        size = _count(e, "bytes", where, 1)
-        urls = _field(e, "urls", where, (list,), "a non-empty list of URLs")
-        if not urls:
-            raise DatasetError(f'{where}: field "urls": expected a non-empty list of URLs, got []')
-        for j, u in enumerate(urls):
-            if not isinstance(u, str) or not u.strip():
-                raise DatasetError(f'{where}: field "urls"[{j}]: expected a URL or path, got {_kind(u)} {show(u)}')
+    for i, (raw, e) in enumerate(zip(data["datasets"], reg.datasets, strict=True)):
+        where = f"registry file {file}: entry {i} ({show(e.name)})"
+        name = check_name(e.name, f'{where}: field "name"')
+        version = check_version(e.version, f'{where}: field "version"')
+        for j, u in enumerate(e.urls):
             if u.startswith("package:") and not is_name(u.removeprefix("package:")):
                 raise DatasetError(
                     f'{where}: field "urls"[{j}]: expected package:FILE with a plain file name, got {show(u)}'
                 )
-        for key in ("description", "licence"):
-            _field(e, key, where, (str,), "a string", required=False)
-        out.append(dict(e, name=name, version=version, sha256=sha, bytes=size, urls=list(urls)))
+        out.append(dict(raw, name=name, version=version, urls=list(e.urls)))
     return out
 
 
@@ -176,50 +218,33 @@ def check_index(index: Any, file: str) -> dict:
     relative and confined (no '..', not absolute), no path is listed twice, ``dataset.json`` lists no hash of
     itself.
     """
-    if not isinstance(index, dict):
-        raise DatasetError(f"{file}: expected a JSON object (a dataset index), got {_kind(index)}")
-    if "format" not in index:
-        raise DatasetError(f'{file}: field "format" is missing (this sgim-repro reads format {FORMAT})')
-    fmt = index["format"]
-    if not (isinstance(fmt, int) and not isinstance(fmt, bool)) or fmt != FORMAT:
-        raise DatasetError(f'{file}: field "format": {show(fmt)}, this sgim-repro reads format {FORMAT}')
-    check_name(_field(index, "name", file, (str,), NAME_RULE), f'{file}: field "name"')
-    version = check_version(_field(index, "version", file, (str, int), VERSION_RULE), f'{file}: field "version"')
-    for key in ("description", "licence"):
-        _field(index, key, file, (str,), "a string", required=False)
-    for key in ("protocol", "configs"):
-        _field(index, key, file, (dict,), "an object", required=False)
-    files = _field(index, "files", file, (list,), 'a list of {"path", "sha256", "bytes"}')
+    if isinstance(index, dict):  # the format first: another format may have another shape
+        if "format" not in index:
+            raise DatasetError(f'{file}: field "format" is missing (this sgim-repro reads format {FORMAT})')
+        fmt = index["format"]
+        if not (isinstance(fmt, int) and not isinstance(fmt, bool)) or fmt != FORMAT:
+            raise DatasetError(f'{file}: field "format": {show(fmt)}, this sgim-repro reads format {FORMAT}')
+    idx = _convert(index, Index, file, INDEX_SHAPE)
+    check_name(idx.name, f'{file}: field "name"')
+    version = check_version(idx.version, f'{file}: field "version"')
     listed: dict[str, dict] = {}
-    for i, f in enumerate(files):
-        where = f"{file}: files[{i}]"
-        if not isinstance(f, dict):
-            raise DatasetError(f'{where}: expected an object {{"path", "sha256", "bytes"}}, got {_kind(f)} {show(f)}')
-        path = check_member(_field(f, "path", where, (str,), "a relative path"), f'{where}: field "path"')
-        where = f"{where} ({show(path)})"
+    for i, f in enumerate(idx.files):
+        path = check_member(f.path, f'{file}: files[{i}]: field "path"')
+        where = f"{file}: files[{i}] ({show(path)})"
         if path == INDEX:
             raise DatasetError(f"{where}: {INDEX} cannot list a hash of itself")
         if path in listed:
             raise DatasetError(f"{where}: the path is listed twice")
         if any(path.startswith(p + "/") or p.startswith(path + "/") for p in listed):
             raise DatasetError(f"{where}: a file cannot also be a folder of another listed file")
-        listed[path] = {"path": path, "sha256": _sha256(f, where), "bytes": _count(f, "bytes", where, 0)}
-    runs = _field(index, "runs", file, (list,), "a non-empty list of runs")
-    if not runs:
-        raise DatasetError(f'{file}: field "runs": expected a non-empty list of runs, got []')
+        listed[path] = {"path": path, "sha256": f.sha256, "bytes": f.bytes}
     seen: set[str] = set()
-    for i, r in enumerate(runs):
-        where = f"{file}: runs[{i}]"
-        if not isinstance(r, dict):
-            raise DatasetError(f'{where}: expected an object {{"run", "algorithm", "seed", ...}}, got {_kind(r)}')
-        rid = check_name(_field(r, "run", where, (str,), NAME_RULE), f'{where}: field "run"')
-        where = f"{where} ({show(rid)})"
+    for i, r in enumerate(idx.runs):
+        rid = check_name(r.run, f'{file}: runs[{i}]: field "run"')
+        where = f"{file}: runs[{i}] ({show(rid)})"
         if rid in seen:
             raise DatasetError(f"{where}: the run is listed twice")
         seen.add(rid)
-        _field(r, "algorithm", where, (str,), "a string")
-        _count(r, "seed", where, 0)
-        _field(r, "config_hash", where, (str,), "a string", required=False)
         if f"{rid}/{ARCHIVE}" not in listed:
             raise DatasetError(f'{where}: {rid}/{ARCHIVE} is not among "files": only hashed files are read')
     return dict(index, version=version, files=list(listed.values()))

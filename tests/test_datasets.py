@@ -355,7 +355,7 @@ def test_a_registry_file_that_cannot_be_read_is_named(sandbox, monkeypatch, path
 
 def test_the_registry_shape_bare_list_and_bare_entry_are_refused_with_the_expected_shape(sandbox, monkeypatch):
     reg = sandbox / "registry.json"
-    for content, hint in ((GOOD_ENTRY, "looks like one entry"), ([GOOD_ENTRY], "got a list")):
+    for content, hint in ((GOOD_ENTRY, "looks like one entry"), ([GOOD_ENTRY], "got `array`")):
         _write_registry(reg, content)
         monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(reg))
         msg = _raises(registry, reg)
@@ -867,7 +867,7 @@ def test_build_prints_a_registry_file_that_the_registry_reads_back(run_folder, s
     ("content", "hint"),
     [
         ('{"name": "x", "version": "1"}', 'wrap it in {"datasets": [...]}'),
-        ('[{"name": "x"}]', "got a list"),
+        ('[{"name": "x"}]', "got `array`"),
         ('{"datasets": [', "is not valid JSON"),
     ],
 )
