@@ -9,19 +9,23 @@ records its documentation and its provenance tag:
 
 Configs serialise to plain dicts (JSON / TOML), are validated when built (a bad value raises
 :class:`ConfigError` naming the field and what was expected) and are hashed (sha256 of canonical JSON)
-to name the data they produce.
+to name the data they produce. Each field's value is converted to its type hint by :func:`msgspec.convert`
+(strict: a list becomes a tuple, an int a float, nothing else changes type), whether the config is built
+in Python, from a mapping (:func:`from_dict`: a TOML file, a record, a job) or by ``--set``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
-import types
 import typing
 from collections.abc import Callable, Mapping
 from typing import Any, Literal, get_args, get_origin
+
+import msgspec
 
 TAGS = ("paper", "lineage", "ours")
 
@@ -62,56 +66,9 @@ def option(
     )
 
 
-def _type_ok(value: Any, tp: Any) -> bool:
-    origin = get_origin(tp)
-    if tp is Any:
-        return True
-    if origin is Literal:
-        return value in get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        return any(_type_ok(value, a) for a in get_args(tp))
-    if tp is type(None):
-        return value is None
-    if origin is tuple:
-        args = get_args(tp)
-        if not isinstance(value, tuple):
-            return False
-        if len(args) == 2 and args[1] is Ellipsis:
-            return all(_type_ok(v, args[0]) for v in value)
-        return len(args) == len(value) and all(_type_ok(v, a) for v, a in zip(value, args, strict=True))
-    if tp is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if tp is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if tp is bool:
-        return isinstance(value, bool)
-    if tp is str:
-        return isinstance(value, str)
-    if dataclasses.is_dataclass(tp):
-        return isinstance(value, tp)
-    return isinstance(value, tp)
-
-
-def _coerce(value: Any, tp: Any) -> Any:
-    """Lists from JSON/TOML become tuples; ints become floats where a float is expected."""
-    if tp is Any:
-        return _freeze(value)
-    origin = get_origin(tp)
-    if origin is tuple and isinstance(value, Mapping):
-        value = tuple(sorted(value.items()))  # a TOML table for a tuple of (key, value) pairs
-    if origin is tuple and isinstance(value, list):
-        value = tuple(value)
-    if origin is tuple and isinstance(value, tuple):
-        args = get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0]) for v in value)
-        if len(args) == len(value):
-            return tuple(_coerce(v, a) for v, a in zip(value, args, strict=True))
-    if tp is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
-        return from_dict(tp, value)
-    return value
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
 
 
 def _freeze(value: Any) -> Any:
@@ -121,34 +78,59 @@ def _freeze(value: Any) -> Any:
     return value
 
 
+def _finite(value: Any) -> bool:
+    """No NaN or infinity, at any depth (msgspec takes them as floats; canonical JSON cannot hold them)."""
+    if isinstance(value, tuple):
+        return all(_finite(v) for v in value)
+    return not isinstance(value, float) or math.isfinite(value)
+
+
 def _type_name(tp: Any) -> str:
     if get_origin(tp) is Literal:
         return "one of " + ", ".join(repr(a) for a in get_args(tp))
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
-def validate(cfg: Any) -> None:
-    """Check every field of a config dataclass instance; raise :class:`ConfigError` naming the first bad one."""
-    hints = typing.get_type_hints(type(cfg))
-    for f in dataclasses.fields(cfg):
-        value = getattr(cfg, f.name)
-        tp = hints[f.name]
-        where = f"{type(cfg).__name__}.{f.name}"
-        if not _type_ok(value, tp):
-            raise ConfigError(f"{where} = {value!r}: expected {_type_name(tp)}")
-        check = f.metadata.get("check")
-        if check is not None and not check(value):
-            raise ConfigError(f"{where} = {value!r}: expected {f.metadata.get('expect') or 'a valid value'}")
+def _field_value(cls: type, name: str, value: Any, tp: Any) -> Any:
+    """``value`` as field ``name`` of ``cls`` holds it, converted by msgspec (strict: lists become tuples and
+    ints floats, nothing else changes type); a TOML table becomes (key, value) pairs, a mapping a nested
+    config. Raises :class:`ConfigError` naming the field, the value and the type expected."""
+    if dataclasses.is_dataclass(tp) and isinstance(value, Mapping):
+        return from_dict(tp, value)
+    ok = True
+    if get_origin(tp) is tuple:
+        if isinstance(value, Mapping):
+            value = tuple(sorted(value.items()))  # a TOML table for a tuple of (key, value) pairs
+        elif isinstance(value, list):
+            value = tuple(value)
+        ok = isinstance(value, tuple)  # not a set (msgspec would take one, in no fixed order)
+    try:
+        out = _freeze(msgspec.convert(value, tp, strict=True)) if ok else None  # _freeze: lists in an Any
+        ok = ok and _finite(out)
+    except msgspec.ValidationError:
+        ok = False
+    if not ok:
+        raise ConfigError(f"{cls.__name__}.{name} = {value!r}: expected {_type_name(tp)}")
+    return out
 
 
 class Config:
-    """Mixin for frozen config dataclasses: coercion and validation on construction."""
+    """Mixin for frozen config dataclasses: conversion and validation on construction.
+
+    Every field's value is converted to its declared type (see :func:`_field_value`) and checked by its
+    ``check=`` predicate; the first bad field raises :class:`ConfigError`.
+    """
 
     def __post_init__(self) -> None:
-        hints = typing.get_type_hints(type(self))
+        cls = type(self)
+        hints = _hints(cls)
         for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            object.__setattr__(self, f.name, _coerce(getattr(self, f.name), hints[f.name]))
-        validate(self)
+            value = _field_value(cls, f.name, getattr(self, f.name), hints[f.name])
+            object.__setattr__(self, f.name, value)
+            check = f.metadata.get("check")
+            if check is not None and not check(value):
+                expect = f.metadata.get("expect") or "a valid value"
+                raise ConfigError(f"{cls.__name__}.{f.name} = {value!r}: expected {expect}")
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -171,19 +153,38 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return conv(cfg)
 
 
-def from_dict(cls: type, data: Mapping[str, Any], *, source: str = "") -> Any:
-    """Build a config of class ``cls`` from a mapping; unknown keys raise :class:`ConfigError`."""
+def from_dict(cls: type, data: Mapping[str, Any], source: str = "") -> Any:
+    """Build a config of class ``cls`` from a mapping (JSON, a TOML file, an archive's record, a job).
+
+    Nested configs come from nested mappings (TOML tables); every value is converted and checked as the
+    constructor does. Errors name the field and, given, the ``source``; an unknown key is refused with the
+    known ones.
+
+    Raises:
+        ConfigError: an unknown key, a value of the wrong type or range, ``data`` not a mapping.
+    """
+    where = f" in {source}" if source else ""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{cls.__name__}{where}: expected a table of fields, got {data!r}")
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
-    where = f" in {source}" if source else ""
     if unknown:
         raise ConfigError(
             f"unknown field(s) {', '.join(unknown)}{where} for {cls.__name__}; known: {', '.join(sorted(names))}"
         )
+    hints = _hints(cls)
+    kwargs = {
+        k: from_dict(hints[k], v, source) if dataclasses.is_dataclass(hints[k]) and isinstance(v, Mapping) else v
+        for k, v in data.items()
+    }
     try:
-        return cls(**dict(data))
-    except ConfigError as exc:
-        raise ConfigError(f"{exc}{where}") from None
+        return cls(**kwargs)
+    except ConfigError as exc:  # a nested config's error comes from its own from_dict, already with source
+        raise ConfigError(f"{exc} (in {source})" if source else str(exc)) from None
+
+
+#: The former name of :func:`from_dict` (it was the TOML reader's copy), kept for archive/verify.py.
+from_nested = from_dict
 
 
 def canonical_json(obj: Any) -> str:
@@ -199,7 +200,7 @@ def config_hash(cfg: Any, length: int = 16) -> str:
 
 def describe(cls: type) -> list[dict[str, Any]]:
     """One row per field: name, type, default, tag and doc (for docs pages and ``--help``)."""
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     rows = []
     for f in dataclasses.fields(cls):
         rows.append(
@@ -221,10 +222,11 @@ def positive(v: Any) -> bool:
 
 
 # ----- files and overrides ----------------------------------------------------------------------------
+@functools.cache
 def _nested_fields(cls: type, prefix: str = "") -> dict[str, tuple[str, ...]]:
-    """Map every (dotted) field path of a config class to its path tuple."""
+    """Map every (dotted) field path of a config class to its path tuple (cached: do not change it)."""
     out: dict[str, tuple[str, ...]] = {}
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
         path = f"{prefix}{f.name}"
@@ -251,36 +253,22 @@ def apply_overrides(cfg: Any, overrides: list[str]) -> Any:
     Raises:
         ConfigError: malformed override, unknown or ambiguous field, or a bad value.
     """
-    paths = _nested_fields(type(cfg))
     changes = []
     for item in overrides:
         if "=" not in item:
             raise ConfigError(f"--set expects field=value, got {item!r}")
         name, text = (s.strip() for s in item.split("=", 1))
-        if name in paths:
-            path = paths[name]
-        else:
-            matches = [p for k, p in paths.items() if k.split(".")[-1] == name]
-            if not matches:
-                raise ConfigError(f"unknown field {name!r}; known: {', '.join(sorted(paths))}")
-            if len(matches) > 1:
-                raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
-            path = matches[0]
-        changes.append((path, parse_value(text)))
+        changes.append((field_path(cfg, name), parse_value(text)))
     return _set_paths(cfg, changes)
 
 
 def _set_paths(cfg: Any, changes: list[tuple[tuple[str, ...], Any]]) -> Any:
     """Set several fields at once, so a constraint across fields (p1 + p2 + p3 = 1) sees them together."""
-    hints = typing.get_type_hints(type(cfg))
     direct: dict[str, Any] = {}
     nested: dict[str, list[tuple[tuple[str, ...], Any]]] = {}
     for path, value in changes:
         if len(path) == 1:
-            try:
-                direct[path[0]] = _coerce(value, hints[path[0]])
-            except TypeError as exc:
-                raise ConfigError(f"{type(cfg).__name__}.{path[0]}: {exc}") from None
+            direct[path[0]] = value  # converted and checked by the config's __post_init__
         else:
             nested.setdefault(path[0], []).append((path[1:], value))
     for name, sub in nested.items():
@@ -309,30 +297,7 @@ def load_toml(cls: type, path: Any) -> Any:
         raise ConfigError(f"config file {p} is not UTF-8 text (byte {exc.start}: {exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
-    return from_nested(cls, data, str(p))
-
-
-def from_nested(cls: type, data: Mapping[str, Any], source: str) -> Any:
-    hints = typing.get_type_hints(cls)
-    kwargs = {}
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ConfigError(
-            f"unknown field(s) {', '.join(unknown)} in {source} for {cls.__name__}; known: {', '.join(sorted(names))}"
-        )
-    for k, v in data.items():
-        tp = hints[k]
-        if dataclasses.is_dataclass(tp):
-            if not isinstance(v, Mapping):
-                raise ConfigError(f"{cls.__name__}.{k} in {source}: expected a table")
-            kwargs[k] = from_nested(tp, v, source)
-        else:
-            kwargs[k] = v
-    try:
-        return cls(**kwargs)
-    except ConfigError as exc:
-        raise ConfigError(f"{exc} (in {source})") from None
+    return from_dict(cls, data, str(p))
 
 
 def to_commented_toml(cfg: Any) -> str:

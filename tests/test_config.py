@@ -95,3 +95,29 @@ def test_suggested_overrides_rebuild_the_config():
     sets = [w for w in words if w != "--set"]
     assert config_hash(apply_overrides(base, sets)) == config_hash(cfg)
     assert differences(base, base) == {}
+
+
+def test_values_are_converted_by_their_type_and_errors_name_field_and_source():
+    from sgim_repro.config import from_dict
+    from sgim_repro.experiment import RunConfig
+
+    assert RunConfig(strategies=["autonomous"]).strategies == ("autonomous",)  # a list: a tuple
+    with pytest.raises(ConfigError, match=r"RunConfig\.strategies = \{'autonomous'\}: expected tuple"):
+        RunConfig(strategies={"autonomous"})  # a set has no order: refused, never converted
+    assert RunConfig(env="toy_env:make", env_options={"b": [1, [2]], "a": 1}).env_options == (
+        ("a", 1),
+        ("b", (1, (2,))),
+    )
+    with pytest.raises(ConfigError, match=r"RunConfig\.env_options = \(\('b', nan\),\)"):
+        RunConfig(env="toy_env:make", env_options={"b": float("nan")})  # no NaN at any depth (canonical JSON has none)
+    assert from_dict(RunConfig, {"learner": {"window": 10}}, "my.toml").learner.window == 10
+    for data, needle in (
+        ({"learner": {"window": "x"}}, r"LearnerConfig.window = 'x': expected int \(in my.toml\)$"),
+        ({"learner": {"windw": 1}}, r"unknown field\(s\) windw in my.toml for LearnerConfig; known: .*window"),
+        ({"learner": 3}, r"RunConfig.learner = 3: expected LearnerConfig \(in my.toml\)$"),
+        ({"learner": {"p1": 0.5}}, r"p1 \+ p2 \+ p3 = .*: expected 1 \(in my.toml\)$"),
+    ):
+        with pytest.raises(ConfigError, match=needle):
+            from_dict(RunConfig, data, "my.toml")
+    with pytest.raises(ConfigError, match=r"RunConfig in my.toml: expected a table of fields, got \[1\]"):
+        from_dict(RunConfig, [1], "my.toml")

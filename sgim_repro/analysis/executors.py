@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
-from ..config import from_nested, to_dict
+from ..config import from_dict, to_dict
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ def run_job(config: dict, seed: int) -> RunBytes:
     from ..experiment import RunConfig, load_world
     from ..runner import ARCHIVE, MANIFEST, run_to_dir
 
-    cfg = from_nested(RunConfig, config, "a job")
+    cfg = from_dict(RunConfig, config, "a job")
     with tempfile.TemporaryDirectory(prefix="sgim-repro-job-") as tmp:
         d = run_to_dir(cfg, seed, Path(tmp), world=load_world(cfg)).path
         return RunBytes(cfg.algorithm, seed, (d / ARCHIVE).read_bytes(), (d / MANIFEST).read_bytes())
