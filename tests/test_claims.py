@@ -149,7 +149,7 @@ DECISIONS = {
     "run": pl.String,
     "algorithm": pl.String,
     "seed": pl.Int64,
-    "movement": pl.Int64,
+    "movements_before": pl.Int64,
     "strategy": pl.String,
     "kind": pl.String,
 }
@@ -161,7 +161,8 @@ def _decisions(per_run: dict[str, list[tuple[int, str, str]]]) -> pl.DataFrame:
     for r, eps in per_run.items():
         alg, _, seed = r.rpartition("-s")
         rows += [
-            {"run": r, "algorithm": alg, "seed": int(seed), "movement": m, "strategy": s, "kind": k} for m, s, k in eps
+            {"run": r, "algorithm": alg, "seed": int(seed), "movements_before": m, "strategy": s, "kind": k}
+            for m, s, k in eps
         ]
     return pl.DataFrame(rows, schema=DECISIONS)
 

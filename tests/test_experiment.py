@@ -61,7 +61,7 @@ def test_budget_cuts_the_last_episode_and_evaluations_fall_on_multiples(world):
     comps = sink.of(EpisodeCompetence)
     assert [c.movements for c in comps] == [10] * 9 + [5]
     evals = sink.of(Evaluation)
-    assert [e.movement for e in evals] == [0, 25, 50, 75, 95]
+    assert [e.movements_after for e in evals] == [0, 25, 50, 75, 95]
     # mid-episode: the evaluation at 25 comes right after movement 24
     i = sink.events.index(evals[1])
     assert isinstance(sink.events[i - 1], Movement) and sink.events[i - 1].index == 24
@@ -152,7 +152,7 @@ def test_reach_env_runs_sagg_riac_and_refuses_teachers():
     cfg = RunConfig(algorithm="sagg-riac", env="reach", movements=400, eval_every=100)
     sink = events(cfg, 0, w)
     evals = sink.of(Evaluation)
-    assert [e.movement for e in evals] == [0, 100, 200, 300, 400]
+    assert [e.movements_after for e in evals] == [0, 100, 200, 300, 400]
     assert evals[-1].errors["hand"] < evals[1].errors["hand"] or evals[-1].errors["hand"] < 0.2
     with pytest.raises(ConfigError, match="no teachers"):
         run(RunConfig(algorithm="mimicry-1", env="reach", movements=10), 0, MemorySink(), world=w)

@@ -113,11 +113,11 @@ def test_the_rest_rule_changes_evaluations_only(world):
     a, b = events("diagonal"), events("rest")
     assert a.of(Movement) == b.of(Movement)
     ea, eb = a.of(Evaluation), b.of(Evaluation)
-    assert [e.movement for e in ea] == [e.movement for e in eb]
+    assert [e.movements_after for e in ea] == [e.movements_after for e in eb]
     # mimicry-2 replays place demonstrations: while no throw is stored its throw error is 1 under the
     # default rule and the rest-position distance to its places under the other; places are the same
     assert all(x.errors["place"] == y.errors["place"] for x, y in zip(ea, eb, strict=True))
-    empty = [(x, y) for x, y in zip(ea, eb, strict=True) if x.stored["throw"] == 0 and x.movement > 0]
+    empty = [(x, y) for x, y in zip(ea, eb, strict=True) if x.stored["throw"] == 0 and x.movements_after > 0]
     assert empty and all(x.errors["throw"] == 1.0 > y.errors["throw"] for x, y in empty)
 
 
