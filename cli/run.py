@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 
 import typer
 
+from sgim_repro.algorithms import listing
 from sgim_repro.config import MAX_MOVEMENTS
 
 from .common import (
@@ -23,7 +24,7 @@ from .common import (
     writable_folder,
 )
 
-ALGOS = "random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d"
+ALGOS = listing()  # random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d
 
 
 def run_command(

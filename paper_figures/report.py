@@ -20,7 +20,7 @@ import polars as pl
 
 from sgim_repro.analysis.claims import ClaimResult
 from sgim_repro.analysis.study import Point, atlas, compare_to_base, final_error_table, run_measures
-from sgim_repro.experiment import ALGORITHMS
+from sgim_repro.experiment import ALGORITHMS, EXTRA_ALGORITHMS
 
 from .studies import Extras, view_description
 
@@ -509,7 +509,7 @@ def _final_errors(points: list[Point]) -> list[str]:
     frows = []
     for lab in [p.label for p in points]:
         sub = fe.filter(pl.col("variant") == lab)
-        for a in [a for a in (*ALGORITHMS, "sgim-d") if a in set(sub["algorithm"].to_list())]:
+        for a in [a for a in (*ALGORITHMS, *EXTRA_ALGORITHMS) if a in set(sub["algorithm"].to_list())]:
             cells = [lab, a]
             for k in ("mean", "throw", "place"):
                 x = sub.filter((pl.col("algorithm") == a) & (pl.col("kind") == k))
@@ -534,7 +534,7 @@ def _stored(base: Point) -> list[str]:
         "",
     ]
     srows = []
-    for a in [a for a in (*ALGORITHMS, "sgim-d") if a in set(stored["algorithm"].to_list())]:
+    for a in [a for a in (*ALGORITHMS, *EXTRA_ALGORITHMS) if a in set(stored["algorithm"].to_list())]:
         sub = stored.filter(pl.col("algorithm") == a)
         srows.append([a, *(f"{sub.filter(pl.col('measure') == k)['value'].mean():.0f}" for k in kinds)])
     return [*out, _table(["algorithm", *(k.removeprefix("stored ") for k in kinds)], srows), ""]

@@ -1,10 +1,12 @@
 """One look per algorithm (colour, line style, marker) and one colour per strategy and kind, in every figure;
-byte-stable output. The colours are repeated in ``viewers/palette.py`` (a test pins them equal)."""
+byte-stable output. The looks and colours are the project's one palette, :mod:`sgim_repro.colours` (the
+viewer's too), gathered from the algorithms' declarations."""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+from sgim_repro.colours import ALGORITHM_LOOK, KIND_COLOUR, STRATEGY_COLOUR
 from sgim_repro.plotting import new_figure, save
 
 __all__ = [
@@ -22,53 +24,16 @@ __all__ = [
     "save",
 ]
 
-#: (colour, line style) of each algorithm: every colour and every dash pattern its own. Patterns are in units of
-#: the line width. Mimicry: dash-dot families (one dot, two dots, a long and a short dash); emulation: dashes.
-#: Emulation of teachers 2 and 3 (who demonstrate the same outcomes, so the curves coincide) have the same period,
-#: emulation-3's double dash falling in emulation-2's gaps: where they coincide, both colours alternate.
-ALGORITHM_STYLE: dict[str, tuple[str, str | tuple]] = {
-    "random": ("#7f7f7f", (0, (1, 1.6))),
-    "sagg-riac": ("#000000", (0, (6, 2.5))),
-    "mimicry-1": ("#d62728", (0, (8, 2.5, 1.5, 2.5))),
-    "mimicry-2": ("#1f77b4", (0, (8, 2.5, 1.5, 2.5, 1.5, 2.5))),
-    "mimicry-3": ("#2ca02c", (0, (8, 2.5, 4, 2.5))),
-    "emulation-1": ("#ff9896", (0, (3, 2))),
-    "emulation-2": ("#aec7e8", (0, (5, 5))),
-    "emulation-3": ("#98df8a", (5, (2, 1, 2, 5))),
-    "sgim-acts": ("#9467bd", "-"),
-    "sgim-d": ("#8c564b", (0, (3, 1, 1, 1, 1, 1))),
-}
+#: (colour, line style) of each algorithm, from its declaration (:mod:`sgim_repro.algorithms`; the reasons for
+#: the patterns are in :mod:`sgim_repro.algorithms.paper`). Patterns are in units of the line width.
+ALGORITHM_STYLE: dict[str, tuple[str, str | tuple]] = {a: (lk.colour, lk.linestyle) for a, lk in ALGORITHM_LOOK.items()}
 #: Colours for the algorithms of other worlds (mimicry-4 ...), given in their canonical order.
 _OTHER = ("#bcbd22", "#e377c2", "#17becf", "#c49c94", "#dbdb8d", "#f7b6d2", "#9edae5", "#c5b0d5")
 #: (marker, phase) of each algorithm: a marker of its own, drawn on every ``step``-th evaluation from the
 #: ``phase % step``-th (:func:`markevery`), so curves that lie on top of each other (emulation-2 and -3) are
 #: marked at different points.
-ALGORITHM_MARKER: dict[str, tuple[str, int]] = {
-    "random": ("v", 0),
-    "sagg-riac": ("s", 1),
-    "mimicry-1": ("^", 2),
-    "mimicry-2": ("<", 3),
-    "mimicry-3": (">", 4),
-    "emulation-1": ("D", 0),
-    "emulation-2": ("o", 1),
-    "emulation-3": ("P", 2),
-    "sgim-acts": ("*", 3),
-    "sgim-d": ("h", 4),
-}
+ALGORITHM_MARKER: dict[str, tuple[str, int]] = {a: (lk.marker, lk.phase) for a, lk in ALGORITHM_LOOK.items()}
 _OTHER_MARKERS = ("p", "H", "d", "8", "X", "1", "2", "3")
-STRATEGY_COLOUR: dict[str, str] = {
-    "autonomous": "#000000",
-    "random": "#7f7f7f",
-    "mimicry-1": "#d62728",
-    "mimicry-2": "#1f77b4",
-    "mimicry-3": "#2ca02c",
-    "emulation-1": "#ff9896",
-    "emulation-2": "#aec7e8",
-    "emulation-3": "#98df8a",
-    "sgim-d": "#8c564b",
-}
-#: One colour per kind of outcome, none an algorithm's or a strategy's (``hand``: the toy world of docs/extending.md).
-KIND_COLOUR = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#e7ba52"}
 
 
 def algorithm_style(name: str) -> tuple[str, str | tuple]:
@@ -114,7 +79,8 @@ def algorithm_look(name: str) -> Look:
         _OTHER_MARKERS[zlib.crc32(name.encode()) % len(_OTHER_MARKERS)],
         zlib.crc32(name.encode()) % 5,
     )
-    return Look(colour, dash, marker, phase, 2.6 if name == "sgim-acts" else 1.6)
+    declared = ALGORITHM_LOOK.get(name)
+    return Look(colour, dash, marker, phase, declared.linewidth if declared else 1.6)
 
 
 def markevery(points: int, phase: int) -> tuple[int, int]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from .algorithms import PAPER_TEACHERS, REGISTRY
 from .analysis.claims import ClaimsConfig
 from .config import describe
 from .env.check import CheckConfig
@@ -37,6 +38,26 @@ def _type_name(tp) -> str:
     return tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", "")
 
 
+def algorithms_section() -> list[str]:
+    """The declared algorithms (:mod:`sgim_repro.algorithms`): strategies, teachers, parameters."""
+    out = [
+        "## Algorithms",
+        "",
+        "Each declared once, in `sgim_repro/algorithms/` (docs/extending.md, section 6); `RunConfig.algorithm`.",
+        f"Strategies as in the tabletop world ({PAPER_TEACHERS} teachers; `<n>`: a teacher number).",
+        "",
+        "| algorithm | paper's nine | needs teachers | strategies | parameters | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in REGISTRY.values():
+        strategies = s.strategy_set(PAPER_TEACHERS, 0 if s.per_teacher else None)  # a family: teacher 0 shown as <n>
+        shown = ", ".join(f"`{x.replace('-0', '-<n>')}`" for x in strategies)
+        params = ", ".join(f"`{s.prefix}{f.name}`" for f in dataclasses.fields(s.params)) if s.params else ""
+        yes = {True: "yes", False: ""}
+        out.append(f"| `{s.pattern}` | {yes[s.paper]} | {yes[s.social]} | {shown} | {params} | {s.doc} |")
+    return [*out, ""]
+
+
 def parameters_page() -> str:
     """The Markdown page listing every config field (tags: paper, lineage, ours)."""
     out = [
@@ -47,6 +68,7 @@ def parameters_page() -> str:
         "family; **ours**, a choice of this project. Every value that is not the paper's is listed here.",
         "",
     ]
+    out += algorithms_section()
     for cls in CONFIGS:
         out += [f"## {cls.__name__}", "", (cls.__doc__ or "").strip().splitlines()[0], ""]
         out += ["| field | default | tag | meaning |", "|---|---|---|---|"]

@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from . import __version__
+from . import __version__, algorithms
 from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
 from .env.base import Outcome, OutcomeSpace, Request, normalised_distance, rest_distance
 from .env.reach import ReachConfig
@@ -33,7 +33,6 @@ from .events import (
     RunFinished,
     RunStarted,
 )
-from .learner import sgim_d  # noqa: F401 - registers the sgim-d strategy
 from .learner.config import LearnerConfig
 from .learner.core import MetaLevel
 from .learner.memory import Memory
@@ -41,75 +40,37 @@ from .learner.strategies import competence, make_strategy
 from .seeding import generator
 from .sinks import Sink
 
-#: The nine algorithms of spec §5 in the tabletop world (three teachers): one core, each a strategy set.
-ALGORITHMS: dict[str, tuple[str, ...]] = {
-    "random": ("random",),
-    "sagg-riac": ("autonomous",),
-    **{f"mimicry-{n}": (f"mimicry-{n}",) for n in (1, 2, 3)},
-    **{f"emulation-{n}": (f"emulation-{n}",) for n in (1, 2, 3)},
-    "sgim-acts": ("autonomous", *(f"mimicry-{n}" for n in (1, 2, 3)), *(f"emulation-{n}" for n in (1, 2, 3))),
-}
-#: Algorithms beyond the paper's nine (not part of its claims; drawn only when asked for by name).
-EXTRA_ALGORITHMS: dict[str, str] = {
-    "sgim-d": "SGIM-D (Nguyen, Baranes & Oudeyer 2011): SAGG-RIAC with demonstrations scheduled by the teachers",
-}
-ALGORITHM_EXPECT = (
-    "one of random, sagg-riac, mimicry-<n>, emulation-<n>, sgim-acts, sgim-d (<n>: a teacher number; "
-    "the tabletop world has teachers 1..3)"
-)
-
-
-def algorithm_order(names) -> list[str]:
-    """``names`` in the canonical order: the paper's nine, then sgim-d, then any other (mimicry-4 ...) sorted."""
-    known = [*ALGORITHMS, *EXTRA_ALGORITHMS]
-    names = set(names)
-    return [a for a in known if a in names] + sorted(names - set(known))
-
-
-def _numbered(name: str, prefix: str) -> int | None:
-    rest = name[len(prefix) :] if name.startswith(prefix) else ""
-    return int(rest) if rest.isdigit() and int(rest) >= 1 else None
-
-
-def is_algorithm(name: Any) -> bool:
-    """Whether ``name`` is an algorithm in some world (``mimicry-7`` is one where there are 7 teachers)."""
-    if not isinstance(name, str):
-        return False
-    return (
-        name in ALGORITHMS
-        or name in EXTRA_ALGORITHMS
-        or any(_numbered(name, p) is not None for p in ("mimicry-", "emulation-"))
-    )
+#: The nine algorithms of spec §5 in the tabletop world (three teachers): one core, each a strategy set. Every
+#: algorithm is declared once, in :mod:`sgim_repro.algorithms`; these names are read from there.
+ALGORITHMS: dict[str, tuple[str, ...]] = algorithms.paper_algorithms()
+#: Algorithms beyond the paper's nine (not part of its claims; drawn only when asked for by name): name -> doc.
+EXTRA_ALGORITHMS: dict[str, str] = algorithms.extra_algorithms()
+ALGORITHM_EXPECT = algorithms.expectation()
+algorithm_order = algorithms.order
+is_algorithm = algorithms.is_algorithm
 
 
 def algorithm_strategies(name: str, n_teachers: int) -> tuple[str, ...]:
-    """The strategy set of algorithm ``name`` in a world with ``n_teachers`` teachers.
+    """The strategy set of algorithm ``name`` in a world with ``n_teachers`` teachers (its declaration's).
 
     ``mimicry-N`` / ``emulation-N`` use teacher N; ``sgim-acts`` uses autonomous exploration and mimicry and
-    emulation of every teacher; ``sgim-d`` is its own strategy (see :mod:`sgim_repro.learner.sgim_d`).
+    emulation of every teacher; ``sgim-d`` is its own strategy (see :mod:`sgim_repro.algorithms.sgim_d`).
 
     Raises:
         ConfigError: an unknown algorithm, or a social one this world's teachers cannot serve.
     """
-    have = f"teachers 1..{n_teachers}" if n_teachers else "no teachers (only random and sagg-riac run on it)"
-    if name == "random":
-        return ("random",)
-    if name == "sagg-riac":
-        return ("autonomous",)
-    for prefix in ("mimicry-", "emulation-"):
-        t = _numbered(name, prefix)
-        if t is not None:
-            if t > n_teachers:
-                raise ConfigError(f"RunConfig.algorithm = {name!r}: this world has {have}")
-            return (name,)
-    if name in ("sgim-acts", "sgim-d"):
-        if n_teachers == 0:
-            raise ConfigError(f"RunConfig.algorithm = {name!r} needs teachers; this world has {have}")
-        if name == "sgim-d":
-            return ("sgim-d",)
-        ts = range(1, n_teachers + 1)
-        return ("autonomous", *(f"mimicry-{n}" for n in ts), *(f"emulation-{n}" for n in ts))
-    raise ConfigError(f"RunConfig.algorithm = {name!r}: expected {ALGORITHM_EXPECT}")
+    return algorithms.strategies_of(name, n_teachers)
+
+
+def _algorithm_doc() -> str:
+    families = [s.pattern for s in algorithms.REGISTRY.values() if s.per_teacher]
+    return (
+        "Algorithm: "
+        + ", ".join(ALGORITHMS)
+        + " (the paper's nine), or "
+        + ", ".join(EXTRA_ALGORITHMS)
+        + f"; {' and '.join(families)} for any teacher n of the world."
+    )
 
 
 @dataclass(frozen=True)
@@ -118,8 +79,7 @@ class RunConfig(Config):
 
     algorithm: str = option(
         "sgim-acts",
-        "Algorithm: " + ", ".join(ALGORITHMS) + " (the paper's nine), or sgim-d; mimicry-<n> and emulation-<n> "
-        "for any teacher n of the world.",
+        _algorithm_doc(),
         "paper",
         check=is_algorithm,
         expect=ALGORITHM_EXPECT,

@@ -15,11 +15,9 @@ from sgim_repro.config import ConfigError, config_hash, to_dict
 from sgim_repro.env.base import Outcome, OutcomeSpace, Request, Teacher, check_policy
 from sgim_repro.env.registry import EnvError, is_env_spec, make_env, random_policy_benchmark
 from sgim_repro.env.teachers import Demonstration
-from sgim_repro.events import Decision, EpisodeCompetence, RunStarted
+from sgim_repro.events import Decision, RunStarted
 from sgim_repro.events import Demonstration as DemoEvent
 from sgim_repro.experiment import RunConfig, algorithm_strategies, load_world, run
-from sgim_repro.learner.config import LearnerConfig
-from sgim_repro.learner.sgim_d import SgimD
 from sgim_repro.learner.strategies import STRATEGIES, EpisodeResult, make_strategy, register_strategy
 from sgim_repro.sinks import MemorySink
 
@@ -111,9 +109,6 @@ def test_env_options_reach_the_factory_and_are_sparse():
     assert len(load_world(cfg).teachers) == 2
     with pytest.raises(ConfigError, match="env_options is for import paths"):
         RunConfig(env="reach", env_options={"n_joints": 3})
-    assert (
-        "sgim_d_every" not in to_dict(LearnerConfig()) and to_dict(LearnerConfig(sgim_d_every=5))["sgim_d_every"] == 5
-    )
 
 
 def test_a_world_without_teachers_runs_autonomous_algorithms_only():
@@ -215,36 +210,6 @@ def test_strategy_names_and_teacher_numbers():
         STRATEGIES.pop("lonely-social", None)
     with pytest.raises(ValueError, match="without spaces"):
         register_strategy("two words", lambda t: Nudge())
-
-
-# ----- SGIM-D ----------------------------------------------------------------------------------------------
-def test_sgim_d_demonstrates_on_the_teachers_schedule(world):
-    cfg = RunConfig(algorithm="sgim-d", movements=600, learner=LearnerConfig(sgim_d_every=4))
-    sink = MemorySink()
-    run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
-    episodes = [d.episode for d in demos]
-    assert episodes == [e for e in range(60) if (e + 1) % 4 == 0]  # every 4th episode, none other
-    assert [d.teacher for d in demos] == [1 + (e // 4) % 3 for e in episodes]  # the teachers in turn
-    assert {d.request for d in demos} == {"teacher"}
-    credited = {c.episode: c for c in sink.of(EpisodeCompetence)}
-    for d in demos:  # a demonstration episode is credited to the demonstrated outcome
-        assert credited[d.episode].goal == d.outcome and credited[d.episode].kind == d.kind
-    assert {d.strategy for d in sink.of(Decision)} == {"sgim-d"}
-    assert SgimD.demonstration_due(9, 10) and not SgimD.demonstration_due(10, 10)
-
-
-def test_sgim_d_teacher_and_cycle_rules(world):
-    cfg = RunConfig(
-        algorithm="sgim-d",
-        movements=400,
-        learner=LearnerConfig(sgim_d_every=2, sgim_d_teacher=2, sgim_d_demo="cycle", sgim_d_imitation="emulation"),
-    )
-    sink = MemorySink()
-    run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
-    assert {d.teacher for d in demos} == {2}
-    assert [d.index for d in demos] == [i % len(world.teacher(2).demos) for i in range(len(demos))]
 
 
 # ----- the record -------------------------------------------------------------------------------------------

@@ -1,9 +1,9 @@
 """The viewer's colours: the paper figures' colour for every strategy, algorithm and outcome type, a
 distinct fallback for any other name, and a sequential colour map for the interest heat map.
 
-The strategy, algorithm and outcome-type colours repeat ``paper_figures/style.py`` (importing that package
-would import polars and every figure into a live run); ``tests/test_view_palette.py`` checks that the two
-stay equal. The time-series and scene views that use them have a white background, as the figures do,
+The strategy, algorithm, outcome-type and teacher colours are the project's one palette,
+:mod:`sgim_repro.colours`, which the paper figures read too (the viewer does not import ``paper_figures``: that
+would import polars and every figure into a live run). The time-series and scene views that use them have a white background, as the figures do,
 so that the paper's black (autonomous exploration, SAGG-RIAC) stays visible.
 """
 
@@ -13,37 +13,17 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sgim_repro import colours
+
 RGB = tuple[int, int, int]
 
-#: Exactly ``paper_figures.style.STRATEGY_COLOUR``.
-STRATEGY_HEX: dict[str, str] = {
-    "autonomous": "#000000",
-    "random": "#7f7f7f",
-    "mimicry-1": "#d62728",
-    "mimicry-2": "#1f77b4",
-    "mimicry-3": "#2ca02c",
-    "emulation-1": "#ff9896",
-    "emulation-2": "#aec7e8",
-    "emulation-3": "#98df8a",
-    "sgim-d": "#8c564b",
-}
-#: The colours of ``paper_figures.style.ALGORITHM_STYLE``.
-ALGORITHM_HEX: dict[str, str] = {
-    "random": "#7f7f7f",
-    "sagg-riac": "#000000",
-    "mimicry-1": "#d62728",
-    "mimicry-2": "#1f77b4",
-    "mimicry-3": "#2ca02c",
-    "emulation-1": "#ff9896",
-    "emulation-2": "#aec7e8",
-    "emulation-3": "#98df8a",
-    "sgim-acts": "#9467bd",
-    "sgim-d": "#8c564b",
-}
-#: ``paper_figures.style.KIND_COLOUR``, plus the mean of the outcome types (black, drawn thicker).
-KIND_HEX: dict[str, str] = {"throw": "#ff7f0e", "place": "#17becf", "hand": "#e7ba52", "mean": "#000000"}
+#: The project's palette (:mod:`sgim_repro.colours`, the figures' too): strategies, algorithms, teachers.
+STRATEGY_HEX: dict[str, str] = dict(colours.STRATEGY_COLOUR)
+ALGORITHM_HEX: dict[str, str] = dict(colours.ALGORITHM_COLOUR)
+#: The outcome types' colours, plus the mean of the outcome types (black, drawn thicker).
+KIND_HEX: dict[str, str] = {**colours.KIND_COLOUR, "mean": "#000000"}
 #: Teacher ``n`` (1-based) has the colour of mimicry of teacher ``n``.
-TEACHER_HEX: dict[int, str] = {1: "#d62728", 2: "#1f77b4", 3: "#2ca02c"}
+TEACHER_HEX: dict[int, str] = dict(colours.TEACHER_COLOUR)
 
 #: For names none of the tables above knows (a new strategy, outcome type or algorithm): the tab20
 #: colours the tables do not use, dark ones first, taken in order of first request per table.

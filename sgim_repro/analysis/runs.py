@@ -67,6 +67,7 @@ class RunRecord:
 RUN_CODE = (
     "env",
     "learner",
+    "algorithms",
     "data",
     "experiment.py",
     "events.py",

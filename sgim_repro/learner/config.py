@@ -1,10 +1,17 @@
-"""The learner's parameters (spec §2). Tags say which are the paper's, the lineage's or ours."""
+"""The learner's parameters (spec §2). Tags say which are the paper's, the lineage's or ours.
+
+:class:`LearnerConfig` is :class:`LearnerCore` (the core's parameters, defined here) plus every declared
+algorithm's parameters (``sgim_d_every`` ...), defined by their algorithm's declaration in
+:mod:`sgim_repro.algorithms` and serialized here, sparse: see that package's docstring for why here.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
+from ..algorithms import parameter_fields
 from ..config import Config, option, positive
 
 
@@ -13,7 +20,7 @@ def _probability(v: float) -> bool:
 
 
 @dataclass(frozen=True)
-class LearnerConfig(Config):
+class LearnerCore(Config):
     """SGIM-ACTS's three levels: selection, regions and interest, strategies."""
 
     episode_movements: int = option(10, "Movements per episode (N_ep).", "ours", check=lambda v: v >= 1, expect=">= 1")
@@ -153,42 +160,6 @@ class LearnerConfig(Config):
         check=lambda v: all(c > 0 for _, c in v),
         expect="positive costs",
     )
-    # SGIM-D (sgim_repro.learner.sgim_d): added after runs were archived, so sparse (left out of the record
-    # while at their defaults; every earlier run's config hash and bytes are unchanged).
-    sgim_d_every: int = option(
-        10,
-        "SGIM-D: a teacher interrupts the learner with a demonstration every this many episodes (the episode "
-        "whose index + 1 is a multiple of it). The fixed rhythm is SGIM-D's (Nguyen, Baranes & Oudeyer 2011); "
-        "its value here is ours.",
-        "ours",
-        check=lambda v: v >= 1,
-        expect=">= 1",
-        sparse=True,
-    )
-    sgim_d_teacher: int = option(
-        0,
-        "SGIM-D: the teacher who demonstrates: 0 for every teacher in turn, n for teacher n alone (SGIM-D "
-        "had one teacher; taking several in turn is ours).",
-        "ours",
-        check=lambda v: v >= 0,
-        expect=">= 0 (0: in turn)",
-        sparse=True,
-    )
-    sgim_d_demo: Literal["random", "cycle"] = option(
-        "random",
-        "SGIM-D: the teacher's choice of demonstration: a random one of its set, or its set in order. The "
-        "teacher, not the learner's interest, chooses (Nguyen, Baranes & Oudeyer 2011).",
-        "lineage",
-        sparse=True,
-    )
-    sgim_d_imitation: Literal["mimicry", "emulation"] = option(
-        "mimicry",
-        "SGIM-D: the learner imitates a demonstration by replaying its policy with noise (mimicry_noise) or by "
-        "goal-directed exploration towards its outcome (emulation). SGIM-D repeats the demonstrated policy with "
-        "small variations (Nguyen, Baranes & Oudeyer 2011).",
-        "lineage",
-        sparse=True,
-    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -201,3 +172,18 @@ class LearnerConfig(Config):
     def cost(self, strategy: str) -> float:
         """The cost of a strategy (1 unless listed in ``strategy_cost``)."""
         return dict(self.strategy_cost).get(strategy, 1.0)
+
+
+#: The learner's parameters: the core's (:class:`LearnerCore`), then each declared algorithm's, named
+#: ``<algorithm>_<field>`` (:func:`sgim_repro.algorithms.parameter_fields`).
+_ALGORITHM_FIELDS = parameter_fields()
+_CLASH = sorted({n for n, _, _ in _ALGORITHM_FIELDS} & {f.name for f in dataclasses.fields(LearnerCore)})
+if _CLASH:
+    raise TypeError(f"algorithm parameters named like the learner's own: {', '.join(_CLASH)}; rename them")
+LearnerConfig = dataclasses.make_dataclass(
+    "LearnerConfig",
+    _ALGORITHM_FIELDS,
+    bases=(LearnerCore,),
+    frozen=True,
+    namespace={"__module__": __name__, "__doc__": LearnerCore.__doc__},
+)

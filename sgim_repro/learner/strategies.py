@@ -10,14 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..env.base import Outcome, OutcomeSpace, normalised_distance, rest_distance
 from ..env.teachers import Demonstration as Demo
-from .config import LearnerConfig
 from .memory import Memory
+
+if TYPE_CHECKING:  # not at run time: LearnerConfig is built from the algorithms, whose strategies import this
+    from .config import LearnerConfig
 
 
 class EpisodeContext(Protocol):
