@@ -67,8 +67,8 @@ def check(
       sgim-repro env check --env reach --set reach.noise=0
       sgim-repro env check --env toy_env:make --set 'env_options={l1=0.7, l2=0.3}'
     """
-    from sgim_repro.env.contract import check_env
-    from sgim_repro.env.registry import EnvError
+    from sgim_repro.env.env_check import check_env
+    from sgim_repro.env.factory import EnvError
 
     cfg = build_config(None, config, set_, env=env)
     try:

@@ -13,10 +13,10 @@ import dataclasses
 from .algorithms import PAPER_TEACHERS, REGISTRY
 from .analysis.claims import ClaimsConfig
 from .config import describe
-from .env.check import CheckConfig
-from .env.contract import ContractConfig
+from .env.contract_check import ContractConfig
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
+from .env.tabletop_check import CheckConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
 from .learner.config import LearnerConfig
@@ -146,7 +146,7 @@ def record_page() -> str:
         "for a run whose environment is an import path `MODULE:FACTORY`, also `environment` (before `run_started`):",
         "`factory`, `options` (JSON), `module_sha256` (of the module's source), `distribution` and `version` (of",
         "the package that provides it, else its `__version__`, else `none`) and `config` (JSON of the env's own",
-        "`config`), which `inspect` shows and `verify` compares (sgim_repro/env/registry.py). A run that stopped",
+        "`config`), which `inspect` shows and `verify` compares (sgim_repro/env/provenance.py). A run that stopped",
         "early has `interrupted` (docs/reliability.md).",
         "",
         "## Events (MCAP topics)",

@@ -17,11 +17,12 @@ import numpy as np
 from . import __version__, algorithms
 from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
 from .env.base import Outcome, OutcomeSpace, Request, normalised_distance, rest_distance
+from .env.factory import ENV_EXPECT, EnvError, is_builtin, is_env_spec
+from .env.provenance import provenance
 from .env.reach import ReachConfig
-from .env.registry import ENV_EXPECT, EnvError, factory_world, is_builtin, is_env_spec, provenance
 from .env.tabletop import TabletopConfig
-from .env.teachers import Demonstration as Demo
-from .env.world import World, WorldConfig, reach_world, tabletop_world
+from .env.teachers import Demo
+from .env.world import World, WorldConfig, factory_world, reach_world, tabletop_world
 from .events import (
     Decision,
     Demonstration,
@@ -158,7 +159,7 @@ def world_id(cfg: RunConfig) -> tuple:
 
 def load_world(cfg: RunConfig, progress: Callable[[str], None] | None = None) -> World:
     """The world a config runs in (tabletop: shipped or cached teacher data; reach: computed; an import
-    path: built by its factory, see :mod:`sgim_repro.env.registry`).
+    path: built by its factory, see :mod:`sgim_repro.env.factory`).
 
     Raises:
         ConfigError: an import-path environment that cannot be imported, built, or is not an Environment.
@@ -193,8 +194,9 @@ def _outcome_problem(o, spaces: dict[str, OutcomeSpace]) -> str:
     return ""
 
 
-class _Episode:
-    """The strategies' view of the run: executes movements within the budget, stores, logs, evaluates."""
+class _RunContext:
+    """The strategies' view of the run (an :class:`~sgim_repro.learner.strategies.EpisodeContext`), one for the
+    whole run and handed to every episode: executes movements within the budget, stores, logs, evaluates."""
 
     def __init__(self, run: _Run) -> None:
         self._run = run
@@ -356,7 +358,7 @@ def run(
     names = tuple(s.name for s in strategies)
     r = _Run(cfg, seed, world, sink)
     meta = MetaLevel(cfg.learner, r.env.spaces, names)
-    ctx = _Episode(r)
+    ctx = _RunContext(r)
     if not is_builtin(cfg.env) and hasattr(sink, "annotate"):
         sink.annotate("environment", provenance(cfg.env, dict(cfg.env_options), world.env))
     sink.emit(

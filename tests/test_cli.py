@@ -4,7 +4,7 @@ import pytest
 from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
-from sgim_repro.env.check import CheckConfig, check_tabletop
+from sgim_repro.env.tabletop_check import CheckConfig, check_tabletop
 
 runner = CliRunner()
 

@@ -14,7 +14,8 @@ from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
 from sgim_repro.config import to_dict
-from sgim_repro.env.contract import ContractConfig, check_contract, check_env
+from sgim_repro.env.contract_check import ContractConfig, check_contract
+from sgim_repro.env.env_check import check_env
 from sgim_repro.env.reach import ReachConfig
 from sgim_repro.env.tabletop import TabletopConfig
 from sgim_repro.experiment import RunConfig
@@ -28,7 +29,7 @@ ENVS = textwrap.dedent(
     import math, os
     import numpy as np
     from sgim_repro.env.base import Outcome, OutcomeSpace, PolicyError, check_policy
-    from sgim_repro.env.teachers import Demonstration
+    from sgim_repro.env.teachers import Demo
 
 
     class Arm:
@@ -73,7 +74,7 @@ ENVS = textwrap.dedent(
             self.name, self.policy = name, policy
 
         def answer(self, request, rng):
-            return Demonstration(0, self.policy, "hand", (0.1, 0.2))
+            return Demo(0, self.policy, "hand", (0.1, 0.2))
 
 
     def make(**options):

@@ -13,10 +13,10 @@ import pytest
 
 from sgim_repro.config import ConfigError, config_hash, to_dict
 from sgim_repro.env.base import Outcome, OutcomeSpace, Request, Teacher, check_policy
-from sgim_repro.env.registry import EnvError, is_env_spec, make_env, random_policy_benchmark
-from sgim_repro.env.teachers import Demonstration
-from sgim_repro.events import Decision, RunStarted
-from sgim_repro.events import Demonstration as DemoEvent
+from sgim_repro.env.benchmark import random_policy_benchmark
+from sgim_repro.env.factory import EnvError, is_env_spec, make_env
+from sgim_repro.env.teachers import Demo
+from sgim_repro.events import Decision, Demonstration, RunStarted
 from sgim_repro.experiment import RunConfig, algorithm_strategies, load_world, run
 from sgim_repro.learner.strategies import STRATEGIES, EpisodeResult, make_strategy, register_strategy
 from sgim_repro.sinks import MemorySink
@@ -50,7 +50,7 @@ class ToyTeacher:
     name: str
     offset: float
 
-    def answer(self, request: Request, rng: np.random.Generator) -> Demonstration:
+    def answer(self, request: Request, rng: np.random.Generator) -> Demo:
         arm = ToyArm()
         if request.request == "mimicry":
             x, y = request.goal
@@ -58,7 +58,7 @@ class ToyTeacher:
         else:
             pol = tuple(float(v) for v in rng.uniform(-1.0, 1.0, 2))
         o = arm.execute(pol)
-        return Demonstration(request.turn, pol, o.kind, o.value)
+        return Demo(request.turn, pol, o.kind, o.value)
 
 
 def make_toy(teachers: int = 0, own_benchmark: bool = False) -> ToyArm:
@@ -149,7 +149,7 @@ def test_teachers_by_protocol_serve_every_social_algorithm():
     sink = MemorySink()
     run(RunConfig(env=SPEC, env_options={"teachers": 2}, movements=300, algorithm="sgim-acts"), 0, sink, world=world)
     assert sink.of(RunStarted)[0].strategies == ("autonomous", "mimicry-1", "mimicry-2", "emulation-1", "emulation-2")
-    asked = {d.teacher for d in sink.of(DemoEvent)}
+    asked = {d.teacher for d in sink.of(Demonstration)}
     assert asked == {1, 2}
     run(
         RunConfig(env=SPEC, env_options={"teachers": 2}, movements=100, algorithm="mimicry-2"),

@@ -202,7 +202,7 @@ def test_same_outcomes_in_a_fresh_process():
 
 
 def test_built_by_import_path_with_options():
-    from sgim_repro.env.registry import make_env
+    from sgim_repro.env.factory import make_env
 
     env = make_env(
         "sgim_repro.env.gym_adapter:make",

@@ -7,8 +7,7 @@ import dataclasses
 from sgim_repro.algorithms import REGISTRY
 from sgim_repro.algorithms.sgim_d import SGIM_D, SgimD, SgimDParams
 from sgim_repro.config import config_hash, to_dict
-from sgim_repro.events import Decision, EpisodeCompetence
-from sgim_repro.events import Demonstration as DemoEvent
+from sgim_repro.events import Decision, Demonstration, EpisodeCompetence
 from sgim_repro.experiment import RunConfig, run
 from sgim_repro.learner.config import LearnerConfig
 from sgim_repro.sinks import MemorySink
@@ -30,7 +29,7 @@ def test_sgim_d_demonstrates_on_the_teachers_schedule(world):
     cfg = RunConfig(algorithm="sgim-d", movements=600, learner=LearnerConfig(sgim_d_every=4))
     sink = MemorySink()
     run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
+    demos = sink.of(Demonstration)
     episodes = [d.episode for d in demos]
     assert episodes == [e for e in range(60) if (e + 1) % 4 == 0]  # every 4th episode, none other
     assert [d.teacher for d in demos] == [1 + (e // 4) % 3 for e in episodes]  # the teachers in turn
@@ -50,6 +49,6 @@ def test_sgim_d_teacher_and_cycle_rules(world):
     )
     sink = MemorySink()
     run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
+    demos = sink.of(Demonstration)
     assert {d.teacher for d in demos} == {2}
     assert [d.index for d in demos] == [i % len(world.teacher(2).demos) for i in range(len(demos))]

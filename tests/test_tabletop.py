@@ -5,8 +5,8 @@ import pymunk
 import pytest
 
 from sgim_repro.env.base import PolicyError, normalised_distance
-from sgim_repro.env.check import outcome_digest, subprocess_digest
 from sgim_repro.env.tabletop import ArmBody, TabletopArm, TabletopConfig, slide_closed_form, slide_simulated
+from sgim_repro.env.tabletop_check import outcome_digest, subprocess_digest
 from sgim_repro.seeding import generator
 
 

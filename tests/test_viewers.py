@@ -262,7 +262,8 @@ def toy_folder(tmp_path, monkeypatch):
 def test_the_trace_worker_rebuilds_an_import_path_environment(toy_folder, capfd):
     import numpy as np
 
-    from sgim_repro.env.registry import env_spec, make_env, rebuild_recipe
+    from sgim_repro.env.factory import env_spec, make_env
+    from sgim_repro.env.rebuild import rebuild_recipe
     from sgim_repro.viewers.trace_worker import TraceWorker
 
     env = make_env("traced_toy_env:make", {"l1": 0.7})

@@ -3,9 +3,9 @@ almost nothing on a machine with a second core.
 
 Started as ``python -P -m sgim_repro.viewers.trace_worker`` (-P: never the current folder; no multiprocessing:
 nothing of the parent's main module is re-imported). Protocol over stdin/stdout: length-prefixed pickles. The
-first request is the environment's :func:`~sgim_repro.env.registry.rebuild_recipe` (its name or import path,
+first request is the environment's :func:`~sgim_repro.env.rebuild.rebuild_recipe` (its name or import path,
 options, and the parent's ``sys.path`` and working folder): the child builds it with
-:func:`~sgim_repro.env.registry.rebuild_env`, as ``env check``'s fresh-process digest does (never a pickled
+:func:`~sgim_repro.env.rebuild.rebuild_env`, as ``env check``'s fresh-process digest does (never a pickled
 environment). Every next request is ``(index, policy)``, answered by ``(index, hand_joints, ball_path)``. A
 child that cannot build the environment answers ``("error", why)`` and exits; the parent then traces in its
 own process. The child's own stdout is its stderr: what an environment's module prints cannot corrupt the
@@ -53,7 +53,7 @@ class TraceWorker:
     """Parent side: submit movements, collect their traces as they come back.
 
     Args:
-        recipe: the environment's :func:`~sgim_repro.env.registry.rebuild_recipe`.
+        recipe: the environment's :func:`~sgim_repro.env.rebuild.rebuild_recipe`.
     """
 
     def __init__(self, recipe: dict) -> None:
@@ -137,7 +137,7 @@ def main() -> None:
     first = _recv(inp)
     if first is None:  # the parent went away before asking anything
         return
-    from sgim_repro.env.registry import rebuild_env
+    from sgim_repro.env.rebuild import rebuild_env
 
     try:
         env = rebuild_env(first)

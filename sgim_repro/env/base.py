@@ -148,7 +148,7 @@ class Request:
 class Teacher(Protocol):
     """What a learner needs of a teacher: a name and an answer to a request.
 
-    ``answer`` returns a :class:`~sgim_repro.env.teachers.Demonstration` (a policy in the teacher's own
+    ``answer`` returns a :class:`~sgim_repro.env.teachers.Demo` (a policy in the teacher's own
     encoding and the outcome its body reached); any randomness comes from ``rng`` (the run's ``teachers``
     generator). The built-in teachers are sets of demonstrations (:class:`~sgim_repro.env.teachers.SetTeacher`).
     """

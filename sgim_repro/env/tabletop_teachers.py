@@ -17,7 +17,7 @@ from ..seeding import generator
 from .base import rest_distance
 from .oracle import OracleResult, grid_targets, nearest, reach
 from .tabletop import LEARNER_BODY, ArmBody, TabletopArm, TabletopConfig
-from .teachers import Demonstration
+from .teachers import Demo
 
 if TYPE_CHECKING:  # annotations only: world.py imports this module
     from .world import WorldConfig
@@ -112,11 +112,11 @@ class _ThrowOracle:
         )
 
 
-def _demos(results: list[tuple[tuple[float, ...], OracleResult]]) -> tuple[Demonstration, ...]:
+def _demos(results: list[tuple[tuple[float, ...], OracleResult]]) -> tuple[Demo, ...]:
     out = []
     for target, r in results:
         if r.ok:
-            out.append(Demonstration(len(out), r.policy, r.outcome.kind, r.outcome.value, target))
+            out.append(Demo(len(out), r.policy, r.outcome.kind, r.outcome.value, target))
     return tuple(out)
 
 

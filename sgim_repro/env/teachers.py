@@ -12,8 +12,10 @@ from .base import Outcome, OutcomeSpace, Request, normalised_distance, rest_dist
 
 
 @dataclass(frozen=True)
-class Demonstration:
-    """One demonstration (spec §2: a policy-outcome pair).
+class Demo:
+    """One demonstration of a teacher's (spec §2: a policy-outcome pair), what ``Teacher.answer`` returns.
+
+    Not the event of receiving one, which the record logs: that is :class:`sgim_repro.events.Demonstration`.
 
     Attributes:
         index: position in the teacher's set.
@@ -50,9 +52,9 @@ class SetTeacher:
     name: str
     expert: str
     body: dict
-    demos: tuple[Demonstration, ...]
+    demos: tuple[Demo, ...]
 
-    def answer(self, request: Request, rng: np.random.Generator) -> Demonstration:
+    def answer(self, request: Request, rng: np.random.Generator) -> Demo:
         """Answer by ``request.rule``: :meth:`nearest_demo`, :meth:`near_demo`, :meth:`random_demo`, or in order."""
         if request.rule == "nearest":
             return self.nearest_demo(request.space, request.goal)
@@ -64,11 +66,11 @@ class SetTeacher:
             return self.demos[request.turn % len(self.demos)]
         raise ValueError(f"unknown request rule {request.rule!r}; expected nearest, near, random or cycle")
 
-    def random_demo(self, rng: np.random.Generator) -> Demonstration:
+    def random_demo(self, rng: np.random.Generator) -> Demo:
         """A uniformly random demonstration (spec §2: asked for emulation)."""
         return self.demos[int(rng.integers(len(self.demos)))]
 
-    def near_demo(self, space: OutcomeSpace, goal: Sequence[float], k: int, rng: np.random.Generator) -> Demonstration:
+    def near_demo(self, space: OutcomeSpace, goal: Sequence[float], k: int, rng: np.random.Generator) -> Demo:
         """A uniformly random one of the ``k`` demonstrations nearest ``goal`` (ranked as :meth:`nearest_demo`)."""
         ranked = sorted(
             self.demos,
@@ -80,7 +82,7 @@ class SetTeacher:
         )[: max(1, k)]
         return ranked[int(rng.integers(len(ranked)))]
 
-    def nearest_demo(self, space: OutcomeSpace, goal: Sequence[float]) -> Demonstration:
+    def nearest_demo(self, space: OutcomeSpace, goal: Sequence[float]) -> Demo:
         """The demonstration whose outcome is nearest ``goal`` in ``space`` (spec §2: asked for mimicry).
 
         Type-aware distance first; ties (e.g. every demonstration of another type) broken by the
@@ -98,3 +100,5 @@ class SetTeacher:
 
 #: The former name of :class:`SetTeacher` (kept so that older code and notebooks still import).
 Teacher = SetTeacher
+#: The former name of :class:`Demo` (kept so that teachers written against it still import).
+Demonstration = Demo

@@ -9,19 +9,24 @@ by its config hash, a non-default one is built once and kept in the user cache
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from ..config import Config, config_hash, option, to_dict
 from ..seeding import generator
 from ..storage import user_cache_dir, write_json_atomic
+from .base import Teacher as TeacherProtocol
 from .base import space_by_name
+from .benchmark import own_benchmark, random_policy_benchmark
+from .factory import EnvError, make_env
+from .provenance import provenance
 from .reach import ReachConfig, ReachingArm
 from .tabletop import PHYSICS_VERSION, TabletopArm, TabletopConfig
 from .tabletop_teachers import build_tabletop_data, kinematic_table, place_policy, release_param_for, teacher3_body
-from .teachers import Demonstration, Teacher
+from .teachers import Demo, Teacher
 
 __all__ = [
     "WORLD_FORMAT",
@@ -29,6 +34,7 @@ __all__ = [
     "WorldConfig",
     "build_tabletop_data",
     "data_hash",
+    "factory_world",
     "kinematic_table",
     "packaged_world_file",
     "place_policy",
@@ -142,7 +148,7 @@ class WorldConfig(Config):
     random_benchmark_policies: int = option(
         1000,
         "An import-path environment without its own benchmark: random policies whose outcomes the benchmark is "
-        "spread over (sgim_repro.env.registry.random_policy_benchmark).",
+        "spread over (sgim_repro.env.benchmark.random_policy_benchmark).",
         "ours",
         check=lambda v: v >= 1,
         expect=">= 1",
@@ -260,7 +266,7 @@ def world_from_data(env: TabletopArm, data: dict, key: str, wcfg: WorldConfig) -
             t["expert"],
             dict(t["body"]),
             tuple(
-                Demonstration(i, tuple(d["policy"]), d["kind"], tuple(d["outcome"]), tuple(d["target"]))
+                Demo(i, tuple(d["policy"]), d["kind"], tuple(d["outcome"]), tuple(d["target"]))
                 for i, d in enumerate(t["demos"])
             ),
         )
@@ -290,3 +296,40 @@ def reach_world(rcfg: ReachConfig | None = None, wcfg: WorldConfig | None = None
     bench = {"hand": tuple(tuple(p) for p in pts)}
     key = config_hash({"reach": to_dict(rcfg), "world": to_dict(wcfg)})
     return World(env, (), bench, config_hash({"benchmark": [list(p) for p in pts]}), key, wcfg)
+
+
+def factory_world(spec: str, options: Mapping[str, Any], wcfg: WorldConfig) -> World:
+    """The :class:`World` of a factory-built environment (:mod:`.factory`; teachers optional): its teachers,
+    its own benchmark or one from random policies (:mod:`.benchmark`), keyed and hashed with its provenance.
+
+    Raises:
+        EnvError: the environment cannot be built, a teacher lacks the protocol, or no benchmark can be made.
+    """
+    env = make_env(spec, options)
+    teachers = tuple(getattr(env, "teachers", ()) or ())
+    for i, t in enumerate(teachers, 1):
+        if not isinstance(t, TeacherProtocol):
+            raise EnvError(
+                f"environment {spec!r}: teacher {i} ({type(t).__name__}) lacks name or answer(request, rng) "
+                "(see sgim_repro.env.base.Teacher)"
+            )
+    if callable(getattr(env, "benchmark", None)):
+        bench = own_benchmark(env, wcfg.benchmark_size, wcfg.world_seed, spec)
+        source = "factory"
+    else:
+        bench = random_policy_benchmark(env, wcfg.benchmark_size, wcfg.random_benchmark_policies, wcfg.world_seed)
+        source = "random policies"
+    prov = provenance(spec, options, env)
+    key = config_hash({"env": spec, "options": prov["options"], "env_config": prov["config"], "world": to_dict(wcfg)})
+    # The data hash also names the code that makes the world (the module's source and version): sgim-repro's
+    # own code hash does not cover it, and the run cache keys runs by this hash.
+    data = config_hash(
+        {
+            "benchmark": {k: [list(p) for p in v] for k, v in bench.items()},
+            "benchmark_source": source,
+            "teachers": [getattr(t, "name", f"teacher-{i}") for i, t in enumerate(teachers, 1)],
+            "module_sha256": prov["module_sha256"],
+            "version": prov["version"],
+        }
+    )
+    return World(env, teachers, bench, data, key, wcfg)

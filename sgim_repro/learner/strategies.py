@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 from ..env.base import Outcome, OutcomeSpace, normalised_distance, rest_distance
-from ..env.teachers import Demonstration as Demo
+from ..env.teachers import Demo
 from .memory import Memory
 
 if TYPE_CHECKING:  # not at run time: LearnerConfig is built from the algorithms, whose strategies import this

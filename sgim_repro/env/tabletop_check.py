@@ -1,10 +1,11 @@
-"""The tabletop arm's own checks (spec §3-4), and the report type every environment check uses.
+"""The tabletop arm's own checks (spec §3-4).
 
 :func:`check_tabletop` measures the tabletop arm's required properties: throw and place shares, bit-for-bit
-determinism, smoothness, the slide, the teachers' replay errors, the benchmark. The generic checker, which
-runs on any environment and then calls this one for the tabletop arm, is :mod:`sgim_repro.env.contract`.
-Every check is one :class:`CheckLine`: ``ok``, ``warn`` (worth knowing, never a failure) or ``FAIL`` with
-its reason; speed is reported, never a failure.
+determinism, smoothness, the slide, the teachers' replay errors, the benchmark. The checker of any
+environment's contract is :mod:`sgim_repro.env.contract_check`; ``env check`` runs that one and then, for the
+tabletop arm, this one (:mod:`sgim_repro.env.env_check`). Every check is one
+:class:`~sgim_repro.env.check_report.CheckLine`: ``ok``, ``warn`` (worth knowing, never a failure) or ``FAIL``
+with its reason; speed is reported, never a failure.
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,13 +26,9 @@ from ..config import Config, option, positive
 from ..fingerprint import platform_fingerprint
 from ..seeding import generator
 from .base import normalised_distance, rest_distance
+from .check_report import CheckReport
 from .tabletop import TabletopArm, slide_closed_form, slide_simulated
 from .world import World
-
-if TYPE_CHECKING:
-    pass
-
-OK, WARN, FAIL = "ok", "warn", "FAIL"
 
 
 @dataclass(frozen=True)
@@ -114,61 +110,6 @@ class CheckConfig(Config):
     )
 
 
-@dataclass(frozen=True)
-class CheckLine:
-    """One check's verdict.
-
-    Attributes:
-        section: ``"contract"`` (any environment) or ``"tabletop"`` (the arm's own properties).
-        name: the check, e.g. ``"policy_refusal"``.
-        status: ``"ok"``, ``"warn"`` (worth knowing, not a failure) or ``"FAIL"``.
-        detail: what was measured (ok), or why it warns or fails.
-    """
-
-    section: str
-    name: str
-    status: str
-    detail: str
-
-
-@dataclass
-class CheckReport:
-    """Measured properties (``values``), the failures (check name -> reason), the warnings, and one
-    :class:`CheckLine` per check in the order they ran."""
-
-    values: dict[str, Any] = field(default_factory=dict)
-    failures: dict[str, str] = field(default_factory=dict)
-    warnings: dict[str, str] = field(default_factory=dict)
-    lines: list[CheckLine] = field(default_factory=list)
-    section: str = "contract"
-
-    @property
-    def ok(self) -> bool:
-        """True when every required property holds (warnings allowed)."""
-        return not self.failures
-
-    def require(self, name: str, holds: bool, reason: str, detail: str = "") -> None:
-        """Record a pass/fail property: ``reason`` says why it fails, ``detail`` what was measured if it holds."""
-        if holds:
-            self.passed(name, detail)
-        else:
-            self.fail(name, reason)
-
-    def passed(self, name: str, detail: str) -> None:
-        """Record a check that holds (or a value that is only reported)."""
-        self.lines.append(CheckLine(self.section, name, OK, detail))
-
-    def warn(self, name: str, reason: str) -> None:
-        """Record a warning (not a failure)."""
-        self.warnings[name] = reason
-        self.lines.append(CheckLine(self.section, name, WARN, reason))
-
-    def fail(self, name: str, reason: str) -> None:
-        """Record a failure."""
-        self.failures[name] = reason
-        self.lines.append(CheckLine(self.section, name, FAIL, reason))
-
-
 def outcome_digest(env: TabletopArm, policies: Sequence[Sequence[float]]) -> str:
     """sha256 of the exact bits of the outcomes (type, value, release state) of ``policies``, in order."""
     h = hashlib.sha256()
@@ -188,7 +129,7 @@ def subprocess_digest(policies: np.ndarray) -> str:
     """The same digest computed by a fresh Python process (default configs)."""
     code = (
         "import sys, numpy as np\n"
-        "from sgim_repro.env.check import outcome_digest\n"
+        "from sgim_repro.env.tabletop_check import outcome_digest\n"
         "from sgim_repro.env.tabletop import TabletopArm\n"
         "p = np.frombuffer(sys.stdin.buffer.read(), dtype='<f8').reshape(-1, 10)\n"
         "print(outcome_digest(TabletopArm(), p))\n"

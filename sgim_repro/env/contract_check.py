@@ -1,4 +1,4 @@
-"""The generic environment checker: the Gymnasium env-checker idea applied to any environment.
+"""The checker of any environment's contract: the Gymnasium env-checker idea applied to any environment.
 
 :func:`check_contract` runs on any :class:`~sgim_repro.env.base.Environment` (built-in or an import path
 ``MODULE:FACTORY``) and checks the protocol: its attributes; that ``execute`` refuses bad policies with a
@@ -7,9 +7,10 @@ outcomes' types, dimensions, numbers and ``info``; the share of random policies 
 outcome type's bounds; determinism in this process and in a fresh one (a deterministic environment), or
 the seeding contract and the measured noise (a noisy one); the trace; the teachers' answers; the speed.
 
-:func:`check_env` runs it on the environment a :class:`~sgim_repro.experiment.RunConfig` names, then, for the
-tabletop arm, that arm's own required properties (:func:`sgim_repro.env.check.check_tabletop`). Every check is
-one :class:`~sgim_repro.env.check.CheckLine`: ``ok``, ``warn`` (worth knowing, never a failure) or ``FAIL``
+It knows no particular environment: :func:`sgim_repro.env.env_check.check_env` runs it on the environment a
+:class:`~sgim_repro.experiment.RunConfig` names and then, for the tabletop arm, that arm's own required
+properties (:mod:`sgim_repro.env.tabletop_check`). Every check is one
+:class:`~sgim_repro.env.check_report.CheckLine`: ``ok``, ``warn`` (worth knowing, never a failure) or ``FAIL``
 with its reason; speed is reported, never a failure.
 """
 
@@ -28,21 +29,16 @@ import time
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from ..config import Config, option, positive, to_dict
-from ..fingerprint import platform_fingerprint
+from ..config import Config, option, positive
 from ..seeding import generator
 from .base import Outcome, PolicyError, Request, Teacher, Trace, check_policy
-from .registry import EnvError, build_env, check_environment, rebuild_env, rebuild_recipe
-from .tabletop import TabletopConfig
-
-if TYPE_CHECKING:
-    from ..experiment import RunConfig
-
-from .check import CheckConfig, CheckLine, CheckReport, check_tabletop
+from .check_report import CheckReport
+from .factory import EnvError, check_environment
+from .rebuild import rebuild_env, rebuild_recipe
 
 
 @dataclass(frozen=True)
@@ -122,7 +118,7 @@ _CHILD = (
     "import pickle, sys\n"
     "d = pickle.load(sys.stdin.buffer)\n"
     "sys.path[:] = d['path']\n"
-    "from sgim_repro.env.contract import _digest_in_child\n"
+    "from sgim_repro.env.contract_check import _digest_in_child\n"
     "_digest_in_child(d)\n"
 )
 
@@ -491,7 +487,7 @@ def _trace(rep: CheckReport, env: Any, policy: np.ndarray, cfg: ContractConfig) 
 def _answer_problem(d: Any, env: Any) -> str | None:
     missing = [a for a in ("index", "policy", "kind", "outcome") if not hasattr(d, a)]
     if missing:
-        return f"the answer ({type(d).__name__}) lacks {', '.join(missing)} (see sgim_repro.env.teachers.Demonstration)"
+        return f"the answer ({type(d).__name__}) lacks {', '.join(missing)} (see sgim_repro.env.teachers.Demo)"
     try:
         check_policy(d.policy, env.policy_dim)
     except PolicyError as exc:
@@ -594,103 +590,3 @@ def check_contract(
     if mps is not None:
         rep.passed("speed", f"{mps:,.0f} movements/s over {rep.values['timed_movements']} random movements (reported)")
     return rep
-
-
-@dataclass
-class EnvCheck:
-    """The checks of one environment: the ``contract`` section, then (tabletop) the ``tabletop`` one.
-
-    Attributes:
-        env: its name or import path.
-        options: what it was built from (factory keyword arguments, or the built-in config's fields).
-        sections: section name -> report, in order.
-    """
-
-    env: str
-    options: dict[str, Any]
-    sections: dict[str, CheckReport]
-
-    @property
-    def ok(self) -> bool:
-        """No check failed (warnings allowed)."""
-        return all(r.ok for r in self.sections.values())
-
-    @property
-    def lines(self) -> list[CheckLine]:
-        """Every check, in order."""
-        return [line for r in self.sections.values() for line in r.lines]
-
-    def _merged(self, attr: str) -> dict[str, str]:
-        out: dict[str, str] = {}
-        for sec, r in self.sections.items():
-            for k, v in getattr(r, attr).items():
-                out[k if k not in out else f"{sec}.{k}"] = v
-        return out
-
-    @property
-    def failures(self) -> dict[str, str]:
-        """Check name -> reason, over all sections (a repeated name is prefixed by its section)."""
-        return self._merged("failures")
-
-    @property
-    def warnings(self) -> dict[str, str]:
-        """As :attr:`failures`, for warnings."""
-        return self._merged("warnings")
-
-    def as_json(self) -> dict[str, Any]:
-        """One JSON-able object: ``env``, ``options``, ``ok``, ``failures``, ``warnings``, ``checks`` (the
-        lines as objects), ``contract`` (its measured values), ``platform``, and the ``tabletop`` section's
-        values at the top level (as ``env check --json`` gave them before it checked any environment)."""
-        extra = self.sections.get("tabletop")
-        return {
-            **(extra.values if extra is not None else {}),
-            "env": self.env,
-            "options": self.options,
-            "ok": self.ok,
-            "failures": self.failures,
-            "warnings": self.warnings,
-            "checks": [vars(line) for line in self.lines],
-            "contract": self.sections["contract"].values,
-            "platform": platform_fingerprint(),
-        }
-
-
-def check_env(
-    cfg: RunConfig,
-    *,
-    contract: ContractConfig | None = None,
-    tabletop: CheckConfig | None = None,
-    subprocess_check: bool = True,
-    progress=None,
-) -> EnvCheck:
-    """Check the environment ``cfg.env`` names (with ``cfg.env_options``, or ``cfg.tabletop`` / ``cfg.reach``):
-    :func:`check_contract`, then for the tabletop arm :func:`check_tabletop` on its world (``cfg.world``; its
-    own fresh-process comparison only for the default arm, which is what it rebuilds).
-
-    Raises:
-        EnvError: an import path that cannot be imported or whose factory raises.
-        ConfigError: a bad built-in config.
-    """
-    spec = cfg.env
-    world = None
-    if spec == "tabletop":
-        options = to_dict(cfg.tabletop)
-        from .world import tabletop_world
-
-        world = tabletop_world(cfg.tabletop, cfg.world, progress=progress)
-        env, teachers = world.env, world.teachers
-    elif spec == "reach":
-        options = to_dict(cfg.reach)
-        env, teachers = build_env(spec, options), ()
-    else:
-        options = dict(cfg.env_options)
-        env, teachers = build_env(spec, options), None
-    sections = {
-        "contract": check_contract(
-            env, spec=spec, options=options, teachers=teachers, cfg=contract, subprocess_check=subprocess_check
-        )
-    }
-    if world is not None:
-        own = subprocess_check and cfg.tabletop == TabletopConfig()
-        sections["tabletop"] = check_tabletop(world, tabletop, subprocess_check=own)
-    return EnvCheck(spec, json.loads(json.dumps(options, default=repr)), sections)
