@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import dataclasses
 
+from .algorithms import PAPER_TEACHERS, REGISTRY
 from .analysis.claims import ClaimsConfig
 from .config import describe
-from .env.check import CheckConfig
-from .env.contract import ContractConfig
+from .env.contract_check import ContractConfig
 from .env.reach import ReachConfig
 from .env.tabletop import TabletopConfig
+from .env.tabletop_check import CheckConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
 from .learner.config import LearnerConfig
@@ -37,6 +38,26 @@ def _type_name(tp) -> str:
     return tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", "")
 
 
+def algorithms_section() -> list[str]:
+    """The declared algorithms (:mod:`sgim_repro.algorithms`): strategies, teachers, parameters."""
+    out = [
+        "## Algorithms",
+        "",
+        "Each declared once, in `sgim_repro/algorithms/` (docs/extending.md, section 6); `RunConfig.algorithm`.",
+        f"Strategies as in the tabletop world ({PAPER_TEACHERS} teachers; `<n>`: a teacher number).",
+        "",
+        "| algorithm | paper's nine | needs teachers | strategies | parameters | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in REGISTRY.values():
+        strategies = s.strategy_set(PAPER_TEACHERS, 0 if s.per_teacher else None)  # a family: teacher 0 shown as <n>
+        shown = ", ".join(f"`{x.replace('-0', '-<n>')}`" for x in strategies)
+        params = ", ".join(f"`{s.prefix}{f.name}`" for f in dataclasses.fields(s.params)) if s.params else ""
+        yes = {True: "yes", False: ""}
+        out.append(f"| `{s.pattern}` | {yes[s.paper]} | {yes[s.social]} | {shown} | {params} | {s.doc} |")
+    return [*out, ""]
+
+
 def parameters_page() -> str:
     """The Markdown page listing every config field (tags: paper, lineage, ours)."""
     out = [
@@ -47,6 +68,7 @@ def parameters_page() -> str:
         "family; **ours**, a choice of this project. Every value that is not the paper's is listed here.",
         "",
     ]
+    out += algorithms_section()
     for cls in CONFIGS:
         out += [f"## {cls.__name__}", "", (cls.__doc__ or "").strip().splitlines()[0], ""]
         out += ["| field | default | tag | meaning |", "|---|---|---|---|"]
@@ -138,7 +160,7 @@ def record_page() -> str:
         "for a run whose environment is an import path `MODULE:FACTORY`, also `environment` (before `run_started`):",
         "`factory`, `options` (JSON), `module_sha256` (of the module's source), `distribution` and `version` (of",
         "the package that provides it, else its `__version__`, else `none`) and `config` (JSON of the env's own",
-        "`config`), which `inspect` shows and `verify` compares (sgim_repro/env/registry.py). A run that stopped",
+        "`config`), which `inspect` shows and `verify` compares (sgim_repro/env/provenance.py). A run that stopped",
         "early has `interrupted` (docs/reliability.md).",
         "",
         "## Events (MCAP topics)",

@@ -13,13 +13,11 @@ import pytest
 
 from sgim_repro.config import ConfigError, config_hash, to_dict
 from sgim_repro.env.base import Outcome, OutcomeSpace, Request, Teacher, check_policy
-from sgim_repro.env.registry import EnvError, is_env_spec, make_env, random_policy_benchmark
-from sgim_repro.env.teachers import Demonstration
-from sgim_repro.events import Decision, EpisodeCompetence, RunStarted
-from sgim_repro.events import Demonstration as DemoEvent
+from sgim_repro.env.benchmark import random_policy_benchmark
+from sgim_repro.env.factory import EnvError, is_env_spec, make_env
+from sgim_repro.env.teachers import Demo
+from sgim_repro.events import Decision, Demonstration, RunStarted
 from sgim_repro.experiment import RunConfig, algorithm_strategies, load_world, run
-from sgim_repro.learner.config import LearnerConfig
-from sgim_repro.learner.sgim_d import SgimD
 from sgim_repro.learner.strategies import STRATEGIES, EpisodeResult, make_strategy, register_strategy
 from sgim_repro.sinks import MemorySink
 
@@ -52,7 +50,7 @@ class ToyTeacher:
     name: str
     offset: float
 
-    def answer(self, request: Request, rng: np.random.Generator) -> Demonstration:
+    def answer(self, request: Request, rng: np.random.Generator) -> Demo:
         arm = ToyArm()
         if request.request == "mimicry":
             x, y = request.goal
@@ -60,7 +58,7 @@ class ToyTeacher:
         else:
             pol = tuple(float(v) for v in rng.uniform(-1.0, 1.0, 2))
         o = arm.execute(pol)
-        return Demonstration(request.turn, pol, o.kind, o.value)
+        return Demo(request.turn, pol, o.kind, o.value)
 
 
 def make_toy(teachers: int = 0, own_benchmark: bool = False) -> ToyArm:
@@ -111,9 +109,6 @@ def test_env_options_reach_the_factory_and_are_sparse():
     assert len(load_world(cfg).teachers) == 2
     with pytest.raises(ConfigError, match="env_options is for import paths"):
         RunConfig(env="reach", env_options={"n_joints": 3})
-    assert (
-        "sgim_d_every" not in to_dict(LearnerConfig()) and to_dict(LearnerConfig(sgim_d_every=5))["sgim_d_every"] == 5
-    )
 
 
 def test_a_world_without_teachers_runs_autonomous_algorithms_only():
@@ -154,7 +149,7 @@ def test_teachers_by_protocol_serve_every_social_algorithm():
     sink = MemorySink()
     run(RunConfig(env=SPEC, env_options={"teachers": 2}, movements=300, algorithm="sgim-acts"), 0, sink, world=world)
     assert sink.of(RunStarted)[0].strategies == ("autonomous", "mimicry-1", "mimicry-2", "emulation-1", "emulation-2")
-    asked = {d.teacher for d in sink.of(DemoEvent)}
+    asked = {d.teacher for d in sink.of(Demonstration)}
     assert asked == {1, 2}
     run(
         RunConfig(env=SPEC, env_options={"teachers": 2}, movements=100, algorithm="mimicry-2"),
@@ -215,36 +210,6 @@ def test_strategy_names_and_teacher_numbers():
         STRATEGIES.pop("lonely-social", None)
     with pytest.raises(ValueError, match="without spaces"):
         register_strategy("two words", lambda t: Nudge())
-
-
-# ----- SGIM-D ----------------------------------------------------------------------------------------------
-def test_sgim_d_demonstrates_on_the_teachers_schedule(world):
-    cfg = RunConfig(algorithm="sgim-d", movements=600, learner=LearnerConfig(sgim_d_every=4))
-    sink = MemorySink()
-    run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
-    episodes = [d.episode for d in demos]
-    assert episodes == [e for e in range(60) if (e + 1) % 4 == 0]  # every 4th episode, none other
-    assert [d.teacher for d in demos] == [1 + (e // 4) % 3 for e in episodes]  # the teachers in turn
-    assert {d.request for d in demos} == {"teacher"}
-    credited = {c.episode: c for c in sink.of(EpisodeCompetence)}
-    for d in demos:  # a demonstration episode is credited to the demonstrated outcome
-        assert credited[d.episode].goal == d.outcome and credited[d.episode].kind == d.kind
-    assert {d.strategy for d in sink.of(Decision)} == {"sgim-d"}
-    assert SgimD.demonstration_due(9, 10) and not SgimD.demonstration_due(10, 10)
-
-
-def test_sgim_d_teacher_and_cycle_rules(world):
-    cfg = RunConfig(
-        algorithm="sgim-d",
-        movements=400,
-        learner=LearnerConfig(sgim_d_every=2, sgim_d_teacher=2, sgim_d_demo="cycle", sgim_d_imitation="emulation"),
-    )
-    sink = MemorySink()
-    run(cfg, 0, sink, world=world)
-    demos = sink.of(DemoEvent)
-    assert {d.teacher for d in demos} == {2}
-    assert [d.index for d in demos] == [i % len(world.teacher(2).demos) for i in range(len(demos))]
 
 
 # ----- the record -------------------------------------------------------------------------------------------
