@@ -7,8 +7,8 @@ from typing import Annotated, Literal
 
 import typer
 
-from sgim_repro.algorithms import listing
 from sgim_repro.config import MAX_MOVEMENTS
+from sgim_repro.learner.algorithms import listing
 
 from .common import (
     AnimateOpt,

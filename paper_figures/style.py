@@ -24,8 +24,8 @@ __all__ = [
     "save",
 ]
 
-#: (colour, line style) of each algorithm, from its declaration (:mod:`sgim_repro.algorithms`; the reasons for
-#: the patterns are in :mod:`sgim_repro.algorithms.paper`). Patterns are in units of the line width.
+#: (colour, line style) of each algorithm, from its declaration (:mod:`sgim_repro.learner.algorithms`; the reasons for
+#: the patterns are in :mod:`sgim_repro.learner.algorithms.paper`). Patterns are in units of the line width.
 ALGORITHM_STYLE: dict[str, tuple[str, str | tuple]] = {a: (lk.colour, lk.linestyle) for a, lk in ALGORITHM_LOOK.items()}
 #: Colours for the algorithms of other worlds (mimicry-4 ...), given in their canonical order.
 _OTHER = ("#bcbd22", "#e377c2", "#17becf", "#c49c94", "#dbdb8d", "#f7b6d2", "#9edae5", "#c5b0d5")

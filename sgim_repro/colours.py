@@ -2,12 +2,12 @@
 
 Read by the figures (``paper_figures/style.py``) and the viewer (``viewers/palette.py``), so the two draw
 every name in the same colour. Algorithm colours (and line styles and markers) are part of each algorithm's
-declaration (:mod:`sgim_repro.algorithms`); this module only gathers them. Light to import: no plotting.
+declaration (:mod:`sgim_repro.learner.algorithms`); this module only gathers them. Light to import: no plotting.
 """
 
 from __future__ import annotations
 
-from .algorithms import PAPER_TEACHERS, REGISTRY, Look, looks
+from .learner.algorithms import PAPER_TEACHERS, REGISTRY, Look, looks
 
 __all__ = ["ALGORITHM_COLOUR", "ALGORITHM_LOOK", "KIND_COLOUR", "STRATEGY_COLOUR", "TEACHER_COLOUR", "Look"]
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 
-from .algorithms import PAPER_TEACHERS, REGISTRY
 from .analysis.claims import ClaimsConfig
 from .config import describe
 from .env.contract_check import ContractConfig
@@ -19,6 +18,7 @@ from .env.tabletop import TabletopConfig
 from .env.tabletop_check import CheckConfig
 from .env.world import WorldConfig
 from .experiment import RunConfig
+from .learner.algorithms import PAPER_TEACHERS, REGISTRY
 from .learner.config import LearnerConfig
 
 CONFIGS = (
@@ -39,11 +39,11 @@ def _type_name(tp) -> str:
 
 
 def algorithms_section() -> list[str]:
-    """The declared algorithms (:mod:`sgim_repro.algorithms`): strategies, teachers, parameters."""
+    """The declared algorithms (:mod:`sgim_repro.learner.algorithms`): strategies, teachers, parameters."""
     out = [
         "## Algorithms",
         "",
-        "Each declared once, in `sgim_repro/algorithms/` (docs/extending.md, section 6); `RunConfig.algorithm`.",
+        "Each declared once, in `sgim_repro/learner/algorithms/` (docs/extending.md, section 6); `RunConfig.algorithm`.",
         f"Strategies as in the tabletop world ({PAPER_TEACHERS} teachers; `<n>`: a teacher number).",
         "",
         "| algorithm | paper's nine | needs teachers | strategies | parameters | meaning |",

@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from . import __version__, algorithms
+from . import __version__
 from .config import MAX_MOVEMENTS, Config, ConfigError, config_hash, option, to_dict
 from .env.base import Outcome, OutcomeSpace, Request, normalised_distance, rest_distance
 from .env.factory import ENV_EXPECT, EnvError, is_builtin, is_env_spec
@@ -34,6 +34,7 @@ from .events import (
     RunFinished,
     RunStarted,
 )
+from .learner import algorithms
 from .learner.config import LearnerConfig
 from .learner.core import MetaLevel
 from .learner.memory import Memory
@@ -42,7 +43,7 @@ from .seeding import generator
 from .sinks import Sink
 
 #: The nine algorithms of spec §5 in the tabletop world (three teachers): one core, each a strategy set. Every
-#: algorithm is declared once, in :mod:`sgim_repro.algorithms`; these names are read from there.
+#: algorithm is declared once, in :mod:`sgim_repro.learner.algorithms`; these names are read from there.
 ALGORITHMS: dict[str, tuple[str, ...]] = algorithms.paper_algorithms()
 #: Algorithms beyond the paper's nine (not part of its claims; drawn only when asked for by name): name -> doc.
 EXTRA_ALGORITHMS: dict[str, str] = algorithms.extra_algorithms()
@@ -55,7 +56,7 @@ def algorithm_strategies(name: str, n_teachers: int) -> tuple[str, ...]:
     """The strategy set of algorithm ``name`` in a world with ``n_teachers`` teachers (its declaration's).
 
     ``mimicry-N`` / ``emulation-N`` use teacher N; ``sgim-acts`` uses autonomous exploration and mimicry and
-    emulation of every teacher; ``sgim-d`` is its own strategy (see :mod:`sgim_repro.algorithms.sgim_d`).
+    emulation of every teacher; ``sgim-d`` is its own strategy (see :mod:`sgim_repro.learner.algorithms.sgim_d`).
 
     Raises:
         ConfigError: an unknown algorithm, or a social one this world's teachers cannot serve.

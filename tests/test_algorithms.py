@@ -1,11 +1,12 @@
-"""The algorithm registry (sgim_repro/algorithms/): what everything that lists algorithms reads from it."""
+"""The algorithm registry (sgim_repro/learner/algorithms/): what everything that lists algorithms reads from it."""
 
 from __future__ import annotations
 
 import pytest
 
-from sgim_repro import algorithms, colours
+from sgim_repro import colours
 from sgim_repro.config import ConfigError
+from sgim_repro.learner import algorithms
 
 NINE = {
     "random": ("random",),

@@ -1,14 +1,14 @@
-"""SGIM-D (sgim_repro/algorithms/sgim_d.py): its schedule, its rules, and its parameters' place in the record."""
+"""SGIM-D (sgim_repro/learner/algorithms/sgim_d.py): its schedule, its rules, and its parameters' place in the record."""
 
 from __future__ import annotations
 
 import dataclasses
 
-from sgim_repro.algorithms import REGISTRY
-from sgim_repro.algorithms.sgim_d import SGIM_D, SgimD, SgimDParams
 from sgim_repro.config import config_hash, to_dict
 from sgim_repro.events import Decision, Demonstration, EpisodeCompetence
 from sgim_repro.experiment import RunConfig, run
+from sgim_repro.learner.algorithms import REGISTRY
+from sgim_repro.learner.algorithms.sgim_d import SGIM_D, SgimD, SgimDParams
 from sgim_repro.learner.config import LearnerConfig
 from sgim_repro.sinks import MemorySink
 

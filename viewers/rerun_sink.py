@@ -73,10 +73,10 @@ class RerunSink:
             enough for a live run), ``"first"`` (the first of each episode), ``"all"`` or ``"none"``.
         trace_in_worker: re-execute them in a separate process (the second core of a 2-core machine), so
             that drawing paths does not slow a live run; ``None``: when the machine has 2+ cores. The worker
-            rebuilds the environment from ``env_spec`` (:func:`~sgim_repro.env.registry.rebuild_env`); an
+            rebuilds the environment from ``env_spec`` (:func:`~sgim_repro.env.rebuild.rebuild_env`); an
             environment it cannot rebuild is traced in this process (the log says why).
-        env_spec: ``(name or import path, options)`` that :func:`~sgim_repro.env.registry.build_env` rebuilds
-            the world's environment from; None: :func:`~sgim_repro.env.registry.env_spec` (known for the
+        env_spec: ``(name or import path, options)`` that :func:`~sgim_repro.env.factory.build_env` rebuilds
+            the world's environment from; None: :func:`~sgim_repro.env.factory.env_spec` (known for the
             built-in arms and for anything built from an import path in this process).
         animate: episodes animated on the ``animation`` timeline: ``"auto"``, ``"none"`` or numbers
             (``"3,40"``); see :class:`~.animation.Animator`.
@@ -154,7 +154,8 @@ class RerunSink:
 
     def _start_worker(self, env, given: tuple[str, Mapping[str, Any]] | None):
         """The trace worker for ``env``, or None (tracing in this process; :attr:`_notes` says why)."""
-        from sgim_repro.env.registry import env_spec, rebuild_recipe
+        from sgim_repro.env.factory import env_spec
+        from sgim_repro.env.rebuild import rebuild_recipe
 
         from .trace_worker import TraceWorker
 
@@ -162,7 +163,7 @@ class RerunSink:
         if spec is None:
             self._notes.append(
                 f"trace worker: this {type(env).__name__} was not built from a name or an import path "
-                "(sgim_repro.env.registry.build_env), so no other process can rebuild it; tracing in this process"
+                "(sgim_repro.env.factory.build_env), so no other process can rebuild it; tracing in this process"
             )
             return None
         try:

@@ -67,7 +67,6 @@ class RunRecord:
 RUN_CODE = (
     "env",
     "learner",
-    "algorithms",
     "data",
     "experiment.py",
     "events.py",

@@ -38,7 +38,7 @@ def world_of_record(
         UntrustedWorldError: an import-path world neither named (the same) nor trusted, or ``env`` naming
             another world than the record's.
     """
-    from ..env.registry import is_builtin
+    from ..env.factory import is_builtin
     from ..experiment import load_world
 
     if env is not None and env != cfg.env:

@@ -170,7 +170,8 @@ def _same_but_added(archived: RunStarted, rerun: Event, added: dict) -> bool:
 
 def environment_changes(archived: dict | None, cfg, world) -> list[str]:
     """How an import-path environment rebuilt now differs from the one archived (module source, version, config)."""
-    from ..env.registry import is_builtin, provenance
+    from ..env.factory import is_builtin
+    from ..env.provenance import provenance
 
     if is_builtin(cfg.env):
         return []

@@ -5,7 +5,7 @@ A factory is any callable that returns an object implementing :class:`~sgim_repr
 it is called with the run's ``env_options`` as keyword arguments. What it may also provide, each optional:
 
 * ``teachers``: a sequence of objects implementing :class:`~sgim_repro.env.base.Teacher`. Teacher ``n`` is
-  ``teachers[n - 1]``; the social algorithms (those declared ``social`` in :mod:`sgim_repro.algorithms`)
+  ``teachers[n - 1]``; the social algorithms (those declared ``social`` in :mod:`sgim_repro.learner.algorithms`)
   run over however many there are, and are refused when there are none.
 * ``benchmark(rng, n)``: the evaluation points, a mapping from outcome type to a sequence of points (each
   a sequence of ``dim`` numbers in that subspace's units, inside its bounds), drawn from ``rng`` (the world

@@ -2,7 +2,7 @@
 
 :class:`LearnerConfig` is :class:`LearnerCore` (the core's parameters, defined here) plus every declared
 algorithm's parameters (``sgim_d_every`` ...), defined by their algorithm's declaration in
-:mod:`sgim_repro.algorithms` and serialized here, sparse: see that package's docstring for why here.
+:mod:`sgim_repro.learner.algorithms` and serialized here, sparse: see that package's docstring for why here.
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
-from ..algorithms import parameter_fields
 from ..config import Config, option, positive
+from .algorithms import parameter_fields
 
 
 def _probability(v: float) -> bool:
@@ -175,7 +175,7 @@ class LearnerCore(Config):
 
 
 #: The learner's parameters: the core's (:class:`LearnerCore`), then each declared algorithm's, named
-#: ``<algorithm>_<field>`` (:func:`sgim_repro.algorithms.parameter_fields`).
+#: ``<algorithm>_<field>`` (:func:`sgim_repro.learner.algorithms.parameter_fields`).
 _ALGORITHM_FIELDS = parameter_fields()
 _CLASH = sorted({n for n, _, _ in _ALGORITHM_FIELDS} & {f.name for f in dataclasses.fields(LearnerCore)})
 if _CLASH:

@@ -18,7 +18,7 @@ learner's interest, and which the learner imitates. Here:
 
 It is built only through the strategy and teacher protocols, declared as the algorithm ``sgim-d`` (its one
 strategy is ``sgim-d`` too); it is not one of the paper's nine and no claim is tested on it. Its parameters
-are set as ``learner.sgim_d_<field>`` (``--set learner.sgim_d_every=20``; :mod:`sgim_repro.algorithms` says
+are set as ``learner.sgim_d_<field>`` (``--set learner.sgim_d_every=20``; :mod:`sgim_repro.learner.algorithms` says
 why there).
 """
 
@@ -29,9 +29,9 @@ from typing import Literal
 
 import numpy as np
 
-from ..config import option
-from ..env.base import OutcomeSpace
-from ..learner.strategies import EpisodeContext, EpisodeResult, goal_directed
+from ...config import option
+from ...env.base import OutcomeSpace
+from ..strategies import EpisodeContext, EpisodeResult, goal_directed
 from .spec import AlgorithmSpec, Look
 
 
@@ -113,5 +113,5 @@ SGIM_D = AlgorithmSpec(
     params=SgimDParams,
     looks=(Look("#8c564b", (0, (3, 1, 1, 1, 1, 1)), "h", 4),),
 )
-#: What this module declares (collected by :mod:`sgim_repro.algorithms`).
+#: What this module declares (collected by :mod:`sgim_repro.learner.algorithms`).
 SPECS = (SGIM_D,)

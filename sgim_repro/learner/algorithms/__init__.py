@@ -29,8 +29,8 @@ import pkgutil
 import typing
 from typing import Any
 
-from ..config import ConfigError
-from ..learner.strategies import register_strategy
+from ...config import ConfigError
+from ..strategies import register_strategy
 from .spec import PAPER_TEACHERS, AlgorithmSpec, Look
 
 __all__ = [

@@ -1,6 +1,6 @@
 """What declares an algorithm: :class:`AlgorithmSpec` (and :class:`Look`, how it is drawn).
 
-A module of :mod:`sgim_repro.algorithms` lists its declarations in a module-level tuple ``SPECS``; that
+A module of :mod:`sgim_repro.learner.algorithms` lists its declarations in a module-level tuple ``SPECS``; that
 package collects them (its docstring says how and what reads them).
 """
 
