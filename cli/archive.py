@@ -63,6 +63,7 @@ def inspect_command(
             1: "log_time = movement index (read as ns by MCAP tools)",
             2: "log_time = movement index x 1 ms",
             3: "log_time = movement index x 1 ms; float vectors packed: base64 float64 in byte planes",
+            4: "as 3; movement fields named movements_before/after; the tables attached as Parquet",
         }.get(info["schema_version"], "unknown to this sgim-repro")
         typer.echo(f"{'schema':16s} {info['schema_version']} ({said}; docs/record.md)")
     env = info["environment"]

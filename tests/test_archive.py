@@ -455,7 +455,7 @@ def test_verify_names_config_fields_an_older_archive_predates():
     from sgim_repro.archive.verify import added_fields, verify
     from sgim_repro.datasets import load
 
-    arc = next(a for a in load("quick").archives() if a.path.parent.name == "sgim-acts-s0")
+    arc = next(a for a in load("quick@1").archives() if a.path.parent.name == "sgim-acts-s0")
     res = verify(arc.path.parent)
     assert not res.identical and res.first_difference is None
     assert any("predates" in c and "learner.young_interest='zero'" in c and "alone" in c for c in res.causes)

@@ -260,29 +260,26 @@ def test_claims_out_writes_what_json_prints(tmp_path):
 
 
 def test_inspect_names_the_record_schema_and_its_clock(tmp_path):
-    """A schema-3 run and a schema-1 archive (the shipped quick dataset's) each say their version and clock."""
+    """A schema-4 run and a schema-1 archive (the shipped quick@1 dataset's) each say their version and clock."""
     from sgim_repro.datasets import load
     from sgim_repro.experiment import RunConfig
     from sgim_repro.runner import run_to_dir
 
     new = run_to_dir(RunConfig(movements=30, eval_every=10), 0, tmp_path).path
-    old = load("quick").path / "random-s0"
+    old = load("quick@1").path / "random-s0"
     res = runner.invoke(app, ["inspect", str(new)])
     assert res.exit_code == 0, res.output
-    assert "schema           3 (log_time = movement index x 1 ms; float vectors packed: base64" in res.output
+    assert "schema           4 (as 3; movement fields named movements_before/after; the tables attached" in res.output
     res = runner.invoke(app, ["inspect", str(old)])
     assert res.exit_code == 0, res.output
     assert "schema           1 (log_time = movement index (read as ns" in res.output
     assert json.loads(runner.invoke(app, ["inspect", str(old), "--json"]).output)["schema_version"] == 1
 
 
-@pytest.mark.parametrize("built", [True, False])
-def test_version_says_whether_the_c_extension_was_built(monkeypatch, built):
+def test_version_says_the_record_schema():
     from sgim_repro import __version__
-    from sgim_repro.archive import columns
+    from sgim_repro.events import SCHEMA_VERSION
 
-    monkeypatch.setattr(columns, "SCAN", object() if built else None)
     res = runner.invoke(app, ["--version"])
     assert res.exit_code == 0
-    assert res.output.startswith(f"sgim-repro {__version__} (with the C extension") == built
-    assert ("without (no C compiler at install" in res.output) == (not built)
+    assert res.output.strip() == f"sgim-repro {__version__} (record schema {SCHEMA_VERSION})"
