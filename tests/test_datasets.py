@@ -147,13 +147,17 @@ def test_an_interrupted_transfer_is_retried_and_never_left_half_written(tar, ser
     assert not [p for p in (folder.parent / ".downloads").iterdir() if p.name.startswith("tmp")]
 
 
-def test_the_shipped_quick_dataset_works_offline():
-    entry = next(e for e in registry() if e["name"] == "quick")
-    assert entry["urls"] == ["package:quick-1.tar"]
-    ds = load("quick")
+@pytest.mark.parametrize("version", ["1", "2"])
+def test_the_shipped_quick_dataset_works_offline(version):
+    """Both versions ship: quick@1 (record schema 1) and quick@2 (schema 4, the default: the newest)."""
+    entry = next(e for e in registry() if e["name"] == "quick" and e["version"] == version)
+    assert entry["urls"] == [f"package:quick-{version}.tar"]
+    ds = load(f"quick@{version}")
     runs = ds.table("runs")
     assert runs.height == 72 and sorted(set(runs["seed"].to_list())) == list(range(8))
     assert set(runs["movements"].to_list()) == {2000} and runs["complete"].all()
+    assert {a.started().schema_version for a in ds.archives()} == {1 if version == "1" else 4}
+    assert load("quick").index["version"] == "2"
 
 
 def test_dataset_cli(tar, tmp_path):
@@ -368,7 +372,7 @@ def test_registry_entries_are_normalised_duplicates_listed_once_and_unknown_keys
     c = _write_registry(sandbox / "c.json", {"datasets": []})
     monkeypatch.setenv("SGIM_REPRO_REGISTRY", os.pathsep.join(map(str, (a, b, c))))
     specs = [f"{e['name']}@{e['version']}" for e in registry()]
-    assert specs == ["quick@1", "t@2", "t@10"]
+    assert specs == ["quick@1", "quick@2", "t@2", "t@10"]
     res = runner.invoke(app, ["dataset", "info", "t"])  # the newest by number: 10, not "2" > "10"
     assert res.exit_code == 0 and json.loads(res.stdout)["version"] == "10"
     res = runner.invoke(app, ["dataset", "list"])
@@ -854,12 +858,12 @@ def test_build_prints_a_registry_file_that_the_registry_reads_back(run_folder, s
     reg = sandbox / "mine.json"
     reg.write_text(res.stdout)  # saved as printed: `dataset build ... > mine.json`
     monkeypatch.setenv("SGIM_REPRO_REGISTRY", str(reg))
-    assert [e["name"] for e in registry()] == ["quick", "mine"]
+    assert [e["name"] for e in registry()] == ["quick", "quick", "mine"]
     assert runner.invoke(app, ["dataset", "fetch", "mine"]).exit_code == 0
     assert load("mine@3").table("runs").height == 4
     res = runner.invoke(app, ["dataset", "list"])
     lines = res.stdout.splitlines()
-    assert res.exit_code == 0 and len(lines) == 2, res.output
+    assert res.exit_code == 0 and len(lines) == 3, res.output
     assert len({line.index(" MB") for line in lines}) == 1, lines  # sizes right-aligned, descriptions after
 
 
@@ -885,5 +889,5 @@ def test_a_dataset_repr_is_one_short_line():
     text = repr(load("quick"))
     assert "\n" not in text and len(text) < 250, text
     assert text.startswith(
-        "<Dataset quick@1: 72 runs, algorithms 9 (emulation-1 ... sgim-acts), seeds 0-7, movements 2,000;"
+        "<Dataset quick@2: 72 runs, algorithms 9 (emulation-1 ... sgim-acts), seeds 0-7, movements 2,000;"
     )

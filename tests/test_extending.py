@@ -227,15 +227,23 @@ GOLDEN_V2 = {
     ("tabletop", "sgim-acts"): "240834bceec63d3cd9b51d6ecbd6bbec27507a2109bd1ca070348015578bca24",
     ("reach", "sagg-riac"): "ce23428a8ce7c41e47171146bcf30a11d231c374a2aa382cfbfbba1551c8946d",
 }
-#: The same runs in schema version 3 (float vectors packed), as ``run_to_dir`` first wrote them. A change here
-#: is a change of the record: it needs a new schema version.
+#: The same runs in schema version 3 (float vectors packed), as ``run_to_dir`` first wrote them (by
+#: ``McapSink(schema_version=3)`` since version 4).
 GOLDEN_V3 = {
     ("tabletop", "sgim-acts"): "22a7bc68dfad5f25f6a2d7b8e21aaa40b809ee555dfee252f30fb65326f48875",
     ("reach", "sagg-riac"): "d5845153533fe9502496d70492190237403b65753634cb7e9f28917112be66d7",
 }
 
 
-@pytest.mark.parametrize(("version", "golden"), [(1, GOLDEN), (2, GOLDEN_V2)])
+#: The same runs in schema version 4 (movement fields renamed, the columnar copy attached), as ``run_to_dir``
+#: first wrote them. A change here is a change of the record: it needs a new schema version.
+GOLDEN_V4 = {
+    ("tabletop", "sgim-acts"): "3e2e6cf3e651987e017efcf619b7f5f097049c61f2805498032be54736aad024",
+    ("reach", "sagg-riac"): "d5a4347e990981ed97dae4bc2e66c094636550a1177ae3da64f466b9b6218283",
+}
+
+
+@pytest.mark.parametrize(("version", "golden"), [(1, GOLDEN), (2, GOLDEN_V2), (3, GOLDEN_V3)])
 @pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN))
 def test_builtin_records_of_an_older_schema_are_byte_identical(tmp_path, env, algorithm, version, golden):
     from sgim_repro.archive.writer import McapSink
@@ -247,12 +255,12 @@ def test_builtin_records_of_an_older_schema_are_byte_identical(tmp_path, env, al
     assert hashlib.sha256((tmp_path / "old.mcap").read_bytes()).hexdigest() == golden[(env, algorithm)]
 
 
-@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V3))
+@pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V4))
 def test_builtin_records_in_the_current_schema_are_pinned(tmp_path, env, algorithm):
     from sgim_repro.runner import run_to_dir
 
     s = run_to_dir(RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100), 3, tmp_path)
-    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V3[(env, algorithm)]
+    assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V4[(env, algorithm)]
 
 
 def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypatch):

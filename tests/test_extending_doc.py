@@ -60,8 +60,8 @@ def test_the_extending_guide_runs_as_written(tmp_path):
     assert refused.returncode == 2 and "needs teachers" in refused.stderr and not (tmp_path / "refused").exists()
 
 
-#: Run in a child: the package's ``sgim_repro.learner.algorithms`` with the doc's folder appended to its path (as if the
-#: doc's module were in the source tree), then the doc's test; prints the config hashes of the paper's nine.
+#: Run in a child: the package's ``sgim_repro.learner.algorithms`` with the doc's folder appended to its path (as if
+#: the doc's module were in the source tree), then the doc's test; prints the config hashes of the paper's nine.
 MOUNT = """
 import importlib.util, json, sys
 spec = importlib.util.find_spec("sgim_repro.learner.algorithms")
@@ -97,7 +97,7 @@ def test_the_guides_algorithm_is_one_file_and_its_test(tmp_path):
     (module,) = [n for n in files if n.startswith("sgim_repro/learner/algorithms/")]
     (test,) = [n for n in files if n.startswith("tests/")]
     algorithm = re.search(r'AlgorithmSpec\(\n\s+"([^"]+)"', files[module]).group(1)
-    args = [str(tmp_path / "sgim_repro" / "algorithms"), str(tmp_path / "tests"), Path(test).stem, algorithm]
+    args = [str(tmp_path / "sgim_repro" / "learner" / "algorithms"), str(tmp_path / "tests"), Path(test).stem, algorithm]
     p = subprocess.run(
         [sys.executable, "-c", MOUNT, *args], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": ""}
     )

@@ -278,8 +278,8 @@ def test_a_foreign_record_is_one_clear_error_everywhere(recorded, tmp_path, case
                     errors.append(str(exc))
         if case == "huge budget":  # a valid record with an invalid config: an error where the config is read
             assert errors == [None, None]
-        elif case == "pretty JSON":  # the events are valid JSON of the schema; tables need one line each
-            assert errors[0] is None and str(f) in errors[1]
+        elif case == "pretty JSON":  # the events are valid JSON of the schema: their layout does not matter
+            assert errors == [None, None]
         else:
             assert all(e and str(f) in e and "\n" not in e for e in errors), errors
         for cmd in (["inspect", str(d)], ["verify", "-q", str(d)]):

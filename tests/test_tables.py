@@ -440,3 +440,48 @@ def test_a_damaged_message_is_named(edit, why):
     assert decoder("movement", 3)(good) == Movement(index=2, episode=0, policy=(1.0,), kind="throw", value=(1.0,))
     with pytest.raises(MessageError, match=why):
         decoder("movement", 3)(bad)
+
+
+# ----- a whole schema-4 archive's tables from its summary and copy alone ----------------------------------------
+def test_a_whole_archive_s_tables_come_from_its_summary_and_copy(runs, tmp_path, monkeypatch):
+    """No chunk but the first and last is decompressed (the start and end events), no message decoded: the
+    same tables as from every record."""
+    paths = [runs["sgim-acts"], runs["reach"]]
+    want = T.tables([R.read_archive(p) for p in paths])
+    monkeypatch.setattr(T, "read_archive", lambda p: pytest.fail(f"{p} read record by record"))
+    same_tables(T.tables(paths), want)
+    arc = R.read_archive_summary(paths[0])
+    assert arc.complete and arc.counts() == R.read_archive(paths[0]).counts() and not arc.raw
+
+
+def test_the_summary_path_vouches_only_for_whole_archives(runs, tmp_path):
+    """Cut, flipped or appended to anywhere: read_archive_summary says None, and the tables of the path and of
+    read_archive agree (tables or error); a whole schema-3 archive has no copy: read record by record."""
+    blob = runs["sgim-acts"].read_bytes()
+    p = tmp_path / "x" / "events.mcap"
+    p.parent.mkdir()
+    rng = random.Random(27)
+    cases = [blob + b"junk", blob + blob, blob[:-1], blob[: len(blob) // 2]]
+    for _ in range(120):
+        b = bytearray(blob)
+        b[rng.randrange(len(blob))] ^= rng.randrange(1, 256)
+        cases.append(bytes(b))
+    taken = 0
+    for case in cases:
+        p.write_bytes(case)
+        fast = R.read_archive_summary(p)
+        try:
+            want = T.tables([R.read_archive(p)])
+        except R.ArchiveError as exc:
+            assert fast is None or case == blob
+            with pytest.raises(R.ArchiveError) as got:
+                T.tables([p])
+            assert str(got.value) == str(exc)
+            continue
+        if fast is not None:
+            taken += 1
+            assert fast.complete and fast.counts() == R.read_archive(p).counts()
+        same_tables(T.tables([p]), want)
+    v3 = as_version(runs["sgim-acts"], 3, tmp_path / "v3")
+    assert copy_of(R.read_archive_summary(v3)) is None  # whole, but no copy: read record by record
+    assert taken == 0  # every byte is under a CRC, the magic or the footer's checks: no damaged file is taken

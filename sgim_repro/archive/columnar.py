@@ -23,6 +23,7 @@ from ..events import (
     Decision,
     Demonstration,
     EpisodeCompetence,
+    Evaluation,
     Event,
     InterestUpdate,
     Movement,
@@ -39,6 +40,15 @@ EVENT_TABLES: dict[str, type[Event]] = {
     "interest": InterestUpdate,
     "splits": RegionSplit,
 }
+#: The evaluations table's own columns (it is long: one row per (evaluation, kind), plus the kind ``mean``).
+EVALUATION_COLUMNS: dict[str, pl.DataType] = {
+    "movement": pl.Int64(),
+    "episode": pl.Int64(),
+    "kind": pl.String(),
+    "error": pl.Float64(),
+}
+#: The tables of the columnar copy: the event tables and the evaluations table.
+COPY_TABLES = (*EVENT_TABLES, "evaluations")
 #: The attachment that holds table ``name``'s columnar copy.
 ATTACHMENT = "tables/{name}.parquet"
 MEDIA_TYPE = "application/vnd.apache.parquet"
@@ -98,6 +108,17 @@ def _vectors(values: list[tuple[float, ...]]) -> pl.Series:
     return pl.Series(pl.from_arrow(pa.LargeListArray.from_arrays(pa.array(offsets), pa.array(flat))))
 
 
+def evaluations_frame(events: list[Evaluation]) -> pl.DataFrame:
+    """The evaluations table's own columns (:data:`EVALUATION_COLUMNS`) from evaluation events, in order: per
+    evaluation, one row per kind (sorted) and then ``mean``."""
+    rows = []
+    for e in events:
+        for kind, err in sorted(e.errors.items()):
+            rows.append((e.movements_after, e.episode, kind, err))
+        rows.append((e.movements_after, e.episode, "mean", e.mean_error))
+    return pl.DataFrame(rows, schema=EVALUATION_COLUMNS, orient="row")
+
+
 def to_parquet(df: pl.DataFrame) -> bytes:
     """A table's columnar copy: deterministic Parquet bytes (the same frame, the same bytes)."""
     buf = io.BytesIO()
@@ -105,8 +126,8 @@ def to_parquet(df: pl.DataFrame) -> bytes:
     return buf.getvalue()
 
 
-def from_parquet(data: bytes, cls: type[Event]) -> pl.DataFrame:
-    """A columnar copy read back, its schema checked against ``cls``'s.
+def from_parquet(data: bytes, cls: type[Event] | None) -> pl.DataFrame:
+    """A columnar copy read back, its schema checked against ``cls``'s (None: the evaluations table's).
 
     Raises:
         ValueError: not Parquet, or not this table's columns and types (in words).
@@ -117,10 +138,10 @@ def from_parquet(data: bytes, cls: type[Event]) -> pl.DataFrame:
         raise ValueError(
             f"not a Parquet table ({(str(exc).strip().splitlines() or [type(exc).__name__])[0]})"
         ) from None
-    want = event_schema(cls)
+    want = event_schema(cls) if cls is not None else EVALUATION_COLUMNS
     if dict(df.schema) != want:
         raise ValueError(f"its columns are {dict(df.schema)}, expected {want}")
-    for name in set(want) - nullable(cls):
+    for name in set(want) - (nullable(cls) if cls is not None else frozenset()):
         if df[name].null_count():
             raise ValueError(f"{name} is null in {df[name].null_count()} row(s)")
     return df
@@ -128,29 +149,29 @@ def from_parquet(data: bytes, cls: type[Event]) -> pl.DataFrame:
 
 def copy_of(arc: typing.Any) -> dict[str, pl.DataFrame] | None:
     """An archive's columnar copy (an :class:`~sgim_repro.archive.reader.Archive`'s attachments), each table
-    schema-checked and holding one row per message of its topic; None if it has none (schema 1 to 3, or a run
-    killed before its archive was closed), or if the file was cut before all of it (its messages then decide).
+    schema-checked and holding one row per message of its topic (the evaluations table: its evaluations'
+    rows); None if it has none (schema 1 to 3, or a run killed before its archive was closed), or if the file
+    was cut before all of it (its messages then decide).
 
     Raises:
         ValueError: a copy that is partial, is not Parquet, has other columns or types, or another number of rows.
     """
-    names = {n: ATTACHMENT.format(name=n) for n in EVENT_TABLES}
+    names = {n: ATTACHMENT.format(name=n) for n in COPY_TABLES}
     if not any(a in arc.attachments for a in names.values()):
         return None
     if arc.cut and not all(a in arc.attachments for a in names.values()):
         return None
     out = {}
     for name, att in names.items():
-        cls = EVENT_TABLES[name]
+        cls = EVENT_TABLES.get(name)
         if att not in arc.attachments:
             raise ValueError(f"its columnar copy is partial: no attachment {att!r}")
         try:
             df = from_parquet(arc.attachments[att], cls)
         except ValueError as exc:
             raise ValueError(f"its attachment {att!r}: {exc}") from None
-        if df.height != arc.count(cls.TOPIC):
-            raise ValueError(
-                f"its attachment {att!r} has {df.height} rows for {arc.count(cls.TOPIC)} {cls.TOPIC} messages"
-            )
+        topic, rows = (cls.TOPIC, df.height) if cls else ("evaluation", df.select("movement", "episode").n_unique())
+        if rows != arc.count(topic):
+            raise ValueError(f"its attachment {att!r} has {rows} rows for {arc.count(topic)} {topic} messages")
         out[name] = df
     return out

@@ -41,7 +41,7 @@ from mcap.exceptions import EndOfFile
 from mcap.records import Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from ..events import TOPICS, Event, MessageError, RunFinished, RunStarted, decoder, json_schema
+from ..events import TOPICS, Evaluation, Event, MessageError, RunFinished, RunStarted, decoder, json_schema
 from .walk import walk
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -188,7 +188,7 @@ class Archive:
         for topic in (RunStarted.TOPIC, RunFinished.TOPIC):
             if self.count(topic) > 1:
                 raise ArchiveError(f"{self.path}: {self.count(topic)} {topic} events (a run has one)")
-        from .columnar import EVENT_TABLES, copy_of, frame
+        from .columnar import EVENT_TABLES, copy_of, evaluations_frame, frame
 
         decoded = {topic: self.decoded(topic) for topic in self.raw}
         try:
@@ -196,8 +196,9 @@ class Archive:
         except ValueError as exc:
             raise ArchiveError(f"{self.path}: {exc}") from None
         for name, df in (copy or {}).items():
-            cls = EVENT_TABLES[name]
-            if not df.equals(frame(cls, decoded.get(cls.TOPIC, []))):
+            cls = EVENT_TABLES.get(name, Evaluation)
+            events = decoded.get(cls.TOPIC, [])
+            if not df.equals(frame(cls, events) if name in EVENT_TABLES else evaluations_frame(events)):
                 raise ArchiveError(f"{self.path}: its attachment's {name} table does not hold its {cls.TOPIC} messages")
 
     def started(self) -> RunStarted | None:
@@ -364,6 +365,82 @@ def read_archive_streaming(
     if w.truncated and len(mm) > 2 * len(MAGIC) and mm[-len(MAGIC) :] == MAGIC:
         raise _corrupt(p, "its records end early although the file ends with the MCAP magic")
     return _finish(mm, p, w)
+
+
+_DATA_END = 1 + 8 + 4  # opcode, length, data_section_crc
+
+
+def read_archive_summary(path: str | Path, blob: bytes | None = None) -> Archive | None:
+    """A whole, complete archive read from its summary alone, for its tables (schema 4's): the columnar copy's
+    attachments, each topic's count (the summary's statistics) and the start and end events (from the chunks
+    that hold them, found by the chunk indexes: the others are not decompressed). Nothing is trusted unchecked:
+    the file must end with its footer and the MCAP magic, the footer, the data-end record and the summary must
+    be where the footer says, the summary must pass its CRC and the data section, every byte of every record
+    before the summary (chunks, attachments, metadata), its CRC, the header must be sgim-repro's and every
+    channel one of its topics, and the copy whole.
+
+    Returns None otherwise (anything damaged, cut, appended to, foreign, incomplete, or without a copy): read
+    it with :func:`read_archive`, whose verdict then stands. The archive returned has no messages but its start
+    and end events (:meth:`Archive.count` gives every topic's count).
+    """
+    from mcap.reader import SeekingReader
+
+    p = Path(path)
+    try:
+        blob = p.read_bytes() if blob is None else blob
+    except OSError:
+        return None
+    n = len(blob)
+    if n < 2 * len(MAGIC) + _FOOTER + _DATA_END or blob[: len(MAGIC)] != MAGIC or blob[-len(MAGIC) :] != MAGIC:
+        return None
+    end = n - len(MAGIC)
+    summary_start = int.from_bytes(blob[end - _FOOTER + 9 : end - _FOOTER + 17], "little")
+    de = summary_start - _DATA_END
+    if not len(MAGIC) <= de < summary_start <= end - _FOOTER:
+        return None
+    if blob[de] != 0x0F or blob[de + 1 : de + 9] != (4).to_bytes(8, "little"):
+        return None
+    data_crc = int.from_bytes(blob[de + 9 : de + 13], "little")
+    if not data_crc or zlib.crc32(memoryview(blob)[:de]) != data_crc:
+        return None
+    try:
+        footer = Footer(
+            summary_start=summary_start,
+            summary_offset_start=int.from_bytes(blob[end - _FOOTER + 17 : end - _FOOTER + 25], "little"),
+            summary_crc=int.from_bytes(blob[end - 4 : end], "little"),
+        )
+        _check_footer(p, blob, footer, end, summary_start)
+        if not footer.summary_crc:
+            return None
+        reader = SeekingReader(io.BytesIO(blob), validate_crcs=True)
+        header, summary = reader.get_header(), reader.get_summary()
+        if header.profile != PROFILE or summary is None or summary.statistics is None:
+            return None
+        arc = Archive(p)
+        topics = {}
+        for ch in summary.channels.values():
+            why, form = _foreign_channel(ch, summary.schemas.get(ch.schema_id))
+            if why:
+                return None
+            arc.forms[ch.topic], topics[ch.id] = form, ch.topic
+        counts = dict.fromkeys(TOPICS, 0)
+        for cid, count in summary.statistics.channel_message_counts.items():
+            counts[topics[cid]] += count
+        if counts[RunStarted.TOPIC] != 1 or counts[RunFinished.TOPIC] != 1:
+            return None
+        ends = {RunStarted.TOPIC: b"", RunFinished.TOPIC: b""}
+        for _, ch, msg in reader.iter_messages(topics=list(ends), log_time_order=False):
+            ends[ch.topic] = bytes(msg.data)
+        arc.attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+        arc.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+    except Exception:  # noqa: BLE001 - whatever the summary walk makes of a file, read_archive decides
+        return None
+    if not all(ends.values()) or "interrupted" in arc.metadata:
+        return None
+    arc._streamed = {t: (c, ends.get(t, b"")) for t, c in counts.items() if c}
+    arc.n_events = summary.statistics.message_count
+    arc.complete = True
+    return arc
 
 
 def _reference_walk(blob: bytes, p: Path) -> _Walk:

@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from .columnar import EVENT_TABLES, copy_of, event_schema, frame
-from .reader import Archive, ArchiveError, read_archive
+from .columnar import EVALUATION_COLUMNS, EVENT_TABLES, copy_of, evaluations_frame, event_schema, frame
+from .reader import Archive, ArchiveError, read_archive, read_archive_summary
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
@@ -51,13 +51,7 @@ RUNS_SCHEMA = {
     "episodes": pl.Int64,
     "final_mean_error": pl.Float64,
 }
-EVALUATIONS_SCHEMA = {
-    **KEY_COLUMNS,
-    "movement": pl.Int64,
-    "episode": pl.Int64,
-    "kind": pl.String,
-    "error": pl.Float64,
-}
+EVALUATIONS_SCHEMA = {**KEY_COLUMNS, **EVALUATION_COLUMNS}
 
 
 def schemas() -> dict[str, dict[str, pl.DataType]]:
@@ -104,15 +98,17 @@ class _Builder:
         self.algorithms: list[str | None] = []
         self.seeds: list[int | None] = []
         self.runs: list[dict] = []
-        self.evals: list[tuple] = []
+        self.evals: list[pl.DataFrame] = []
+        self.eval_codes: list[np.ndarray] = []
 
-    def add(self, arc: Archive) -> None:
+    def add(self, arc: Archive, copy: dict[str, pl.DataFrame] | None = None) -> None:
         k = len(self.bases)
         st = arc.started()  # a start event that does not decode is the first error
-        try:
-            copy = copy_of(arc)
-        except ValueError as exc:
-            raise ArchiveError(f"{arc.path}: {exc}") from None
+        if copy is None:
+            try:
+                copy = copy_of(arc)
+            except ValueError as exc:
+                raise ArchiveError(f"{arc.path}: {exc}") from None
         for name, cls in self.events.items():
             df = copy[name] if copy is not None else frame(cls, arc.decoded(cls.TOPIC))
             self.parts[name].append(df)
@@ -121,10 +117,9 @@ class _Builder:
         self.hashes.append(st.config_hash if st else None)
         self.algorithms.append(st.algorithm if st else None)
         self.seeds.append(st.seed if st else None)
-        for e in arc.decoded("evaluation"):
-            for kind, err in sorted(e.errors.items()):
-                self.evals.append((k, e.movements_after, e.episode, kind, err))
-            self.evals.append((k, e.movements_after, e.episode, "mean", e.mean_error))
+        ev = copy["evaluations"] if copy is not None else evaluations_frame(arc.decoded("evaluation"))
+        self.evals.append(ev)
+        self.eval_codes.append(np.full(ev.height, k, np.int64))
         fin = arc.decode("run_finished", 0) if arc.count("run_finished") else None
         self.runs.append(
             {
@@ -151,9 +146,11 @@ class _Builder:
                 continue
             df = pl.concat(self.parts[name])
             out[name] = pl.concat([keys[np.concatenate(self.codes[name])], df], how="horizontal")
-        rest = {k: v for k, v in sch["evaluations"].items() if k not in KEY_COLUMNS}
-        ev = pl.DataFrame(self.evals, schema={"@arc": pl.Int64, **rest}, orient="row")
-        out["evaluations"] = pl.concat([keys[ev["@arc"].to_numpy()], ev.drop("@arc")], how="horizontal")
+        if self.evals:
+            codes = np.concatenate(self.eval_codes)
+            out["evaluations"] = pl.concat([keys[codes], pl.concat(self.evals)], how="horizontal")
+        else:
+            out["evaluations"] = pl.DataFrame(schema=sch["evaluations"])
         return {n: out[n] for n in TABLE_NAMES if n in out}
 
 
@@ -162,7 +159,10 @@ def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None 
 
     ``only``: build just these tables (``runs`` and ``evaluations`` are always built). ``archives`` is read
     once, in order, one archive at a time (a generator that reads each lazily keeps one in memory besides the
-    tables); an item may be an archive's path (read with :func:`~sgim_repro.archive.reader.read_archive`).
+    tables); an item may be an archive's path: a whole schema-4 archive is then read from its summary and its
+    columnar copy alone, its chunks CRC-checked but not decompressed (but the two that hold its start and end
+    events); any other, record by record (:func:`~sgim_repro.archive.reader.read_archive`). The tables are the
+    same either way.
 
     Raises:
         ValueError: an unknown table name in ``only``.
@@ -176,5 +176,22 @@ def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None 
         )
     b = _Builder(want)
     for arc in archives:
-        b.add(arc if isinstance(arc, Archive) else read_archive(Path(arc)))
+        if isinstance(arc, Archive):
+            b.add(arc)
+        else:
+            b.add(*_read(Path(arc)))
     return b.finish()
+
+
+def _read(path: Path) -> tuple[Archive, dict[str, pl.DataFrame] | None]:
+    """An archive's file for its tables: from its summary and columnar copy alone where they are whole and
+    check out (:func:`~sgim_repro.archive.reader.read_archive_summary`), else read record by record."""
+    arc = read_archive_summary(path)
+    if arc is not None:
+        try:
+            copy = copy_of(arc)
+        except ValueError:
+            copy = None
+        if copy is not None:
+            return arc, copy
+    return read_archive(path), None

@@ -36,13 +36,14 @@ from ..events import (
     READABLE_SCHEMA_VERSIONS,
     SCHEMA_VERSION,
     VECTOR_ENCODING,
+    Evaluation,
     Event,
     Movement,
     RunStarted,
     json_schema,
     message_fields,
 )
-from .columnar import ATTACHMENT, EVENT_TABLES, MEDIA_TYPE, frame, to_parquet
+from .columnar import ATTACHMENT, EVENT_TABLES, MEDIA_TYPE, evaluations_frame, frame, to_parquet
 
 PROFILE = "sgim-repro"
 CLOCK = "log_time = publish_time = movement index x 1 ms from time 0 (a logical clock, not wall-clock time)"
@@ -59,6 +60,10 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[dist] = "not installed"
     return out
+
+
+def _frame(name: str, events: list[Event]) -> pl.DataFrame:
+    return evaluations_frame(events) if name == "evaluations" else frame(EVENT_TABLES[name], events)
 
 
 class McapSink:
@@ -98,6 +103,8 @@ class McapSink:
         self._busy = False  # inside emit: if an exception stops it there, the chunk in progress is not trusted
         # the columnar copy (schema 4 on): per table, the events since the last flush and the frames before them
         self._tables = {cls.TOPIC: name for name, cls in EVENT_TABLES.items()} if schema_version >= 4 else {}
+        if self._tables:
+            self._tables[Evaluation.TOPIC] = "evaluations"
         self._pending: dict[str, list[Event]] = {t: [] for t in self._tables}
         self._frames: dict[str, list] = {t: [] for t in self._tables}
 
@@ -140,16 +147,15 @@ class McapSink:
         """The pending events into frames (so that a long run keeps columns, not a Python object per event)."""
         for topic, events in self._pending.items():
             if events:
-                self._frames[topic].append(frame(EVENT_TABLES[self._tables[topic]], events))
+                self._frames[topic].append(_frame(self._tables[topic], events))
                 self._pending[topic] = []
 
     def _attach(self) -> None:
-        """Each event table's columnar copy as an attachment (schema 4 on)."""
+        """Each table's columnar copy as an attachment (schema 4 on)."""
         self._columns()
         clock = self._clock * self._scale
         for topic, name in self._tables.items():
-            cls = EVENT_TABLES[name]
-            df = pl.concat(self._frames[topic]) if self._frames[topic] else frame(cls, [])
+            df = pl.concat(self._frames[topic]) if self._frames[topic] else _frame(name, [])
             self._w.add_attachment(
                 create_time=clock,
                 log_time=clock,
