@@ -32,7 +32,8 @@ from pathlib import Path
 import polars as pl
 
 from sgim_repro.archive import tables as archive_tables
-from sgim_repro.archive.reader import Archive, ArchiveError, read_archive, read_archive_bytes
+from sgim_repro.archive.columnar import ATTACHMENT, COPY_TABLES
+from sgim_repro.archive.reader import Archive, ArchiveError, read_archive, read_archive_bytes, read_archive_summary
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.config import canonical_json
 from sgim_repro.inputs import read_input
@@ -213,29 +214,34 @@ class Dataset:
             f"movements {', '.join(f'{m:,}' for m in moves) or '?'}; {self.path}>"
         )
 
-    def _read(self, r: dict, listed: dict) -> Archive:
+    def _read(self, r: dict, listed: dict, for_tables: bool = False) -> Archive:
         rel = f"{r['run']}/{ARCHIVE}"
         if rel not in listed:
             raise DatasetError(f"{self.path}/{INDEX}: run {show(r['run'])} has no hashed {ARCHIVE}")
         blob = read_verified(self.path, listed[rel], str(self.path))  # hashed as read: no window
+        if for_tables:  # a whole archive with its columnar copy: its summary and copy suffice
+            arc = read_archive_summary(self.path / rel, blob)
+            if arc is not None and all(ATTACHMENT.format(name=n) in arc.attachments for n in COPY_TABLES):
+                return arc
         try:
             return read_archive_bytes(blob, self.path / rel)
         except ArchiveError as exc:
             raise DatasetError(str(exc)) from None
 
-    def _each_archive(self) -> Iterator[Archive]:
+    def _each_archive(self, for_tables: bool = False) -> Iterator[Archive]:
         """The runs' archives in the index's order, none kept: each is read (and hashed) in a worker thread
-        while the one before is decoded (the hash, zstd and polars release the GIL); errors come in order."""
+        while the one before is decoded (the hash, zstd and polars release the GIL); errors come in order.
+        ``for_tables``: an archive with a whole columnar copy is read from its summary alone."""
         if self._archives is not None:
             yield from self._archives
             return
         listed = {e["path"]: e for e in self.index["files"]}
         runs = self.index["runs"]
         with ThreadPoolExecutor(1, thread_name_prefix="sgim-read") as pool:
-            ahead = pool.submit(self._read, runs[0], listed) if runs else None
+            ahead = pool.submit(self._read, runs[0], listed, for_tables) if runs else None
             for r in runs[1:]:
                 arc = ahead.result()
-                ahead = pool.submit(self._read, r, listed)
+                ahead = pool.submit(self._read, r, listed, for_tables)
                 yield arc
             if ahead is not None:
                 yield ahead.result()
@@ -302,7 +308,7 @@ class Dataset:
         return user_cache_dir() / "tables" / self.cache_key()[:32]
 
     def _build(self) -> dict[str, pl.DataFrame]:
-        return tables(self._each_archive())
+        return tables(self._each_archive(for_tables=True))
 
     def _keep(self, files: dict[str, Path]) -> dict[str, pl.DataFrame] | None:
         """The cached tables read into memory (None, with a warning, if one cannot be read after all)."""

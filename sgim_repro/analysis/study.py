@@ -131,11 +131,11 @@ def run_measures(point: Point) -> pl.DataFrame:
     ids = dict(zip((id(r) for r in point.records), run_ids([r.archive for r in point.records]), strict=True))
     for r in own:
         rid = ids[id(r)]
-        last = r.archive.message("evaluation", r.archive.count("evaluation") - 1)  # checked; no other topic built
-        for kind, err in last["errors"].items():
+        last = r.archive.decode("evaluation", r.archive.count("evaluation") - 1)  # checked; no other topic built
+        for kind, err in last.errors.items():
             rows.append((rid, r.algorithm, r.seed, f"final {kind} error", float(err)))
-        rows.append((rid, r.algorithm, r.seed, "final error", float(last["mean_error"])))
-        for kind, n in last["stored"].items():
+        rows.append((rid, r.algorithm, r.seed, "final error", float(last.mean_error)))
+        for kind, n in last.stored.items():
             rows.append((rid, r.algorithm, r.seed, f"stored {kind}s", float(n)))
     own_ids = {ids[id(r)] for r in own}
     ev = point.tables["evaluations"].join(point.tables["runs"].select("run", "movements"), on="run")
