@@ -9,8 +9,8 @@ cost of decoding a policy column from its JSON text against base64 float64.
    mcap-python compresses every chunk with ``zstandard.compress`` at level 3; the levels are measured by
    swapping that module attribute for this script's writer only (never done in sgim-repro itself).
 2. Decode: ``--decode`` policies of 10 random floats from their canonical JSON text (polars split and
-   cast, what ``archive/columns.py`` does) against base64 float64 (polars ``str.decode("base64")`` and
-   Python's ``b64decode``), each checked to round-trip exactly.
+   cast, what the tables' regex decoder did before record schema 4) against base64 float64 (polars
+   ``str.decode("base64")`` and Python's ``b64decode``), each checked to round-trip exactly.
 
     python -P benchmarks/bench_encodings.py [--movements 10000] [--decode 1000000]
 """

@@ -97,7 +97,12 @@ def test_the_guides_algorithm_is_one_file_and_its_test(tmp_path):
     (module,) = [n for n in files if n.startswith("sgim_repro/learner/algorithms/")]
     (test,) = [n for n in files if n.startswith("tests/")]
     algorithm = re.search(r'AlgorithmSpec\(\n\s+"([^"]+)"', files[module]).group(1)
-    args = [str(tmp_path / "sgim_repro" / "learner" / "algorithms"), str(tmp_path / "tests"), Path(test).stem, algorithm]
+    args = [
+        str(tmp_path / "sgim_repro" / "learner" / "algorithms"),
+        str(tmp_path / "tests"),
+        Path(test).stem,
+        algorithm,
+    ]
     p = subprocess.run(
         [sys.executable, "-c", MOUNT, *args], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": ""}
     )

@@ -276,9 +276,9 @@ def test_a_foreign_record_is_one_clear_error_everywhere(recorded, tmp_path, case
                     errors.append(None)
                 except ArchiveError as exc:
                     errors.append(str(exc))
-        if case == "huge budget":  # a valid record with an invalid config: an error where the config is read
-            assert errors == [None, None]
-        elif case == "pretty JSON":  # the events are valid JSON of the schema: their layout does not matter
+        # a valid record with an invalid config: an error where the config is read; pretty JSON: the events are
+        # valid JSON of the schema, whose layout does not matter
+        if case in ("huge budget", "pretty JSON"):
             assert errors == [None, None]
         else:
             assert all(e and str(f) in e and "\n" not in e for e in errors), errors
