@@ -24,8 +24,8 @@ def inspect_command(
 
     Example: sgim-repro inspect runs/sgim-acts-s0
     """
+    from sgim_repro.archive.columnar import RUN_FIELDS
     from sgim_repro.archive.reader import ArchiveError, read_archive
-    from sgim_repro.archive.tables import RUN_FIELDS
     from sgim_repro.archive.verify import archive_path, config_of, read_manifest
 
     path = archive_path(run)

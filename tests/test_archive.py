@@ -11,7 +11,7 @@ import polars as pl
 import pytest
 from mcap.reader import make_reader
 
-from sgim_repro.archive.columnar import EVENT_TABLES, to_parquet
+from sgim_repro.archive.columnar import COPY_TABLES, to_parquet
 from sgim_repro.archive.reader import ArchiveError, read_archive
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.archive.verify import verify
@@ -194,7 +194,7 @@ def test_version_4_renames_movement_and_stores_a_columnar_copy(recorded, tmp_pat
     v3 = _written(events, tmp_path / "v3" / "events.mcap", 3)
     a4, a3 = read_archive(path), read_archive(v3)
     assert set(RENAMED) <= {t for t, f in a4.forms.items() if f == 4} and not a3.attachments
-    assert sorted(a4.attachments) == sorted(f"tables/{n}.parquet" for n in EVENT_TABLES)
+    assert sorted(a4.attachments) == sorted(f"tables/{n}.parquet" for n in COPY_TABLES)
     d4, d3 = json.loads(a4.raw["decision"][0]), json.loads(a3.raw["decision"][0])
     assert d4.pop("movements_before") == d3.pop("movement") and d4 == d3
     e4, e3 = json.loads(a4.raw["episode"][0]), json.loads(a3.raw["episode"][0])
@@ -208,7 +208,7 @@ def test_version_4_renames_movement_and_stores_a_columnar_copy(recorded, tmp_pat
     assert (t4["episodes"]["movements_after"] == t4["episodes"]["movements"].cum_sum()).all()
     with open(path, "rb") as f:  # MCAP tools see the copy
         names = [a.name for a in make_reader(f).iter_attachments()]
-    assert names == [f"tables/{n}.parquet" for n in EVENT_TABLES]
+    assert names == [f"tables/{n}.parquet" for n in COPY_TABLES]
 
 
 def test_a_columnar_copy_that_differs_from_the_messages_is_caught(recorded):

@@ -23,7 +23,7 @@ from mcap.reader import make_reader
 
 from sgim_repro.archive import reader as R
 from sgim_repro.archive import tables as T
-from sgim_repro.archive.columnar import copy_of, event_schema
+from sgim_repro.archive.columnar import RUN_FIELDS, copy_of, event_schema
 from sgim_repro.archive.writer import McapSink
 from sgim_repro.datasets import build, load
 from sgim_repro.datasets import format as dsformat
@@ -89,7 +89,7 @@ def reference_tables(archives):
                 [
                     {
                         "run": rid,
-                        **{k: getattr(st, k) if st else None for k in T.RUN_FIELDS},
+                        **{k: getattr(st, k) if st else None for k in RUN_FIELDS},
                         "complete": arc.complete,
                         "movements": fin["movements"] if fin else len(arc.raw.get("movement", [])),
                         "episodes": fin["episodes"] if fin else len(arc.raw.get("episode", [])),

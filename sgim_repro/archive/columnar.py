@@ -2,9 +2,10 @@
 and the columnar copy a schema-4 archive stores (one Parquet attachment per table, written by
 :class:`~sgim_repro.archive.writer.McapSink`, read back by :mod:`~sgim_repro.archive.tables`).
 
-The copy is what the writer made of the very events it wrote as messages, with :func:`frame` (the function the
-reader applies to the decoded messages of an archive that has no copy): ``Archive.check`` (and so ``verify``)
-compares the two; the messages stay the source of truth.
+The copy is what the writer made of the very events it wrote as messages, with :func:`frame`,
+:func:`evaluations_frame` and :func:`run_frame` (the functions the reader applies to the decoded messages of an
+archive that has no copy): ``Archive.check`` (and so ``verify``) compares the two; the messages stay the source
+of truth.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from ..events import (
     InterestUpdate,
     Movement,
     RegionSplit,
+    RunFinished,
+    RunStarted,
     field_types,
 )
 
@@ -47,8 +50,25 @@ EVALUATION_COLUMNS: dict[str, pl.DataType] = {
     "kind": pl.String(),
     "error": pl.Float64(),
 }
-#: The tables of the columnar copy: the event tables and the evaluations table.
-COPY_TABLES = (*EVENT_TABLES, "evaluations")
+#: Fields of a run's start event that identify it (the runs table's, and `sgim-repro inspect`'s).
+RUN_FIELDS = ("algorithm", "seed", "config_hash", "world_key", "world_data_hash", "package_version")
+#: The run's own row in the copy: its start event's :data:`RUN_FIELDS`, and from its end event (or, for a run
+#: stopped early, its counts) the movements, episodes and final mean error (null).
+RUN_COLUMNS: dict[str, pl.DataType] = {
+    "algorithm": pl.String(),
+    "seed": pl.Int64(),
+    "config_hash": pl.String(),
+    "world_key": pl.String(),
+    "world_data_hash": pl.String(),
+    "package_version": pl.String(),
+    "movements": pl.Int64(),
+    "episodes": pl.Int64(),
+    "final_mean_error": pl.Float64(),
+}
+#: The tables of the columnar copy: the event tables, the evaluations table and the run's row.
+COPY_TABLES = (*EVENT_TABLES, "evaluations", "run")
+#: The copy's tables that are not an event type's: their columns.
+OTHER_COLUMNS = {"evaluations": EVALUATION_COLUMNS, "run": RUN_COLUMNS}
 #: The attachment that holds table ``name``'s columnar copy.
 ATTACHMENT = "tables/{name}.parquet"
 MEDIA_TYPE = "application/vnd.apache.parquet"
@@ -119,6 +139,18 @@ def evaluations_frame(events: list[Evaluation]) -> pl.DataFrame:
     return pl.DataFrame(rows, schema=EVALUATION_COLUMNS, orient="row")
 
 
+def run_frame(started: RunStarted | None, finished: RunFinished | None, movements: int, episodes: int) -> pl.DataFrame:
+    """The run's row (:data:`RUN_COLUMNS`): no row without a start event; ``movements`` and ``episodes`` (the
+    counts of their events) where it logged no end."""
+    if started is None:
+        return pl.DataFrame(schema=RUN_COLUMNS)
+    row = {f: getattr(started, f) for f in RUN_FIELDS}
+    row["movements"] = finished.movements if finished else movements
+    row["episodes"] = finished.episodes if finished else episodes
+    row["final_mean_error"] = finished.final_mean_error if finished else None
+    return pl.DataFrame([row], schema=RUN_COLUMNS)
+
+
 def to_parquet(df: pl.DataFrame) -> bytes:
     """A table's columnar copy: deterministic Parquet bytes (the same frame, the same bytes)."""
     buf = io.BytesIO()
@@ -126,8 +158,9 @@ def to_parquet(df: pl.DataFrame) -> bytes:
     return buf.getvalue()
 
 
-def from_parquet(data: bytes, cls: type[Event] | None) -> pl.DataFrame:
-    """A columnar copy read back, its schema checked against ``cls``'s (None: the evaluations table's).
+def from_parquet(data: bytes, cls: type[Event] | str) -> pl.DataFrame:
+    """A columnar copy read back, its schema checked against event type ``cls``'s (or table ``cls``'s, of
+    :data:`OTHER_COLUMNS`).
 
     Raises:
         ValueError: not Parquet, or not this table's columns and types (in words).
@@ -138,10 +171,11 @@ def from_parquet(data: bytes, cls: type[Event] | None) -> pl.DataFrame:
         raise ValueError(
             f"not a Parquet table ({(str(exc).strip().splitlines() or [type(exc).__name__])[0]})"
         ) from None
-    want = event_schema(cls) if cls is not None else EVALUATION_COLUMNS
+    event = not isinstance(cls, str)
+    want = event_schema(cls) if event else OTHER_COLUMNS[cls]
     if dict(df.schema) != want:
         raise ValueError(f"its columns are {dict(df.schema)}, expected {want}")
-    for name in set(want) - (nullable(cls) if cls is not None else frozenset()):
+    for name in set(want) - (nullable(cls) if event else {"final_mean_error"}):
         if df[name].null_count():
             raise ValueError(f"{name} is null in {df[name].null_count()} row(s)")
     return df
@@ -163,14 +197,17 @@ def copy_of(arc: typing.Any) -> dict[str, pl.DataFrame] | None:
         return None
     out = {}
     for name, att in names.items():
-        cls = EVENT_TABLES.get(name)
+        cls = EVENT_TABLES.get(name, name)
         if att not in arc.attachments:
             raise ValueError(f"its columnar copy is partial: no attachment {att!r}")
         try:
             df = from_parquet(arc.attachments[att], cls)
         except ValueError as exc:
             raise ValueError(f"its attachment {att!r}: {exc}") from None
-        topic, rows = (cls.TOPIC, df.height) if cls else ("evaluation", df.select("movement", "episode").n_unique())
+        if name == "evaluations":
+            topic, rows = "evaluation", df.select("movement", "episode").n_unique()
+        else:
+            topic, rows = (RunStarted.TOPIC, df.height) if name == "run" else (cls.TOPIC, df.height)
         if rows != arc.count(topic):
             raise ValueError(f"its attachment {att!r} has {rows} rows for {arc.count(topic)} {topic} messages")
         out[name] = df

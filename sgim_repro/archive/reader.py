@@ -188,7 +188,7 @@ class Archive:
         for topic in (RunStarted.TOPIC, RunFinished.TOPIC):
             if self.count(topic) > 1:
                 raise ArchiveError(f"{self.path}: {self.count(topic)} {topic} events (a run has one)")
-        from .columnar import EVENT_TABLES, copy_of, evaluations_frame, frame
+        from .columnar import EVENT_TABLES, copy_of, evaluations_frame, frame, run_frame
 
         decoded = {topic: self.decoded(topic) for topic in self.raw}
         try:
@@ -196,10 +196,16 @@ class Archive:
         except ValueError as exc:
             raise ArchiveError(f"{self.path}: {exc}") from None
         for name, df in (copy or {}).items():
-            cls = EVENT_TABLES.get(name, Evaluation)
-            events = decoded.get(cls.TOPIC, [])
-            if not df.equals(frame(cls, events) if name in EVENT_TABLES else evaluations_frame(events)):
-                raise ArchiveError(f"{self.path}: its attachment's {name} table does not hold its {cls.TOPIC} messages")
+            if name == "run":
+                st, fin = (decoded.get(t.TOPIC, [None])[0] for t in (RunStarted, RunFinished))
+                want, what = run_frame(st, fin, self.count("movement"), self.count("episode")), "start and end"
+            else:
+                cls = EVENT_TABLES.get(name, Evaluation)
+                events = decoded.get(cls.TOPIC, [])
+                want = frame(cls, events) if name in EVENT_TABLES else evaluations_frame(events)
+                what = cls.TOPIC
+            if not df.equals(want):
+                raise ArchiveError(f"{self.path}: its attachment's {name} table does not hold its {what} messages")
 
     def started(self) -> RunStarted | None:
         """The run's start event (config, seed, hashes), if present."""
@@ -372,16 +378,16 @@ _DATA_END = 1 + 8 + 4  # opcode, length, data_section_crc
 
 def read_archive_summary(path: str | Path, blob: bytes | None = None) -> Archive | None:
     """A whole, complete archive read from its summary alone, for its tables (schema 4's): the columnar copy's
-    attachments, each topic's count (the summary's statistics) and the start and end events (from the chunks
-    that hold them, found by the chunk indexes: the others are not decompressed). Nothing is trusted unchecked:
+    attachments and each topic's count (the summary's statistics); no chunk is decompressed. Nothing is
+    trusted unchecked:
     the file must end with its footer and the MCAP magic, the footer, the data-end record and the summary must
     be where the footer says, the summary must pass its CRC and the data section, every byte of every record
     before the summary (chunks, attachments, metadata), its CRC, the header must be sgim-repro's and every
     channel one of its topics, and the copy whole.
 
     Returns None otherwise (anything damaged, cut, appended to, foreign, incomplete, or without a copy): read
-    it with :func:`read_archive`, whose verdict then stands. The archive returned has no messages but its start
-    and end events (:meth:`Archive.count` gives every topic's count).
+    it with :func:`read_archive`, whose verdict then stands. The archive returned holds no message
+    (:meth:`Archive.count` gives every topic's count; its start and end are in the copy's ``run`` table).
     """
     from mcap.reader import SeekingReader
 
@@ -428,16 +434,13 @@ def read_archive_summary(path: str | Path, blob: bytes | None = None) -> Archive
             counts[topics[cid]] += count
         if counts[RunStarted.TOPIC] != 1 or counts[RunFinished.TOPIC] != 1:
             return None
-        ends = {RunStarted.TOPIC: b"", RunFinished.TOPIC: b""}
-        for _, ch, msg in reader.iter_messages(topics=list(ends), log_time_order=False):
-            ends[ch.topic] = bytes(msg.data)
         arc.attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
         arc.metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
     except Exception:  # noqa: BLE001 - whatever the summary walk makes of a file, read_archive decides
         return None
-    if not all(ends.values()) or "interrupted" in arc.metadata:
+    if "interrupted" in arc.metadata:
         return None
-    arc._streamed = {t: (c, ends.get(t, b"")) for t, c in counts.items() if c}
+    arc._streamed = {t: (c, b"") for t, c in counts.items() if c}
     arc.n_events = summary.statistics.message_count
     arc.complete = True
     return arc

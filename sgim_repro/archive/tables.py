@@ -25,15 +25,22 @@ from pathlib import Path
 import numpy as np
 import polars as pl
 
-from .columnar import EVALUATION_COLUMNS, EVENT_TABLES, copy_of, evaluations_frame, event_schema, frame
+from .columnar import (
+    EVALUATION_COLUMNS,
+    EVENT_TABLES,
+    RUN_COLUMNS,
+    copy_of,
+    evaluations_frame,
+    event_schema,
+    frame,
+    run_frame,
+)
 from .reader import Archive, ArchiveError, read_archive, read_archive_summary
 
 #: The version of the tables' code: anything that changes a table's content or schema bumps it (a cache of
 #: tables is keyed by it, with the archives' sha256).
 TABLE_VERSION = 4
 TABLE_NAMES = ("runs", *EVENT_TABLES, "evaluations")
-#: Fields of a run's start event that identify it (the runs table's, and `sgim-repro inspect`'s).
-RUN_FIELDS = ("algorithm", "seed", "config_hash", "world_key", "world_data_hash", "package_version")
 #: The columns every table starts with: the run and, from its start event, its algorithm and seed (null for
 #: an archive without one).
 KEY_COLUMNS: dict[str, pl.DataType] = {"run": pl.String(), "algorithm": pl.String(), "seed": pl.Int64()}
@@ -103,33 +110,36 @@ class _Builder:
 
     def add(self, arc: Archive, copy: dict[str, pl.DataFrame] | None = None) -> None:
         k = len(self.bases)
-        st = arc.started()  # a start event that does not decode is the first error
         if copy is None:
             try:
                 copy = copy_of(arc)
             except ValueError as exc:
                 raise ArchiveError(f"{arc.path}: {exc}") from None
+        if copy is not None:
+            rows = copy["run"].to_dicts()
+        else:
+            st = arc.started()  # a start event that does not decode is the first error
+            fin = arc.decode("run_finished", 0) if arc.count("run_finished") else None
+            rows = run_frame(st, fin, arc.count("movement"), arc.count("episode")).to_dicts()
+        # no start event: a row of its counts alone
+        run = (
+            rows[0]
+            if rows
+            else {**dict.fromkeys(RUN_COLUMNS), "movements": arc.count("movement"), "episodes": arc.count("episode")}
+        )
         for name, cls in self.events.items():
             df = copy[name] if copy is not None else frame(cls, arc.decoded(cls.TOPIC))
             self.parts[name].append(df)
             self.codes[name].append(np.full(df.height, k, np.int64))
-        self.bases.append(f"{st.algorithm}-s{st.seed}" if st else arc.path.parent.name)
-        self.hashes.append(st.config_hash if st else None)
-        self.algorithms.append(st.algorithm if st else None)
-        self.seeds.append(st.seed if st else None)
+        named = run["algorithm"] is not None
+        self.bases.append(f"{run['algorithm']}-s{run['seed']}" if named else arc.path.parent.name)
+        self.hashes.append(run["config_hash"])
+        self.algorithms.append(run["algorithm"])
+        self.seeds.append(run["seed"])
         ev = copy["evaluations"] if copy is not None else evaluations_frame(arc.decoded("evaluation"))
         self.evals.append(ev)
         self.eval_codes.append(np.full(ev.height, k, np.int64))
-        fin = arc.decode("run_finished", 0) if arc.count("run_finished") else None
-        self.runs.append(
-            {
-                **{f: getattr(st, f) if st else None for f in RUN_FIELDS},
-                "complete": arc.complete,
-                "movements": fin.movements if fin else arc.count("movement"),
-                "episodes": fin.episodes if fin else arc.count("episode"),
-                "final_mean_error": fin.final_mean_error if fin else None,
-            }
-        )
+        self.runs.append({**run, "complete": arc.complete})
 
     def finish(self) -> dict[str, pl.DataFrame]:
         sch = schemas()

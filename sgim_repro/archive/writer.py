@@ -36,14 +36,25 @@ from ..events import (
     READABLE_SCHEMA_VERSIONS,
     SCHEMA_VERSION,
     VECTOR_ENCODING,
+    EpisodeCompetence,
     Evaluation,
     Event,
     Movement,
+    RunFinished,
     RunStarted,
     json_schema,
     message_fields,
 )
-from .columnar import ATTACHMENT, EVENT_TABLES, MEDIA_TYPE, evaluations_frame, frame, to_parquet
+from .columnar import (
+    ATTACHMENT,
+    COPY_TABLES,
+    EVENT_TABLES,
+    MEDIA_TYPE,
+    evaluations_frame,
+    frame,
+    run_frame,
+    to_parquet,
+)
 
 PROFILE = "sgim-repro"
 CLOCK = "log_time = publish_time = movement index x 1 ms from time 0 (a logical clock, not wall-clock time)"
@@ -105,6 +116,8 @@ class McapSink:
         self._tables = {cls.TOPIC: name for name, cls in EVENT_TABLES.items()} if schema_version >= 4 else {}
         if self._tables:
             self._tables[Evaluation.TOPIC] = "evaluations"
+        self._ends: dict[str, Event] = {}  # the run's start and end events (the copy's run row)
+        self._counts = {Movement.TOPIC: 0, EpisodeCompetence.TOPIC: 0}
         self._pending: dict[str, list[Event]] = {t: [] for t in self._tables}
         self._frames: dict[str, list] = {t: [] for t in self._tables}
 
@@ -134,6 +147,10 @@ class McapSink:
         self._seq += 1
         if event.TOPIC in self._pending:
             self._pending[event.TOPIC].append(event)
+        if event.TOPIC in self._counts:
+            self._counts[event.TOPIC] += 1
+        elif isinstance(event, RunStarted | RunFinished):
+            self._ends[event.TOPIC] = event
         if isinstance(event, Movement):
             self._clock = event.index + 1
             self._since_flush += 1
@@ -152,16 +169,24 @@ class McapSink:
 
     def _attach(self) -> None:
         """Each table's columnar copy as an attachment (schema 4 on)."""
+        if not self._tables:
+            return
         self._columns()
         clock = self._clock * self._scale
-        for topic, name in self._tables.items():
-            df = pl.concat(self._frames[topic]) if self._frames[topic] else _frame(name, [])
+        copy = {n: pl.concat(self._frames[t]) if self._frames[t] else _frame(n, []) for t, n in self._tables.items()}
+        copy["run"] = run_frame(
+            self._ends.get(RunStarted.TOPIC),
+            self._ends.get(RunFinished.TOPIC),
+            self._counts[Movement.TOPIC],
+            self._counts[EpisodeCompetence.TOPIC],
+        )
+        for name in COPY_TABLES:
             self._w.add_attachment(
                 create_time=clock,
                 log_time=clock,
                 name=ATTACHMENT.format(name=name),
                 media_type=MEDIA_TYPE,
-                data=to_parquet(df),
+                data=to_parquet(copy[name]),
             )
 
     def close(self) -> None:
