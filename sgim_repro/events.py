@@ -248,7 +248,12 @@ TOPICS: dict[str, type[Event]] = {t.TOPIC: t for t in EVENT_TYPES}
 # ----- the record's forms: what each schema version writes, and how it is read back ----------------------------
 def field_types(cls: type[Event]) -> dict[str, Any]:
     """``cls``'s fields and their (resolved) types, in declaration order."""
-    return {f.name: f.type for f in msgspec.structs.fields(cls)}
+    return dict(_field_types(cls))
+
+
+@cache
+def _field_types(cls: type[Event]) -> tuple[tuple[str, Any], ...]:
+    return tuple((f.name, f.type) for f in msgspec.structs.fields(cls))
 
 
 @cache
