@@ -339,6 +339,19 @@ class MessageError(ValueError):
 
 
 @cache
+def wire_type(topic: str, version: int) -> type:
+    """The struct of ``topic``'s messages as schema ``version`` writes them (its names, packed vectors as
+    strings from version 3), for msgspec to decode and check: every field required, none unknown."""
+    cls = TOPICS[topic]
+    names = wire_names(topic, version)
+    return msgspec.defstruct(
+        f"{cls.__name__}V{version}",
+        [(names[n], _wire_type(tp, version >= PACKED_VECTORS)) for n, tp in field_types(cls).items()],
+        forbid_unknown_fields=True,
+    )
+
+
+@cache
 def decoder(topic: str, version: int):
     """A function from one of ``topic``'s messages (JSON bytes, as schema ``version`` writes them) to its event:
     every field present, none unknown, each of its declared type (numbers finite; schema 3's packed vectors
@@ -351,12 +364,7 @@ def decoder(topic: str, version: int):
     cls = TOPICS[topic]
     packed = version >= PACKED_VECTORS
     names = wire_names(topic, version)
-    wire = msgspec.defstruct(
-        f"{cls.__name__}V{version}",
-        [(names[n], _wire_type(tp, packed)) for n, tp in field_types(cls).items()],
-        forbid_unknown_fields=True,
-    )
-    dec = msgspec.json.Decoder(wire)
+    dec = msgspec.json.Decoder(wire_type(topic, version))
     pairs = tuple((n, names[n]) for n in cls.__struct_fields__)
     vectors = frozenset(vector_fields(cls)) if packed else frozenset()
 

@@ -485,3 +485,30 @@ def test_the_summary_path_vouches_only_for_whole_archives(runs, tmp_path):
     v3 = as_version(runs["sgim-acts"], 3, tmp_path / "v3")
     assert copy_of(R.read_archive_summary(v3)) is None  # whole, but no copy: read record by record
     assert taken == 0  # every byte is under a CRC, the magic or the footer's checks: no damaged file is taken
+
+
+@pytest.mark.parametrize("version", [1, 3])
+def test_messages_decode_in_bulk_as_one_by_one(runs, tmp_path, version):
+    """The bulk decoder (one msgspec call, vectors unpacked by numpy) gives the per-message decoder's frame,
+    and hands over (None) where a message does not match, for the per-message decoder to name it."""
+    from sgim_repro.archive.columnar import frame, messages_frame
+
+    arc = R.read_archive(as_version(runs["sgim-acts"], version, tmp_path / f"v{version}"))
+    for cls in T.EVENT_TABLES.values():
+        raws = arc.message_bytes(cls.TOPIC)
+        assert messages_frame(cls, raws, version).equals(frame(cls, arc.decoded(cls.TOPIC))), cls.TOPIC
+    vecs = [(0.1, -0.0, 5e-324), (), (7.0,) * 12, (1.0,)]
+    mixed = messages_frame(Movement, [_packed_movement(i, v, v[:1]) for i, v in enumerate(vecs)], 3)
+    assert mixed["policy"].to_list() == [list(v) for v in vecs] and mixed["value"].to_list() == [
+        list(v[:1]) for v in vecs
+    ]
+    good = [_packed_movement(i, (1.0,), (1.0,)) for i in range(4)]
+    for edit in (
+        lambda m: m.replace(b'"policy":"', b'"policy":"!'),  # not base64
+        lambda m: m.replace(b'"policy":"', b'"policy":"AAAA'),  # not whole float64s
+        lambda m: m.replace(b'"value":"AAAAAAAA8D8="', b'"value":"AAAAAAAA8H8="'),  # +inf
+        lambda m: m.replace(b'"value":"AAAAAAAA8D8="', b'"value":"AAAAAAAA8D9="'),  # padding bits
+        lambda m: m.replace(b'"index":2', b'"index":2.5'),
+    ):
+        bad = [*good[:2], edit(good[2]), good[3]]
+        assert bad[2] != good[2] and messages_frame(Movement, bad, 3) is None

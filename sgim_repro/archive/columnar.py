@@ -16,11 +16,13 @@ import types
 import typing
 from functools import cache
 
+import msgspec
 import numpy as np
 import polars as pl
 import pyarrow as pa
 
 from ..events import (
+    PACKED_VECTORS,
     Decision,
     Demonstration,
     EpisodeCompetence,
@@ -32,6 +34,8 @@ from ..events import (
     RunFinished,
     RunStarted,
     field_types,
+    wire_names,
+    wire_type,
 )
 
 #: table name -> event type (the evaluations and runs tables are built from their events by ``tables``)
@@ -126,6 +130,64 @@ def _vectors(values: list[tuple[float, ...]]) -> pl.Series:
     np.cumsum(lens, out=offsets[1:])
     flat = np.fromiter(itertools.chain.from_iterable(values), np.float64, int(offsets[-1]))
     return pl.Series(pl.from_arrow(pa.LargeListArray.from_arrays(pa.array(offsets), pa.array(flat))))
+
+
+def messages_frame(cls: type[Event], messages: list[bytes], version: int) -> pl.DataFrame | None:
+    """The frame :func:`frame` gives of these messages' events (schema ``version``'s JSON), decoded in one
+    msgspec call and the packed vectors unpacked in bulk (numpy), without a Python object per value; None if
+    any message does not match (then the per-message decoder, :func:`~sgim_repro.events.decoder`, says which
+    and why)."""
+    schema = event_schema(cls)
+    names = wire_names(cls.TOPIC, version)
+    try:
+        rows = msgspec.json.decode(b"[" + b",".join(messages) + b"]", type=list[wire_type(cls.TOPIC, version)])
+    except msgspec.DecodeError:
+        return None
+    cols = {}
+    for name, dtype in schema.items():
+        values = [getattr(r, names[name]) for r in rows]
+        if dtype != pl.List(pl.Float64()):
+            cols[name] = pl.Series(name, values, dtype)
+        elif version < PACKED_VECTORS:
+            cols[name] = _vectors(values)
+        else:
+            col = _unpacked(values)
+            if col is None:
+                return None
+            cols[name] = col
+    return pl.DataFrame(cols, schema=schema)
+
+
+def _unpacked(texts: list[str]) -> pl.Series | None:
+    """Schema 3's packed vectors (:func:`~sgim_repro.events.pack_vector`) as a List(Float64) column, in bulk;
+    None if one is not canonical base64 of whole, finite float64s."""
+    s = pl.Series(texts, dtype=pl.String())
+    try:
+        raw = s.str.decode("base64")
+    except pl.exceptions.PolarsError:
+        return None
+    if raw.null_count() or not raw.bin.encode("base64").equals(s):
+        return None
+    lens = raw.bin.size().to_numpy().astype(np.int64)
+    if (lens % 8).any():
+        return None
+    n = lens // 8
+    flat = np.frombuffer(b"".join(raw.to_list()), np.uint8)
+    start = np.zeros(len(n) + 1, np.int64)
+    np.cumsum(lens, out=start[1:])
+    out = np.empty(int(n.sum()), np.float64)
+    offsets = np.zeros(len(n) + 1, np.int64)
+    np.cumsum(n, out=offsets[1:])
+    for k in np.unique(n).tolist():
+        if k == 0:
+            continue
+        rows = np.flatnonzero(n == k)
+        planes = flat[(start[rows, None] + np.arange(8 * k)).ravel()].reshape(len(rows), 8, k)
+        values = np.ascontiguousarray(planes.transpose(0, 2, 1)).view("<f8").reshape(len(rows), k)
+        out[(offsets[rows, None] + np.arange(k)).ravel()] = values.ravel()
+    if not np.isfinite(out).all():
+        return None
+    return pl.Series(pl.from_arrow(pa.LargeListArray.from_arrays(pa.array(offsets), pa.array(out))))
 
 
 def evaluations_frame(events: list[Evaluation]) -> pl.DataFrame:

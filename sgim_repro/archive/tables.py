@@ -33,6 +33,7 @@ from .columnar import (
     evaluations_frame,
     event_schema,
     frame,
+    messages_frame,
     run_frame,
 )
 from .reader import Archive, ArchiveError, read_archive, read_archive_summary
@@ -128,7 +129,7 @@ class _Builder:
             else {**dict.fromkeys(RUN_COLUMNS), "movements": arc.count("movement"), "episodes": arc.count("episode")}
         )
         for name, cls in self.events.items():
-            df = copy[name] if copy is not None else frame(cls, arc.decoded(cls.TOPIC))
+            df = copy[name] if copy is not None else _from_messages(arc, cls)
             self.parts[name].append(df)
             self.codes[name].append(np.full(df.height, k, np.int64))
         named = run["algorithm"] is not None
@@ -191,6 +192,16 @@ def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None 
         else:
             b.add(*_read(Path(arc)))
     return b.finish()
+
+
+def _from_messages(arc: Archive, cls: type) -> pl.DataFrame:
+    """An event table from an archive's messages: in bulk (:func:`~sgim_repro.archive.columnar.messages_frame`),
+    or, if a message does not match, decoded one by one, which names it (or, should they all decode after all,
+    gives the same frame)."""
+    df = (
+        messages_frame(cls, arc.message_bytes(cls.TOPIC), arc.forms.get(cls.TOPIC, 2)) if arc.count(cls.TOPIC) else None
+    )
+    return df if df is not None else frame(cls, arc.decoded(cls.TOPIC))
 
 
 def _read(path: Path) -> tuple[Archive, dict[str, pl.DataFrame] | None]:
