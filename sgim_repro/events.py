@@ -18,6 +18,7 @@ from functools import cache
 from typing import Annotated, Any, ClassVar
 
 import msgspec
+import numpy as np
 
 SCHEMA_VERSION = 4
 """The record's version, written by default.
@@ -88,13 +89,10 @@ def unpack_vector(text: str) -> list[float]:
     if len(planes) % 8:
         raise ValueError(f"{len(planes)} bytes, not a whole number of float64s (8 bytes each)")
     n = len(planes) // 8
-    raw = bytearray(len(planes))
-    for j in range(8):
-        raw[j::8] = planes[j * n : (j + 1) * n]
-    out = list(struct.unpack(f"<{n}d", raw))
-    if not all(map(math.isfinite, out)):
+    out = np.frombuffer(planes, np.uint8).reshape(8, n).T.copy().view("<f8").ravel()
+    if not np.isfinite(out).all():
         raise ValueError("a value is not finite")
-    return out
+    return out.tolist()
 
 
 class Event(msgspec.Struct, frozen=True, kw_only=True):

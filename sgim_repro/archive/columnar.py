@@ -247,30 +247,31 @@ def copy_of(arc: typing.Any) -> dict[str, pl.DataFrame] | None:
     """An archive's columnar copy (an :class:`~sgim_repro.archive.reader.Archive`'s attachments), each table
     schema-checked and holding one row per message of its topic (the evaluations table: its evaluations'
     rows); None if it has none (schema 1 to 3, or a run killed before its archive was closed), or if the file
-    was cut before all of it (its messages then decide).
+    was cut (its messages then decide).
 
     Raises:
         ValueError: a copy that is partial, is not Parquet, has other columns or types, or another number of rows.
     """
     names = {n: ATTACHMENT.format(name=n) for n in COPY_TABLES}
-    if not any(a in arc.attachments for a in names.values()):
-        return None
-    if arc.cut and not all(a in arc.attachments for a in names.values()):
-        return None
+    if arc.cut or not any(a in arc.attachments for a in names.values()):
+        return None  # a cut file's messages decide (its last chunk may follow the copy: the writer's order)
     out = {}
     for name, att in names.items():
         cls = EVENT_TABLES.get(name, name)
         if att not in arc.attachments:
-            raise ValueError(f"its columnar copy is partial: no attachment {att!r}")
+            raise ValueError(f"its columnar copy does not match its messages: it is partial (no attachment {att!r})")
         try:
             df = from_parquet(arc.attachments[att], cls)
         except ValueError as exc:
-            raise ValueError(f"its attachment {att!r}: {exc}") from None
+            raise ValueError(f"its columnar copy does not match its schema: attachment {att!r}: {exc}") from None
         if name == "evaluations":
             topic, rows = "evaluation", df.select("movement", "episode").n_unique()
         else:
             topic, rows = (RunStarted.TOPIC, df.height) if name == "run" else (cls.TOPIC, df.height)
         if rows != arc.count(topic):
-            raise ValueError(f"its attachment {att!r} has {rows} rows for {arc.count(topic)} {topic} messages")
+            raise ValueError(
+                f"its columnar copy does not match its messages: attachment {att!r} has {rows} rows for "
+                f"{arc.count(topic)} {topic} messages"
+            )
         out[name] = df
     return out

@@ -205,7 +205,10 @@ class Archive:
                 want = frame(cls, events) if name in EVENT_TABLES else evaluations_frame(events)
                 what = cls.TOPIC
             if not df.equals(want):
-                raise ArchiveError(f"{self.path}: its attachment's {name} table does not hold its {what} messages")
+                raise ArchiveError(
+                    f"{self.path}: its columnar copy does not match its messages: its {name} table does not hold "
+                    f"its {what} messages"
+                )
 
     def started(self) -> RunStarted | None:
         """The run's start event (config, seed, hashes), if present."""

@@ -189,8 +189,10 @@ def _walk(blob: bytes, view: memoryview, target: Any, passed: Callable[[int], No
         if length > LIMIT:
             raise Fallback
         body, end = pos + 9, pos + 9 + length
-        if end > n:
-            if op == Opcode.MESSAGE_INDEX or (op == Opcode.CHUNK and _cut_chunk(blob, body, length)):
+        if end > n:  # cut inside a message index, an attachment (the columnar copy) or a chunk's data: a cut file
+            if op in (Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT) or (
+                op == Opcode.CHUNK and _cut_chunk(blob, body, length)
+            ):
                 return True
             raise Fallback
         if op == Opcode.CHUNK:
