@@ -224,7 +224,7 @@ def run(args: argparse.Namespace) -> None:
     med = {k: statistics.median(v) for k, v in rounds.items()}
     size = sum(p.stat().st_size for p in paths)
     print(
-        f"{ds.name}@{ds.index.get('version', '?')}: {len(paths)} runs, {n_moves} movements, {walk(paths)} records, "
+        f"{ds.name}: {len(paths)} runs, {n_moves} movements, {walk(paths)} records, "
         f"archives {size / 1e6:.1f} MB, record schema {', '.join(map(str, versions))}"
     )
     print(f"  {'':44s} {'median s':>9s} {'x walk':>7s}   (all rounds)")
