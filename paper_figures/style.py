@@ -17,8 +17,10 @@ __all__ = [
     "Look",
     "algorithm_look",
     "algorithm_style",
+    "budget_note",
     "caption",
     "legend_handle",
+    "log_axis",
     "markevery",
     "new_figure",
     "save",
@@ -98,7 +100,45 @@ def legend_handle(name: str, label: str):
     return Line2D([], [], markevery=[1], label=label, **algorithm_look(name).line())
 
 
+#: Font size (pt) of the captions, legends and subtitles: legible in print at the figures' size.
+SMALL = 8.5
+#: Average width of a character of the caption's font (DejaVu Sans), in font sizes: a caption line holds the
+#: figure's width over this, less a margin.
+_CHAR_WIDTH = 0.53
+
+
 def caption(fig, text: str) -> None:
-    """Put ``text`` under the axes, reserving room for it in the constrained layout."""
-    fig.get_layout_engine().set(rect=(0.0, 0.045, 1.0, 0.955))
-    fig.text(0.01, 0.012, text, fontsize=6.5, va="bottom")
+    """Put ``text`` under the axes, wrapped to the figure's width at :data:`SMALL` points, reserving room for
+    its lines in the constrained layout (a narrow figure gets more lines, never a cut sentence)."""
+    import textwrap
+
+    width, height = fig.get_size_inches()
+    chars = int((width * 72 - 2 * 6) / (SMALL * _CHAR_WIDTH))
+    lines = textwrap.wrap(text, chars, break_on_hyphens=False)
+    room = (len(lines) * 1.3 * SMALL + 8) / 72 / height  # line spacing 1.3, margins: in figure fractions
+    fig.get_layout_engine().set(rect=(0.0, room, 1.0, 1.0 - room))
+    fig.text(6 / 72 / width, 4 / 72 / height, "\n".join(lines), fontsize=SMALL, va="bottom", linespacing=1.3)
+
+
+def log_axis(ax) -> None:
+    """A log y axis with labelled ticks at 1, 2 and 5 of every decade (``0.01 0.02 0.05 0.1 ...``), grid at
+    each (unlabelled ticks at the other integers): a value can be read off the axis without counting lines."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax.yaxis.set_minor_locator(LogLocator(base=10.0, subs=(3.0, 4.0, 6.0, 7.0, 8.0, 9.0)))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.grid(alpha=0.3, which="major")
+
+
+def budget_note(movements: int, runs: list[int]) -> str:
+    """What the figure is drawn from, for the image itself: the protocol (the one whose budget the runs have,
+    as ``claims`` reads it; none for another budget), the budget and the runs per curve (n, the seeds)."""
+    from sgim_repro.analysis.runs import PROTOCOLS
+
+    protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == movements), None)
+    lo, hi = min(runs), max(runs)
+    n = f"n = {lo} seeds" if lo == hi else f"n = {lo}-{hi} seeds"
+    return ", ".join(x for x in (f"{protocol} protocol" if protocol else "", f"{movements:,} movements", n) if x)

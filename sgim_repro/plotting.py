@@ -5,19 +5,24 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def new_figure(width: float, height: float, ncols: int = 1, nrows: int = 1):
-    """A matplotlib Figure and its axes (a flat list, row by row); ``height`` is per row."""
+def new_figure(width: float, height: float, ncols: int = 1, nrows: int = 1, **subplots):
+    """A matplotlib Figure and its axes (a flat list, row by row); ``height`` is per row; ``subplots``:
+    keyword arguments of ``Figure.subplots`` (``sharey=True`` ...)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height * nrows), layout="constrained")
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+    axes = fig.subplots(nrows, ncols, squeeze=False, **subplots)
     return fig, [ax for row in axes for ax in row]
 
 
-def render(fig, dpi: int = 110) -> dict[str, bytes]:
+#: Resolution of the PNGs: 300 dpi, print quality (the SVG beside each is resolution-free).
+DPI = 300
+
+
+def render(fig, dpi: int = DPI) -> dict[str, bytes]:
     """The figure as PNG and SVG bytes (``{"png": ..., "svg": ...}``), with fixed metadata and SVG ids: the
     same figure, the same bytes."""
     import io
@@ -36,7 +41,7 @@ def render(fig, dpi: int = 110) -> dict[str, bytes]:
     return out
 
 
-def save(fig, out: Path, stem: str, dpi: int = 110) -> list[Path]:
+def save(fig, out: Path, stem: str, dpi: int = DPI) -> list[Path]:
     """Write ``stem.png`` and ``stem.svg`` (:func:`render`), each through a temporary and a rename: a link at
     either path is replaced, never written through, and a file is never left half-written."""
     from .storage import write_bytes_atomic

@@ -1,5 +1,5 @@
-"""Shared statistics: t intervals, one-sided rank tests with Holm's correction, trend tests, effect
-sizes and the seeds a test needs (docs/claims.md states how each is used).
+"""Shared statistics: t intervals (of a mean, or of a geometric mean on the log scale), one-sided rank
+tests with Holm's correction, trend tests, effect sizes and the seeds a test needs (docs/claims.md states how each is used).
 
 Pure functions of arrays; every random draw comes from an explicit ``numpy.random.Generator``.
 """
@@ -23,6 +23,22 @@ def mean_t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, f
         return m, m, m
     half = float(stats.t.ppf(0.5 + level / 2.0, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
     return m, m - half, m + half
+
+
+def log_t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """Geometric mean of ``x`` (shape (runs,), every value > 0) and the Student t interval of the mean of
+    ``log10(x)``, taken back to ``x``'s scale: ``10 ** (mean(log10 x) +- t(1 - a/2, n - 1) s / sqrt(n))``.
+
+    The interval of a positive quantity on a log axis: its bounds are positive and symmetric about the
+    geometric mean in log space. Returns (geometric mean, low, high); with one value, or none that differ,
+    the interval is the geometric mean. A value <= 0 (or not finite) is refused: it has no logarithm.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    bad = x[~(np.isfinite(x) & (x > 0))]
+    if len(bad):
+        raise ValueError(f"a log interval needs positive values; got {float(bad[0])!r}")
+    m, lo, hi = mean_t_interval(np.log10(x), level)
+    return float(10.0**m), float(10.0**lo), float(10.0**hi)
 
 
 def welch_interval(x: np.ndarray, y: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
