@@ -3,9 +3,11 @@
 
     python -P examples/learning_curves.py [--dataset quick] [--kind mean] [--out DIR]
 
-One row per (algorithm, movement): the mean error over the runs and its 95% Student t interval
-(mean +- t(0.975, runs - 1) sd / sqrt(runs)), for one kind (``mean``, the default: the mean over the kinds;
-or ``throw``, ``place``, ...): the curves of Fig. 3. ``--out DIR`` also writes learning_curves.csv and .png.
+One row per (algorithm, movement): the mean error over the runs, its geometric mean and the 95% Student t
+interval of the mean of log10(error) taken back to the error's scale (10 ** (m +- t(0.975, runs - 1) sd /
+sqrt(runs)), m and sd those of log10(error): above 0, as a log axis needs), for one kind (``mean``, the
+default: the mean over the kinds; or ``throw``, ``place``, ...): the curves of Fig. 3. ``--out DIR`` also
+writes learning_curves.csv and .png.
 """
 
 import argparse
@@ -27,13 +29,20 @@ curves = (
     .table("evaluations", lazy=True)
     .filter(pl.col("kind") == args.kind)
     .group_by("algorithm", "movement")
-    .agg(runs=pl.len(), mean=pl.col("error").mean(), sd=pl.col("error").std())
+    .agg(
+        runs=pl.len(),
+        mean=pl.col("error").mean(),
+        m=pl.col("error").log10().mean(),  # the mean and s.d. of log10(error): the band is on the log scale
+        sd=pl.col("error").log10().std(),
+    )
     .sort("algorithm", "movement")
     .collect()
 )
 t = stats.t.ppf(0.975, curves["runs"].to_numpy() - 1)  # Student t quantile, runs - 1 degrees of freedom
 half = pl.Series(t) * curves["sd"] / curves["runs"].sqrt()
-curves = curves.with_columns(low=pl.col("mean") - half, high=pl.col("mean") + half).drop("sd")
+curves = curves.with_columns(
+    geomean=10 ** pl.col("m"), low=10 ** (pl.col("m") - half), high=10 ** (pl.col("m") + half)
+).drop("m", "sd")
 with pl.Config(tbl_rows=-1, float_precision=4):
     print(curves)
 
@@ -49,7 +58,7 @@ if args.out:
     for (alg,), c in curves.group_by("algorithm", maintain_order=True):
         colour, dash = algorithm_style(alg)
         ax.fill_between(c["movement"], c["low"], c["high"], color=colour, alpha=0.15, lw=0)
-        ax.plot(c["movement"], c["mean"], color=colour, linestyle=dash, label=alg)
+        ax.plot(c["movement"], c["geomean"], color=colour, linestyle=dash, label=alg)
     ax.set_yscale("log")
     ax.set_xlabel("movements")
     ax.set_ylabel(f"error ({args.kind})")

@@ -65,6 +65,8 @@ def data(tables: dict[str, pl.DataFrame], groups: dict[str, str] | None = None, 
     for alg in order:
         for kind in kinds:
             sub = ev.filter((pl.col("algorithm") == alg) & (pl.col("kind") == kind)).sort("run", "movement")
+            if sub.height == 0:
+                continue
             last = sub["movement"].max()
             fin = sub.filter(pl.col("movement") == last)["error"].to_numpy()
             var = float(fin.var(ddof=1)) if len(fin) > 1 else 0.0

@@ -24,6 +24,9 @@ from sgim_repro.experiment import ALGORITHMS, EXTRA_ALGORITHMS
 
 from .studies import Extras, view_description
 
+#: Resolution of the report's figures: sharp on a screen at the page's width, the HTML page a few MB (the
+#: 300 dpi PNGs and the SVGs are what ``figure`` writes).
+REPORT_DPI = 150
 #: The figure that shows each claim (spec §6-7).
 CLAIM_FIGURE = {1: "fig3a", 2: "fig3b", 3: "fig3b", 4: "fig4a", 5: "fig4b", 6: "fig5", 7: "fig3b", 8: "fig3b"}
 #: The study's hypotheses and the measures their predictions name (docs/study/README.md).
@@ -617,7 +620,7 @@ def write_report(
         table = module.data(source)
         tables[csv_name] = table.write_csv().encode()
         for name, fig in module.plot(table).items():
-            images[f"{name}{suffix}.png"] = render(fig)["png"]  # the PNG is what the pages show
+            images[f"{name}{suffix}.png"] = render(fig, REPORT_DPI)["png"]  # the PNG is what the pages show
 
     for number, (module, _) in FIGURES.items():
         draw(module, base.tables, "", f"fig{number}.csv")

@@ -84,13 +84,14 @@ def test_learning_curves_are_fig3s(quick, cache, tmp_path):
 
     _, t = quick
     out, curves = run_example("learning_curves", tmp_path, cache)
-    assert "shape: (81, 6)" in out
-    assert curves.columns == ["algorithm", "movement", "runs", "mean", "low", "high"]
-    assert (curves["low"] <= curves["mean"]).all() and (curves["mean"] <= curves["high"]).all()
+    assert "shape: (81, 7)" in out
+    assert curves.columns == ["algorithm", "movement", "runs", "mean", "geomean", "low", "high"]
+    assert (curves["low"] <= curves["geomean"]).all() and (curves["geomean"] <= curves["high"]).all()
+    assert (curves["low"] > 0).all() and (curves["geomean"] <= curves["mean"]).all()  # AM-GM
     assert curves.filter(movement=0)["mean"].to_list() == [1.0] * 9
     want = fig3.data(t).filter(kind="mean").sort("algorithm", "movement")
     assert curves["movement"].to_list() == want["movement"].to_list()
-    for col in ("mean", "low", "high"):
+    for col in ("mean", "geomean", "low", "high"):
         assert curves[col].to_numpy() == pytest.approx(want[col].to_numpy(), rel=1e-12, abs=1e-15), col
     _, throws = run_example("learning_curves", tmp_path / "throw", cache, "--kind", "throw")
     want = fig3.data(t).filter(kind="throw").sort("algorithm", "movement")

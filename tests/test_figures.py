@@ -181,7 +181,7 @@ def _curve_table(points: int) -> pl.DataFrame:
         for kind in ("mean", "place", "throw"):
             for k in range(points):
                 v = 1.0 / (1 + k * (1 + algs.index(same) / 10))
-                rows.append((alg, kind, 250 * k, v, v * 0.9, v * 1.1, 8, 1e-4 * (i + 1)))
+                rows.append((alg, kind, 250 * k, v, v, v * 0.9, v * 1.1, 8, 1e-4 * (i + 1), "log"))
     return pl.DataFrame(rows, schema=fig3.data(_empty()).schema, orient="row")
 
 
@@ -207,12 +207,12 @@ def test_every_algorithm_has_its_own_colour_line_style_and_marker():
 def test_fig3_curves_and_legend_show_line_style_and_marker(points):
     import matplotlib.colors as mc
 
-    from sgim_repro.paper_figures.style import algorithm_look
+    from sgim_repro.paper_figures.style import SMALL, algorithm_look
 
     figs = fig3.plot(_curve_table(points))
     for fig in figs.values():
         for ax in fig.axes:
-            lines = {ln.get_label().split(" ")[0]: ln for ln in ax.get_lines()}
+            lines = {ln.get_label().split(" ")[0]: ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
             assert set(lines) == {*ALGORITHMS, "sgim-d"}
             marked = {}
             for alg, ln in lines.items():
@@ -223,12 +223,181 @@ def test_fig3_curves_and_legend_show_line_style_and_marker(points):
                 assert 4 <= len(marked[alg]) <= 9  # markers along the whole curve, not a cloud of them
             # the coinciding curves: marked at different evaluations, dashes of the same period interleaved
             assert not marked["emulation-2"] & marked["emulation-3"]
-            legend = ax.get_legend()
-            if legend is None:
-                continue
-            assert legend.handlelength * 7 >= 1.6 * 18.5  # the longest dash pattern whole (font 7 pt, line 1.6 pt)
+        (legend,) = fig.legends  # one legend per figure, outside the panels
+        for ax in fig.axes:
+            lines = {ln.get_label().split(" ")[0]: ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+            assert legend.handlelength * SMALL >= 1.6 * 18.5  # the longest dash pattern whole (line 1.6 pt)
             for h in legend.legend_handles:
                 alg = h.get_label().split(" ")[0]
                 look = algorithm_look(alg)
                 assert h.get_marker() == look.marker and h.get_markevery() == [1]  # one marker, in the middle
                 assert h.get_linestyle() == lines[alg].get_linestyle() and h.get_linewidth() == look.linewidth
+
+
+# --- issue 28: intervals on the log scale, readable figures -------------------------------------------------
+
+
+def test_log_band_stays_above_zero_where_the_t_band_went_below():
+    """By hand: errors 0.01, 0.1, 1 (three runs): log10 mean -1, s.d. 1; t(0.975, 2) = 4.302653."""
+    from sgim_repro.analysis.stats import log_t_interval, mean_t_interval
+
+    x = np.array([0.01, 0.1, 1.0])
+    _, old_low, _ = mean_t_interval(x)
+    assert old_low < 0  # the earlier band: mean 0.37 - 4.3027 * 0.5434 / sqrt(3) = -0.980
+    assert old_low == pytest.approx(0.37 - 4.302653 * np.std(x, ddof=1) / np.sqrt(3), rel=1e-6)
+    geo, low, high = log_t_interval(x)
+    half = 4.302653 / np.sqrt(3)
+    assert geo == pytest.approx(0.1) and low == pytest.approx(10 ** (-1 - half), rel=1e-6)
+    assert high == pytest.approx(10 ** (-1 + half), rel=1e-6) and 0 < low < geo < high
+    assert log_t_interval(np.array([0.2, 0.2])) == pytest.approx((0.2, 0.2, 0.2))  # no spread: the point
+    assert log_t_interval(np.array([0.3])) == pytest.approx((0.3, 0.3, 0.3))
+    with pytest.raises(ValueError, match=r"a log interval needs positive values; got 0\.0"):
+        log_t_interval(np.array([0.1, 0.0]))
+
+
+def _evaluations(errors: dict[tuple[str, str], list[list[float]]], movements=(0, 100)) -> dict[str, pl.DataFrame]:
+    """An evaluations table: (algorithm, kind) -> per run, its error at each movement."""
+    rows = []
+    for (alg, kind), runs in errors.items():
+        for r, errs in enumerate(runs):
+            for m, e in zip(movements, errs, strict=True):
+                rows.append((f"{alg}-s{r}", alg, r, m, m // 10, kind, e))
+    schema = {"run": pl.String, "algorithm": pl.String, "seed": pl.Int64, "movement": pl.Int64}
+    schema |= {"episode": pl.Int64, "kind": pl.String, "error": pl.Float64}
+    return {"evaluations": pl.DataFrame(rows, schema=schema, orient="row")}
+
+
+def test_fig3_table_columns_and_both_bands():
+    t = _evaluations({("random", "mean"): [[1.0, 0.01], [1.0, 0.1], [1.0, 1.0]]})
+    tab = fig3.data(t)
+    assert tab.columns == [
+        "algorithm",
+        "kind",
+        "movement",
+        "mean",
+        "geomean",
+        "low",
+        "high",
+        "runs",
+        "final_variance",
+        "band",
+    ]
+    row = tab.filter(pl.col("movement") == 100).row(0, named=True)
+    assert row["band"] == "log" and row["mean"] == pytest.approx(0.37) and row["geomean"] == pytest.approx(0.1)
+    assert row["low"] == pytest.approx(10 ** (-1 - 4.302653 / np.sqrt(3)), rel=1e-6) and row["low"] > 0
+    old = fig3.data(t, band="t").filter(pl.col("movement") == 100).row(0, named=True)
+    assert old["band"] == "t" and old["low"] < 0 and old["mean"] == row["mean"] and old["geomean"] == row["geomean"]
+    with pytest.raises(ValueError, match="unknown band 'wide'; expected one of log, t"):
+        fig3.data(t, band="wide")
+
+
+def test_fig3_log_band_names_a_zero_error_and_the_t_band_takes_it():
+    t = _evaluations({("sgim-acts", "final"): [[1.0, 0.0], [1.0, 0.5]]})
+    with pytest.raises(ValueError, match=r"sgim-acts's final error at movement 100: .*got 0\.0.*band='t'"):
+        fig3.data(t)
+    tab = fig3.data(t, band="t").filter(pl.col("movement") == 100)
+    assert tab["geomean"][0] == 0.0 and tab["mean"][0] == pytest.approx(0.25)
+
+
+def _texts(fig) -> list[str]:
+    return [t.get_text() for t in fig.texts]
+
+
+def test_fig3_titles_come_from_the_worlds_kinds():
+    one = fig3.data(
+        _evaluations({(a, k): [[1.0, 0.2], [1.0, 0.3]] for a in ("random", "sgim-acts") for k in ("mean", "final")})
+    )
+    figs = fig3.plot(one)
+    assert figs["fig3a"]._suptitle.get_text() == "Fig. 3a: error (final)"
+    assert figs["fig3a"].axes[0].get_ylabel() == "error (final)"
+    assert [ax.get_title() for ax in figs["fig3b"].axes] == ["final"]
+    assert "throw" not in figs["fig3a"]._suptitle.get_text() + figs["fig3b"]._suptitle.get_text()
+    two = fig3.plot(_curve_table(9))
+    assert two["fig3a"]._suptitle.get_text() == "Fig. 3a: error, mean over the kinds (throw, place)"
+    assert [ax.get_title() for ax in two["fig3b"].axes] == ["throw", "place"]
+    three = fig3.data(
+        _evaluations({("random", k): [[1.0, 0.2], [1.0, 0.3]] for k in ("mean", "place", "hand", "throw")})
+    )
+    assert fig3.kinds_of(three) == ["throw", "place", "hand"]  # another world's kind is drawn too, after the paper's
+
+
+def test_budget_note_names_the_protocol_by_its_budget_and_the_seeds():
+    from sgim_repro.paper_figures.style import budget_note
+
+    assert budget_note(2000, [8, 8]) == "quick protocol, 2,000 movements, n = 8 seeds"
+    assert budget_note(10_000, [46]) == "paper protocol, 10,000 movements, n = 46 seeds"
+    assert budget_note(1234, [2, 8, 5]) == "1,234 movements, n = 2-8 seeds"  # no protocol has that budget
+
+
+def _layout(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+@pytest.mark.parametrize("stem", ["fig3a", "fig3b"])
+@pytest.mark.parametrize("kinds", [("final",), ("throw", "place")])
+def test_caption_fits_is_legible_and_says_protocol_and_n(stem, kinds):
+    """On single- and multi-panel figures: the caption >= 8 pt, inside the image, under the panels; the legend
+    outside every panel; labelled 1-2-5 ticks on the log axis."""
+    from sgim_repro.paper_figures.style import SMALL
+
+    errs = {(a, k): [[1.0, 0.5, 0.02] for _ in range(8)] for a in ("random", "sgim-acts") for k in ("mean", *kinds)}
+    fig = fig3.plot(fig3.data(_evaluations(errs, movements=(0, 1000, 2000))))[stem]
+    renderer = _layout(fig)
+    frame = fig.bbox
+    (cap,) = [t for t in fig.texts if "n = 8 seeds" in t.get_text()]
+    assert cap.get_text().startswith("Quick protocol, 2,000 movements, n = 8 seeds. Curves: geometric mean")
+    assert cap.get_fontsize() >= 8 and SMALL >= 8
+    box = cap.get_window_extent(renderer)
+    assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1  # not cut off
+    legend = fig.legends[0].get_window_extent(renderer)
+    for ax in fig.axes:
+        panel = ax.get_window_extent(renderer)
+        assert box.y1 < panel.y0  # the caption under every panel
+        assert not legend.overlaps(panel)  # the legend over no curve
+        labels = [t.get_text() for t in ax.get_yticklabels() if t.get_visible() and t.get_text()]
+        assert {"0.02", "0.05", "0.1", "0.2", "0.5", "1"} <= set(labels), labels
+
+
+def test_pngs_are_300_dpi(tmp_path):
+    from PIL import Image
+
+    from sgim_repro.plotting import DPI, save
+
+    fig = fig3.plot(_curve_table(9))["fig3a"]
+    png, svg = save(fig, tmp_path, "f")
+    assert DPI == 300 and svg.suffix == ".svg" and svg.read_bytes().startswith(b"<?xml")
+    with Image.open(png) as im:
+        w, h = fig.get_size_inches()
+        assert im.size == (round(w * 300), round(h * 300))
+        assert im.info["dpi"] == pytest.approx((300, 300), abs=0.01)
+    again = save(fig3.plot(_curve_table(9))["fig3a"], tmp_path / "b", "f")
+    assert [p.read_bytes() for p in again] == [png.read_bytes(), svg.read_bytes()]  # byte-stable
+
+
+def test_fig4_intervals_are_cut_to_the_unit_interval(tiny):
+    from sgim_repro.analysis.shares import binned_run_shares, decisions_of
+    from sgim_repro.analysis.stats import mean_t_interval
+
+    _, _, t = tiny
+    tab = fig4.data(t)
+    assert ((tab["low"] >= 0) & (tab["high"] <= 1) & (tab["low"] <= tab["share"]) & (tab["share"] <= tab["high"])).all()
+    # with 2 runs (t(0.975, 1) = 12.7) some intervals reach past 0: cut there; the others are the t interval
+    dec = decisions_of(t, "sgim-acts")
+    per_bin, _ = binned_run_shares(dec, pl.col("strategy") == "autonomous", fig4.BINS)
+    row = tab.filter((pl.col("panel") == "strategy") & (pl.col("label") == "autonomous")).sort("bin")
+    cut = 0
+    for k, shares in enumerate(per_bin):
+        _, lo, hi = mean_t_interval(shares)
+        assert row["low"][k] == max(lo, 0.0) and row["high"][k] == min(hi, 1.0)
+        cut += lo < 0 or hi > 1
+    assert cut  # the rule is exercised on this data
+    figs = fig4.plot(tab)
+    assert figs["fig4a"]._suptitle.get_text() == "Fig. 4a: strategy chosen by SGIM-ACTS over time"
+    titles = [ax.get_title() for ax in figs["fig4a"].axes if ax.get_visible()]
+    assert titles[:-1] == tab.filter(pl.col("panel") == "strategy")["label"].unique(maintain_order=True).to_list()
+    assert titles[-1].startswith("all, stacked")
+    assert any("tiny protocol, 300 movements, n = 2 seeds" in s.lower() for s in _texts(figs["fig4b"]))
