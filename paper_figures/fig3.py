@@ -110,8 +110,9 @@ def _bar_rows(movements: list[int]) -> list[int]:
     return list(range(n - 1, 0, -step))[::-1]
 
 
-def _curves(ax, table: pl.DataFrame, kind: str) -> list:
-    """Draw one kind's curves and their intervals; their legend handles."""
+def _curves(ax, table: pl.DataFrame, kind: str, delta: bool = True) -> list:
+    """Draw one kind's curves and their intervals; their legend handles (labelled with Delta if ``delta``:
+    one legend serves every panel, so a grouped figure's, whose panels differ in Delta, names none)."""
     handles = []
     algs = [a for a in algorithm_order(table["algorithm"].to_list()) if a in set(table["algorithm"].to_list())]
     movements = sorted(set(table["movement"].to_list()))
@@ -126,7 +127,7 @@ def _curves(ax, table: pl.DataFrame, kind: str) -> list:
         m = sub["movement"].to_numpy()
         y = sub["geomean" if sub["band"][0] == "log" else "mean"].to_numpy()
         lo, hi = sub["low"].to_numpy(), sub["high"].to_numpy()
-        label = f"{alg} (Δ={sub['final_variance'][0]:.1e})"
+        label = f"{alg} (Δ={sub['final_variance'][0]:.1e})" if delta else alg
         ax.plot(m, y, markevery=markevery(sub.height, look.phase), label=label, **look.line())
         at = [k for k in bars if k < sub.height]
         off = (i - (len(algs) - 1) / 2) * (width / max(1, len(algs) - 1)) if len(algs) > 1 else 0.0
@@ -156,7 +157,8 @@ def _legend(fig, handles: list) -> None:
 
 def _caption(table: pl.DataFrame) -> str:
     note = budget_note(int(table["movement"].max()), table["runs"].to_list())
-    return f"{note[0].upper()}{note[1:]}. {BANDS[table['band'][0]]}; Delta: final variance across runs."
+    delta = "final variance across runs" if "group" not in table.columns else "in fig3.csv (final_variance), per group"
+    return f"{note[0].upper()}{note[1:]}. {BANDS[table['band'][0]]}; Delta: {delta}."
 
 
 def _groups(table: pl.DataFrame) -> list:
@@ -170,7 +172,7 @@ def plot_a(table: pl.DataFrame):
     what = f"error, mean over the kinds ({', '.join(kinds)})" if len(kinds) > 1 else f"error ({', '.join(kinds)})"
     fig, axes = new_figure(6.0 * len(groups) + 2.4, 4.6, ncols=len(groups), sharey=True)
     for ax, g in zip(axes, groups, strict=True):
-        handles = _curves(ax, table if g is None else table.filter(pl.col("group") == g), "mean")
+        handles = _curves(ax, table if g is None else table.filter(pl.col("group") == g), "mean", g is None)
         if g is not None:
             ax.set_title(g, fontsize=SMALL + 1)
     axes[0].set_ylabel(what)
@@ -190,10 +192,14 @@ def plot_b(table: pl.DataFrame):
         sub = table if g is None else table.filter(pl.col("group") == g)
         row = axes[gi * len(kinds) : (gi + 1) * len(kinds)]
         for ax, s in zip(row, kinds, strict=True):
-            handles = _curves(ax, sub, s)
+            handles = _curves(ax, sub, s, g is None)
             ax.set_title(s if g is None else f"{s} ({g})", fontsize=SMALL + 1.5)
             ax.set_ylabel(f"error, {s}")
-    fig.suptitle(f"Fig. 3b: error of each kind of outcome ({', '.join(kinds)})")
+    fig.suptitle(
+        f"Fig. 3b: error of each kind of outcome ({', '.join(kinds)})"
+        if len(kinds) > 1
+        else f"Fig. 3b: error, {kinds[0]}"
+    )
     _legend(fig, handles)
     caption(fig, _caption(table))
     return fig

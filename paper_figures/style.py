@@ -140,5 +140,5 @@ def budget_note(movements: int, runs: list[int]) -> str:
 
     protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == movements), None)
     lo, hi = min(runs), max(runs)
-    n = f"n = {lo} seeds" if lo == hi else f"n = {lo}-{hi} seeds"
+    n = f"n = {lo} seed{'s' if lo != 1 else ''}" if lo == hi else f"n = {lo}-{hi} seeds"
     return ", ".join(x for x in (f"{protocol} protocol" if protocol else "", f"{movements:,} movements", n) if x)

@@ -300,7 +300,7 @@ def test_fig3_log_band_names_a_zero_error_and_the_t_band_takes_it():
 
 
 def _texts(fig) -> list[str]:
-    return [t.get_text() for t in fig.texts]
+    return [t.get_text().replace("\n", " ") for t in fig.texts]  # a wrapped caption, unwrapped
 
 
 def test_fig3_titles_come_from_the_worlds_kinds():
@@ -311,10 +311,12 @@ def test_fig3_titles_come_from_the_worlds_kinds():
     assert figs["fig3a"]._suptitle.get_text() == "Fig. 3a: error (final)"
     assert figs["fig3a"].axes[0].get_ylabel() == "error (final)"
     assert [ax.get_title() for ax in figs["fig3b"].axes] == ["final"]
+    assert figs["fig3b"]._suptitle.get_text() == "Fig. 3b: error, final"
     assert "throw" not in figs["fig3a"]._suptitle.get_text() + figs["fig3b"]._suptitle.get_text()
     two = fig3.plot(_curve_table(9))
     assert two["fig3a"]._suptitle.get_text() == "Fig. 3a: error, mean over the kinds (throw, place)"
     assert [ax.get_title() for ax in two["fig3b"].axes] == ["throw", "place"]
+    assert two["fig3b"]._suptitle.get_text() == "Fig. 3b: error of each kind of outcome (throw, place)"
     three = fig3.data(
         _evaluations({("random", k): [[1.0, 0.2], [1.0, 0.3]] for k in ("mean", "place", "hand", "throw")})
     )
@@ -327,6 +329,7 @@ def test_budget_note_names_the_protocol_by_its_budget_and_the_seeds():
     assert budget_note(2000, [8, 8]) == "quick protocol, 2,000 movements, n = 8 seeds"
     assert budget_note(10_000, [46]) == "paper protocol, 10,000 movements, n = 46 seeds"
     assert budget_note(1234, [2, 8, 5]) == "1,234 movements, n = 2-8 seeds"  # no protocol has that budget
+    assert budget_note(300, [1]) == "tiny protocol, 300 movements, n = 1 seed"
 
 
 def _layout(fig):
@@ -401,3 +404,14 @@ def test_fig4_intervals_are_cut_to_the_unit_interval(tiny):
     assert titles[:-1] == tab.filter(pl.col("panel") == "strategy")["label"].unique(maintain_order=True).to_list()
     assert titles[-1].startswith("all, stacked")
     assert any("tiny protocol, 300 movements, n = 2 seeds" in s.lower() for s in _texts(figs["fig4b"]))
+
+
+def test_a_grouped_figure_names_no_delta_in_its_one_legend():
+    errs = {(a, k): [[1.0, 0.2], [1.0, 0.3]] for a in ("random", "sgim-acts") for k in ("mean", "throw", "place")}
+    t = _evaluations(errs)
+    groups = {"random-s0": "w=1", "sgim-acts-s0": "w=1", "random-s1": "w=2", "sgim-acts-s1": "w=2"}
+    for fig in fig3.plot(fig3.data(t, groups)).values():
+        assert [h.get_label() for h in fig.legends[0].legend_handles] == ["random", "sgim-acts"]
+        assert any("Delta: in fig3.csv (final_variance), per group" in x for x in _texts(fig))
+    plain = fig3.plot(fig3.data(t))["fig3a"]
+    assert [h.get_label() for h in plain.legends[0].legend_handles] == ["random (Δ=5.0e-03)", "sgim-acts (Δ=5.0e-03)"]
