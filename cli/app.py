@@ -32,6 +32,31 @@ EXIT_BUG = 70
 class _App(TyperGroup):
     """The top-level group: signals as exceptions, and one line (never a traceback) for an error."""
 
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """Click's main with our help (:func:`~sgim_repro.cli.helptext.tidy`) and a usage error in one line:
+        ``error: ...`` on stderr, exit 2 (Typer would draw a boxed panel under the usage)."""
+        import sys
+
+        from typer._click.exceptions import ClickException, NoArgsIsHelpError
+
+        from .helptext import echo_usage_error, tidy
+
+        tidy(self, tuple(self.context_settings.get("help_option_names", ("--help",))))
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except NoArgsIsHelpError as exc:
+            typer.echo(exc.ctx.get_help())
+            sys.exit(0)
+        except ClickException as exc:
+            echo_usage_error(exc)
+            sys.exit(exc.exit_code)
+        except typer.Abort:
+            typer.echo("error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
     def invoke(self, ctx):
         debug = bool(ctx.params.get("debug")) or os.environ.get("SGIM_REPRO_DEBUG", "") not in ("", "0")
         with handle_signals():

@@ -194,7 +194,7 @@ EnvTrustOpt = Annotated[
     str | None,
     typer.Option(
         "--env",
-        help="The world of a run whose world is an import path MODULE:FACTORY: naming it (the archive's own) lets "
+        help="The world of a run whose world is an import path MODULE:FACTORY (the archive's own): naming it lets "
         "that module be imported; an archive alone never does.",
     ),
 ]

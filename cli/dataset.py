@@ -47,7 +47,8 @@ def build(
 
     Example:
 
-      sgim-repro dataset build runs/ --name my-runs --version 1 --out datasets/ > my-registry.json
+      sgim-repro dataset build runs/ --name my-runs --version 1 \\
+        --out datasets/ > my-registry.json
 
       SGIM_REPRO_REGISTRY=$PWD/my-registry.json sgim-repro dataset fetch my-runs
     """

@@ -51,7 +51,7 @@ JobsOpt = Annotated[
     typer.Option("--jobs", min=1, help="Worker processes for fresh runs, one run each (default: the number of cores)."),
 ]
 CacheOpt = Annotated[
-    Path | None, typer.Option("--cache", help="Run cache folder (default $XDG_CACHE_HOME/sgim-repro/runs).")
+    Path | None, typer.Option("--cache", help="Run cache folder (default: sgim-repro/runs in $XDG_CACHE_HOME, or in ~/.cache).")
 ]
 
 
@@ -139,12 +139,12 @@ def figure_command(
     overwritten without --force. The same runs always give the same bytes, whether stored or fresh.
 
     Examples:
-      sgim-repro figure 3                        # quick protocol, fresh runs (cached for next time)
+      sgim-repro figure 3                  # the quick protocol's runs, cached
       sgim-repro figure all --protocol paper --jobs 2
       sgim-repro figure 4 --runs runs/
-      sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
-      sgim-repro figure 3 --runs window.toml --group-by learner.window   # an ablation sweep
-      sgim-repro figure 3 --runs runs-d -a sgim-d,sagg-riac,sgim-acts     # SGIM-D beside two of the nine
+      sgim-repro figure 3 --dataset quick  # the shipped dataset: no runs
+      sgim-repro figure 3 --runs window.toml --group-by learner.window
+      sgim-repro figure 3 --runs runs-d -a sgim-d,sagg-riac,sgim-acts
     """
     from sgim_repro.analysis.selection import select_runs
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
@@ -241,7 +241,7 @@ def claims_command(
       sgim-repro claims --dataset quick --json
       sgim-repro claims --protocol paper --jobs 2
       sgim-repro claims --runs docs/study/paper.toml --group-by variant
-      sgim-repro claims --dataset quick --out results/    # results/claims.json too
+      sgim-repro claims --dataset quick --out results/  # results/claims.json
     """
     from sgim_repro.analysis.verdicts import Verdicts
 
@@ -313,12 +313,14 @@ def report_command(
     """Write the reproduction report: for each of the paper's result sentences, our figure, the claim's
     statistic and verdict (also under the other empty-subspace readings), its row of the claims atlas (with
     --group-by over a study), the runs' provenance, and with --exploratory and --world those studies.
+
     Markdown (figures beside it) and one self-contained HTML page; the same runs give the same bytes.
 
     Examples:
       sgim-repro report --dataset quick --out report/
-      sgim-repro report --runs docs/study/confirm.toml --group-by variant --exploratory docs/study/paper.toml
-        --world docs/study/world.toml --out docs/
+      sgim-repro report --runs docs/study/confirm.toml --group-by variant \\
+        --exploratory docs/study/paper.toml --world docs/study/world.toml \\
+        --out docs/
     """
     from sgim_repro.paper_figures.report import write_report
     from sgim_repro.paper_figures.studies import build_extras

@@ -55,7 +55,8 @@ def run_command(
     out: Annotated[
         Path,
         typer.Option(
-            help="The folder to write into: one run directory per run, <algorithm>-s<seed>\\[-<hash8>]/ (below)."
+            help="The folder to write into: one run directory per run, named as said above (<algorithm>-s<seed>, "
+            "and -<hash8> when the config is not the default)."
         ),
     ] = Path("runs"),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
@@ -81,13 +82,13 @@ def run_command(
 
     Examples:
 
-      sgim-repro run --algorithm sgim-acts --seeds 0-9         # runs/sgim-acts-s0 ... runs/sgim-acts-s9
+      sgim-repro run --algorithm sgim-acts --seeds 0-9   # runs/sgim-acts-s0..s9
 
-      sgim-repro run -a sagg-riac --env reach --movements 5000  # runs/sagg-riac-s0-<hash8>
+      sgim-repro run -a sagg-riac --env reach --movements 5000
 
       sgim-repro run -a sagg-riac --env toy_env:make --movements 300
 
-      sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0   # watch it live, any free ports
+      sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0
     """
     from sgim_repro.inputs import parse_seed_list
     from sgim_repro.runner import RunInterrupted, run_dir_name

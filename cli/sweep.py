@@ -45,7 +45,8 @@ def run(
 
     Examples:
       sgim-repro sweep run window.toml --jobs 2
-      sgim-repro sweep run window.toml --executor dask --scheduler tcp://10.0.0.5:8786
+      sgim-repro sweep run window.toml --executor dask \\
+        --scheduler tcp://10.0.0.5:8786
     """
     from sgim_repro.analysis.runs import RunSelectionError
     from sgim_repro.analysis.selection import copy_runs, run_sweep

@@ -79,7 +79,7 @@ def view_command(
 
     Examples:
       sgim-repro view runs/sgim-acts-s0 --save sgim-acts-s0.rrd
-      sgim-repro view runs/sgim-acts-s0 --out runs/sgim-acts-s0     # runs/sgim-acts-s0/recording.rrd
+      sgim-repro view runs/sgim-acts-s0 --out runs/sgim-acts-s0   # recording.rrd
       sgim-repro view runs/sgim-acts-s0 --serve --port 9876 --web-port 9090
       sgim-repro view runs/sgim-acts-s0 runs/sagg-riac-s0 --serve
       sgim-repro view runs/sgim-acts-s0 --animate 508 --timeline animation --serve

@@ -340,10 +340,28 @@ def field_path(cfg: Any, name: str) -> tuple[str, ...]:
         return paths[name]
     matches = [p for k, p in paths.items() if k.split(".")[-1] == name]
     if not matches:
-        raise ConfigError(f"unknown field {name!r}; known: {', '.join(sorted(paths))}")
+        raise ConfigError(f"unknown field {name!r}; {_closest_fields(name, paths)}")
     if len(matches) > 1:
         raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
     return matches[0]
+
+
+def _closest_fields(name: str, paths: Mapping[str, tuple[str, ...]]) -> str:
+    """``did you mean 'a' or 'b'?`` naming the fields closest to ``name`` (difflib; a bare name is matched to the
+    fields' last parts too), or where the names are listed when none is close."""
+    import difflib
+
+    full = sorted(paths)
+    close = difflib.get_close_matches(name, full, n=3, cutoff=0.75)
+    if not close:
+        by_last: dict[str, list[str]] = {}
+        for k in full:
+            by_last.setdefault(k.split(".")[-1], []).append(k)
+        last = difflib.get_close_matches(name.split(".")[-1], sorted(by_last), n=3, cutoff=0.75)
+        close = [k for b in last for k in by_last[b]][:3]
+    if close:
+        return "did you mean " + " or ".join(repr(c) for c in close) + "?"
+    return f"no field is close (`sgim-repro config show` lists all {len(full)} with their docs)"
 
 
 def apply_values(cfg: Any, values: Mapping[str, Any]) -> Any:
