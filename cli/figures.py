@@ -51,25 +51,25 @@ JobsOpt = Annotated[
     typer.Option("--jobs", min=1, help="Worker processes for fresh runs, one run each (default: the number of cores)."),
 ]
 CacheOpt = Annotated[
-    Path | None, typer.Option("--cache", help="Run cache folder (default: sgim-repro/runs in $XDG_CACHE_HOME, or in ~/.cache).")
+    Path | None,
+    typer.Option("--cache", help="Run cache folder (default: sgim-repro/runs in $XDG_CACHE_HOME, or in ~/.cache)."),
 ]
 
 
-def _progress(quiet: bool):
-    """A transient progress bar of runs on stderr: off with ``quiet``, or when stderr is not a terminal (a
-    bar drawn into a pipe or a log is noise, and rich would end it with a blank line)."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    console = Console(stderr=True)
-    return Progress(
-        TextColumn("runs"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        disable=quiet or not console.is_terminal,
-        transient=True,
+def _selection_stage(options: dict) -> tuple[str, object]:
+    """(the stage's words, the line of its first count) for selecting the runs of ``options``."""
+    runs, dataset, protocol = options.get("runs"), options.get("dataset"), options.get("protocol")
+    if dataset is not None:
+        return f"loading dataset {dataset}", None
+    if runs is not None and Path(runs).suffix == ".toml":
+        what = f"the cached runs of {runs}"
+        return f"reading {what}", lambda done, total: f"reading {what}: {total} runs"
+    if runs is not None:
+        return f"reading the stored runs in {runs}", None
+    what = f"the {protocol} protocol"
+    return (
+        f"runs of {what}",
+        lambda done, total: f"{total} runs of {what}: {done} in the run cache, {total - done} to make now",
     )
 
 
@@ -84,20 +84,13 @@ def executor_from(kind: str, jobs: int | None, scheduler: str | None):
         fail(str(exc))
 
 
-def _select(function, quiet: bool, **options):
-    """Call a run-selection function of :mod:`sgim_repro.analysis.selection` with a progress bar on stderr
-    (shown once runs are counted); a bad selection is one line ``error: ...``, exit 2."""
+def _select(function, stages, **options):
+    """Call a run-selection function of :mod:`sgim_repro.analysis.selection` as a stage of ``stages`` (a
+    :class:`~sgim_repro.cli.progress.Stages`); a bad selection is one line ``error: ...``, exit 2."""
+    text, counted = _selection_stage(options)
     try:
-        with _progress(quiet) as bar:
-            task = None
-
-            def progress(done: int, total: int) -> None:
-                nonlocal task
-                if task is None:
-                    task = bar.add_task("runs", total=total)
-                bar.update(task, completed=done, total=total)
-
-            return function(progress=progress, **options)
+        with stages.stage(text, counted=counted) as update:
+            return function(progress=update, **options)
     except ValueError as exc:  # RunSelectionError, SweepError, DatasetError: one line naming the value or file
         fail(str(exc))
 
@@ -164,9 +157,12 @@ def figure_command(
         wanted = None  # the library's default: the paper's nine, or what another world's runs hold
     else:
         wanted = needed_algorithms(numbers)
+    from .progress import Stages
+
+    stages = Stages("figure", quiet)
     sel = _select(
         select_runs,
-        quiet,
+        stages,
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -178,10 +174,14 @@ def figure_command(
         jobs=jobs,
         scheduler=scheduler,
     )
-    tabs = sel.tables()
+    with stages.stage(f"reading the tables of {len(sel.records)} runs"):
+        tabs = sel.tables()
+    written = []
     for n in numbers:
-        for p in make(n, tabs, out, sel.groups):
-            typer.echo(f"wrote {p}")
+        with stages.stage(f"drawing figure {n}"):
+            written += make(n, tabs, out, sel.groups)
+    for p in written:
+        typer.echo(f"wrote {p}")
     typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 
 
@@ -203,11 +203,12 @@ GroupByOpt = Annotated[
 ]
 
 
-def _points(quiet: bool, **options):
-    """The points of :func:`~sgim_repro.analysis.selection.select_points` (claims, report)."""
+def _points(stages, **options):
+    """The points of :func:`~sgim_repro.analysis.selection.select_points` (claims, report), with their tables and
+    claims, as one stage of ``stages``."""
     from sgim_repro.analysis.selection import select_points
 
-    return _select(select_points, quiet, **options)
+    return _select(select_points, stages, **options)
 
 
 def claims_command(
@@ -247,10 +248,12 @@ def claims_command(
 
     from .common import writable_folder
 
+    from .progress import Stages
+
     if out is not None:
         refuse_overwrite([out / "claims.json"], force)
     sel = _points(
-        quiet,
+        Stages("claims", quiet),
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -325,10 +328,13 @@ def report_command(
     from sgim_repro.paper_figures.report import write_report
     from sgim_repro.paper_figures.studies import build_extras
 
+    from .progress import Stages
+
     refuse_overwrite([out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"], force)
     t0 = time.perf_counter()
+    stages = Stages("report", quiet)
     sel = _points(
-        quiet,
+        stages,
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -349,16 +355,21 @@ def report_command(
     for name, study in (("exploratory", exploratory), ("world", world)):
         if study is not None:
             how += f" --{name} {study.as_posix()}"
-            studies[name] = (study.as_posix(), list(_points(quiet, runs=study, group_by="variant", cache=cache).points))
+            studies[name] = (
+                study.as_posix(),
+                list(_points(stages, runs=study, group_by="variant", cache=cache).points),
+            )
     command = f"sgim-repro report {how} --out {out.as_posix()} --force"
     sweeps = [p.as_posix() for p in (runs, exploratory, world) if p is not None and p.suffix == ".toml"]
     if sweeps:
         command = " && ".join(f"sgim-repro sweep run {f} --jobs 2" for f in sweeps) + f" && {command}"
-    say = (lambda _m: None) if quiet else (lambda m: typer.echo(m, err=True))
-    extras = build_extras(
-        list(sel.points), headline_source=how.split()[1] if runs is not None else how, say=say, **studies
-    )
-    for p in write_report(list(sel.points), out, command, extras=extras):
+    with stages.stage("building the studies' views"):
+        extras = build_extras(
+            list(sel.points), headline_source=how.split()[1] if runs is not None else how, say=stages.line, **studies
+        )
+    with stages.stage(f"writing the report into {out}"):
+        written = write_report(list(sel.points), out, command, extras=extras)
+    for p in written:
         typer.echo(f"wrote {p}")
     typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 

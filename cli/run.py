@@ -23,6 +23,7 @@ from .common import (
     refuse_overwrite,
     writable_folder,
 )
+from .progress import Stages
 
 ALGOS = listing()  # random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d
 
@@ -159,68 +160,51 @@ def _worlds(cfgs) -> dict:
 
 
 def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bool, state: dict, worlds: dict) -> None:
-    """Every (config, seed) run in turn, with a progress bar; signals are acted on between episodes.
+    """Every (config, seed) run in turn, each a stage of the progress (a bar on a terminal, else one line on
+    stderr), its result printed on stdout once its bar is gone; signals are acted on between episodes.
 
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
     """
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     from sgim_repro.experiment import WorldError, world_id
     from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
-    console = Console(stderr=True)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=quiet or not console.is_terminal,  # a bar drawn into a pipe or a log is noise (and a blank line)
-        transient=True,
-        console=console,
-    ) as bar:
-        for cfg in cfgs:
-            key = world_id(cfg)
-            for s in seed_list:
-                task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
-                extra = _viewer_sink(live, cfg, s, out, worlds[key])
-                state["current"] = out / run_dir_name(cfg, s)
-                try:
-                    with deferred_signals():  # a signal stops the run at the end of an episode, never mid-event
-                        summary = run_to_dir(
-                            cfg,
-                            s,
-                            out,
-                            force=force,
-                            world=worlds[key],
-                            extra_sink=extra,
-                            progress=lambda n, total, t=task: (bar.update(t, completed=n), check_signals()),
-                        )
-                except RunExistsError as exc:
-                    fail(str(exc))
-                except WorldError as exc:  # the world broke mid-run: its record is a flagged prefix
-                    d = state["current"]
-                    fail(f"{exc}; {d / 'events.mcap'} keeps every event before it, flagged incomplete")
-                state["done"].append(summary.path)
-                state["current"] = None
-                bar.remove_task(task)
-                f = summary.final
-                errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
-                shares = ", ".join(f"{k} {v:.0%}" for k, v in summary.strategy_shares.items())
-                kinds = ", ".join(f"{k} {v:.0%}" for k, v in summary.kind_shares.items())
-                typer.echo(
-                    f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
-                    f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
-                )
-                check_signals()  # a signal held since the run's last episode: stop before the next run
+    stages = Stages("run", quiet)
+    n_runs, i = len(cfgs) * len(seed_list), 0
+    for cfg in cfgs:
+        key = world_id(cfg)
+        for s in seed_list:
+            i += 1
+            extra = _viewer_sink(live, cfg, s, out, worlds[key])
+            state["current"] = out / run_dir_name(cfg, s)
+            text = f"{cfg.algorithm} seed {s} ({i} of {n_runs}): {cfg.movements:,} movements"
+            try:
+                with stages.stage(text, total=cfg.movements) as update, deferred_signals():
+                    # a signal stops the run at the end of an episode, never mid-event
+                    summary = run_to_dir(
+                        cfg,
+                        s,
+                        out,
+                        force=force,
+                        world=worlds[key],
+                        extra_sink=extra,
+                        progress=lambda n, total, update=update: (update(n, total), check_signals()),
+                    )
+            except RunExistsError as exc:
+                fail(str(exc))
+            except WorldError as exc:  # the world broke mid-run: its record is a flagged prefix
+                d = state["current"]
+                fail(f"{exc}; {d / 'events.mcap'} keeps every event before it, flagged incomplete")
+            state["done"].append(summary.path)
+            state["current"] = None
+            f = summary.final  # printed once the run's bar is gone
+            errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
+            shares = ", ".join(f"{k} {v:.0%}" for k, v in summary.strategy_shares.items())
+            kinds = ", ".join(f"{k} {v:.0%}" for k, v in summary.kind_shares.items())
+            typer.echo(
+                f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
+                f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
+            )
+            check_signals()  # a signal held since the run's last episode: stop before the next run
 
 
 def _viewer_sink(live, cfg, seed: int, out: Path, world):

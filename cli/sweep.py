@@ -9,7 +9,8 @@ from typing import Annotated
 import typer
 
 from .common import fail
-from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress
+from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt
+from .progress import Stages
 
 app = typer.Typer(help="Sweeps: ablation grids, resumable, on local processes or a Dask cluster.", no_args_is_help=True)
 SweepArg = Annotated[
@@ -59,15 +60,15 @@ def run(
     )
     t0 = time.perf_counter()
     try:
-        with _progress(quiet or done == total) as bar:
-            task = bar.add_task("runs", total=total)
+        stages = Stages("sweep run", quiet or done == total)
+        with stages.stage(f"making the {total - done} missing runs of {total}", total=total) as update:
             res = run_sweep(
                 sweep,
                 cache=cache,
                 executor=executor,
                 jobs=jobs,
                 scheduler=scheduler,
-                progress=lambda d, n: bar.update(task, completed=d, total=n),
+                progress=update,
                 records=out is not None,
             )
     except RunSelectionError as exc:

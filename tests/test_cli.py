@@ -126,7 +126,7 @@ def test_rich_keeps_bracketed_text_in_help():
     assert "<algorithm>-s<seed>[-<hash8>]/" in out and "events.mcap" in out and "events.jsonl" not in out
 
 
-def test_figure_stdout_holds_results_only(tmp_path):
+def test_figure_stdout_holds_results_only_and_stderr_one_line_per_stage(tmp_path):
     import subprocess
     import sys
 
@@ -150,6 +150,12 @@ def test_figure_stdout_holds_results_only(tmp_path):
             timeout=600,
         )
     assert p.returncode == 0, p.stderr
+    # stderr is not a terminal: one progress line per stage, nothing else
+    assert p.stderr.splitlines() == [
+        "figure: loading dataset quick",
+        "figure: reading the tables of 72 runs",
+        "figure: drawing figure 3",
+    ]
     lines = (tmp_path / "out.txt").read_text().splitlines()
     assert lines and lines[0].startswith("wrote "), lines  # no blank first line, no progress
     assert all(line.startswith(("wrote ", "from ")) for line in lines), lines
@@ -225,10 +231,51 @@ def test_view_out_is_the_folder_the_recording_goes_into(tmp_path):
     assert res.exit_code == 2 and not (tmp_path / "new").exists()
 
 
-def test_run_without_a_terminal_draws_no_bar_and_no_blank_line(tmp_path):
-    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path)])
+def test_run_without_a_terminal_says_one_line_per_run_and_draws_no_bar(tmp_path):
+    res = runner.invoke(app, ["run", "-a", "random", "-a", "sagg-riac", "--movements", "20", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert res.stderr == "" and res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 1, res.output
+    assert res.stderr.splitlines() == [
+        "run: random seed 0 (1 of 2): 20 movements",
+        "run: sagg-riac seed 0 (2 of 2): 20 movements",
+    ]
+    assert res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 2, res.output
+    assert "\r" not in res.output and "\x1b" not in res.output
+    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path), "--force", "-q"])
+    assert res.exit_code == 0 and res.stderr == "", res.output  # --quiet: no progress at all
+
+
+def test_on_a_terminal_a_run_s_result_is_printed_after_its_bar_is_gone(tmp_path):
+    """Under a pseudo-terminal (stdout and stderr both on it, as in a shell), each result line starts a clean
+    line: the bar was erased first, never written over (the old ``...1440/1500 0:00:01runs/...``)."""
+    import os
+    import pty
+    import re
+    import subprocess
+    import sys
+
+    main, sub = pty.openpty()
+    env = {**os.environ, "TERM": "xterm", "COLUMNS": "100"}
+    env.pop("NO_COLOR", None)
+    cmd = [sys.executable, "-P", "-m", "sgim_repro.cli", "run", "-a", "random", "--seeds", "0-1", "--movements", "600"]
+    p = subprocess.Popen([*cmd, "--out", str(tmp_path)], stdout=sub, stderr=sub, env=env)
+    os.close(sub)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main, 65536)
+        except OSError:  # the other end closed: the command is done
+            break
+        if not data:
+            break
+        chunks.append(data)
+    assert p.wait(timeout=300) == 0
+    raw = b"".join(chunks).decode()
+    assert "━" in raw  # a bar was drawn
+    plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", raw)
+    segments = re.split(r"[\r\n]+", plain)
+    results = [seg for seg in segments if str(tmp_path) in seg]
+    assert len(results) == 2, segments
+    assert all(seg.startswith(str(tmp_path)) for seg in results), results
 
 
 def test_no_bracketed_help_text_is_eaten_by_rich_markup():
@@ -283,3 +330,26 @@ def test_version_says_the_record_schema():
     res = runner.invoke(app, ["--version"])
     assert res.exit_code == 0
     assert res.output.strip() == f"sgim-repro {__version__} (record schema {SCHEMA_VERSION})"
+
+
+def test_stages_off_a_terminal_one_line_each_a_counted_one_at_its_first_count(capsys):
+    from sgim_repro.cli.progress import Stages
+
+    st = Stages("figure", terminal=False)
+    with st.stage("loading dataset quick") as update:
+        update(3, 10)  # not a counted stage: its line was written at the start, no more
+    with st.stage("runs", counted=lambda done, total: f"{total} runs: {done} cached") as update:
+        update(4, 9)
+        update(5, 9)
+    with st.stage("a counted stage that never counts", counted=lambda d, t: "never"):
+        pass
+    assert capsys.readouterr().err.splitlines() == [
+        "figure: loading dataset quick",
+        "figure: 9 runs: 4 cached",
+        "figure: a counted stage that never counts",
+    ]
+    quiet = Stages("figure", quiet=True, terminal=False)
+    with quiet.stage("x", counted=lambda d, t: "y") as update:
+        update(1, 2)
+    quiet.line("z")
+    assert capsys.readouterr().err == ""

@@ -149,7 +149,10 @@ def test_metavar_words():
         (["figur", "3"], "error: no command 'figur'; did you mean 'figure'?"),
         (["cache", "lst"], "error: no command 'lst' in `sgim-repro cache`; did you mean 'list'?"),
         (["frobnicate"], "error: no command 'frobnicate' (`sgim-repro --help` lists them)"),
-        (["figure", "3", "--protocl", "paper"], "error: no option '--protocl' for `sgim-repro figure`; did you mean '--protocol'?"),
+        (
+            ["figure", "3", "--protocl", "paper"],
+            "error: no option '--protocl' for `sgim-repro figure`; did you mean '--protocol'?",
+        ),
         (["run", "--zzz"], "error: no option '--zzz' for `sgim-repro run` (`sgim-repro run --help` lists them)"),
         (["figure", "3", "--protocol", "fast"], "error: --protocol: 'fast' is not one of quick, paper, tiny"),
         (

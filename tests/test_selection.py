@@ -55,11 +55,16 @@ def test_the_library_gives_the_table_of_figure_3(tiny, tmp_path):
     assert f"from {sel.source} in" in res.output
 
 
-def test_without_a_terminal_there_is_no_progress_bar_and_no_stray_line(tiny, tmp_path):
+def test_without_a_terminal_there_is_no_progress_bar_only_one_line_per_stage(tiny, tmp_path):
     cache, _, _ = tiny
     res = runner.invoke(app, ["figure", "5", "--protocol", "tiny", "--cache", str(cache), "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert res.stderr == ""
+    assert res.stderr.splitlines() == [
+        "figure: 2 runs of the tiny protocol: 2 in the run cache, 0 to make now",
+        "figure: reading the tables of 2 runs",
+        "figure: drawing figure 5",
+    ]
+    assert "\r" not in res.output and "\x1b" not in res.output
     assert [line.split()[0] for line in res.stdout.splitlines()] == ["wrote"] * 3 + ["from"]
 
 
