@@ -247,7 +247,6 @@ def claims_command(
     from sgim_repro.analysis.verdicts import Verdicts
 
     from .common import writable_folder
-
     from .progress import Stages
 
     if out is not None:
