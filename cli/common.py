@@ -172,6 +172,37 @@ def describe_error(exc: BaseException) -> str | None:
     return None
 
 
+# ----- shell completion (`sgim-repro --install-completion`): algorithm and world names ---------------------------
+def algorithm_names() -> list[str]:
+    """Every algorithm of the registry (:mod:`sgim_repro.learner.algorithms`) in the tabletop world, in the
+    canonical order: the paper's nine, then the others."""
+    from sgim_repro.learner.algorithms import extra_algorithms, paper_algorithms
+
+    return [*paper_algorithms(), *extra_algorithms()]
+
+
+def complete_algorithm(incomplete: str) -> list[str]:
+    """The algorithm names starting with ``incomplete``; after a comma (``-a sgim-d,sa``), of its last item."""
+    head, sep, last = incomplete.rpartition(",")
+    done = set(head.split(",")) if sep else set()
+    return [head + sep + n for n in algorithm_names() if n.startswith(last) and n not in done]
+
+
+def world_names() -> list[str]:
+    """The worlds a run can name: the built-in ones (:data:`sgim_repro.env.factory.BUILTIN`), then the Gymnasium
+    factories shipped in :mod:`sgim_repro.env.gym_adapter` (docs/gymnasium.md)."""
+    from sgim_repro.env import gym_adapter
+    from sgim_repro.env.factory import BUILTIN
+
+    gym = [f"sgim_repro.env.gym_adapter:{n}" for n in ("mountain_car", "pendulum", "make")]
+    return [*BUILTIN, *(g for g in gym if callable(getattr(gym_adapter, g.rpartition(":")[2], None)))]
+
+
+def complete_world(incomplete: str) -> list[str]:
+    """The world names starting with ``incomplete``."""
+    return [n for n in world_names() if n.startswith(incomplete)]
+
+
 # ----- the options of serving a Rerun view, shared by ``view --serve`` and ``run --viewer serve`` ----------------
 PortOpt = Annotated[
     int, typer.Option("--port", min=0, max=65535, help="Serving: the gRPC port recordings go to (0: any free one).")
@@ -196,6 +227,7 @@ EnvTrustOpt = Annotated[
         "--env",
         help="The world of a run whose world is an import path MODULE:FACTORY (the archive's own): naming it lets "
         "that module be imported; an archive alone never does.",
+        autocompletion=complete_world,
     ),
 ]
 TrustEnvOpt = Annotated[

@@ -7,14 +7,17 @@ from typing import Annotated
 
 import typer
 
-from .common import build_config
+from .common import build_config, complete_algorithm
 
 app = typer.Typer(help="Configurations: every parameter with its doc and its provenance tag.", no_args_is_help=True)
 
 
 @app.command()
 def show(
-    algorithm: Annotated[str | None, typer.Option("--algorithm", "-a", help="Algorithm whose config to show.")] = None,
+    algorithm: Annotated[
+        str | None,
+        typer.Option("--algorithm", "-a", help="Algorithm whose config to show.", autocompletion=complete_algorithm),
+    ] = None,
     config: Annotated[Path | None, typer.Option("--config", help="A TOML config file to resolve.")] = None,
     set_: Annotated[list[str], typer.Option("--set", help="Override a field: --set learner.window=10.")] = [],  # noqa: B006
 ) -> None:

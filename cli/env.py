@@ -11,7 +11,7 @@ import typer
 
 from sgim_repro.config import ConfigError
 
-from .common import build_config, fail, refuse_overwrite, writable_folder
+from .common import build_config, complete_world, fail, refuse_overwrite, writable_folder
 
 app = typer.Typer(help="The environment: check its properties, draw it, rebuild the teachers.", no_args_is_help=True)
 
@@ -32,7 +32,10 @@ _ENV_HELP = (
 
 @app.command()
 def check(
-    env: Annotated[str | None, typer.Option("--env", help=_ENV_HELP + " Default: the config's (tabletop).")] = None,
+    env: Annotated[
+        str | None,
+        typer.Option("--env", help=_ENV_HELP + " Default: the config's (tabletop).", autocompletion=complete_world),
+    ] = None,
     config: Annotated[
         Path | None,
         typer.Option("--config", help="A TOML config file (its env, env_options and tabletop or reach tables)."),

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 
 import typer
 
-from .common import fail, refuse_overwrite
+from .common import complete_algorithm, fail, refuse_overwrite
 
 DatasetOpt = Annotated[
     str | None,
@@ -121,6 +121,7 @@ def figure_command(
             "-a",
             help="The algorithms to draw (repeat, or commas: sgim-d,sagg-riac,sgim-acts). Default: the paper's nine "
             "(stored runs of another world: the algorithms present); figures 4 and 5 draw sgim-acts.",
+            autocompletion=complete_algorithm,
         ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite the figure's existing files in --out.")] = False,

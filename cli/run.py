@@ -18,6 +18,8 @@ from .common import (
     WebPortOpt,
     build_config,
     check_signals,
+    complete_algorithm,
+    complete_world,
     deferred_signals,
     fail,
     refuse_overwrite,
@@ -32,7 +34,10 @@ def run_command(
     algorithm: Annotated[
         list[str] | None,
         typer.Option(
-            "--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."
+            "--algorithm",
+            "-a",
+            help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts).",
+            autocompletion=complete_algorithm,
         ),
     ] = None,
     seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5 (at most 10,000).")] = "0",
@@ -44,7 +49,8 @@ def run_command(
         str | None,
         typer.Option(
             help="Environment: tabletop, reach, or an import path MODULE:FACTORY (e.g. toy_env:make; "
-            "docs/extending.md). Default: the config's (tabletop)."
+            "docs/extending.md). Default: the config's (tabletop).",
+            autocompletion=complete_world,
         ),
     ] = None,
     config: Annotated[

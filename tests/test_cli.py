@@ -353,3 +353,36 @@ def test_stages_off_a_terminal_one_line_each_a_counted_one_at_its_first_count(ca
         update(1, 2)
     quiet.line("z")
     assert capsys.readouterr().err == ""
+
+
+def _complete(words: str) -> list[str]:
+    """What bash completion offers for ``words`` (the last one being completed), through Typer's machinery."""
+    parts = words.split(" ")
+    env = {"_SGIM_REPRO_COMPLETE": "complete_bash", "COMP_WORDS": words, "COMP_CWORD": str(len(parts) - 1)}
+    res = runner.invoke(app, [], env=env, prog_name="sgim-repro")
+    assert res.exit_code == 0, res.output
+    return res.stdout.split()
+
+
+def test_shell_completion_of_algorithm_and_world_names():
+    from sgim_repro.env.factory import BUILTIN
+    from sgim_repro.experiment import ALGORITHMS
+    from sgim_repro.learner.algorithms import REGISTRY
+
+    assert _complete("sgim-repro run -a sg") == ["sgim-acts", "sgim-d"]
+    assert _complete("sgim-repro run --algorithm mim") == ["mimicry-1", "mimicry-2", "mimicry-3"]
+    assert _complete("sgim-repro config show -a ra") == ["random"]
+    assert _complete("sgim-repro figure 3 -a sgim-d,sa") == ["sgim-d,sagg-riac"]  # the item after the comma
+    assert _complete("sgim-repro figure 3 -a sgim-d,sgim") == ["sgim-d,sgim-acts"]  # not sgim-d twice
+    assert _complete("sgim-repro run --env r") == ["reach"]
+    assert _complete("sgim-repro env check --env t") == ["tabletop"]
+    assert _complete("sgim-repro verify x --env sgim_repro.env.gym_adapter:m") == [
+        "sgim_repro.env.gym_adapter:mountain_car",
+        "sgim_repro.env.gym_adapter:make",
+    ]
+    assert _complete("sgim-repro run -a zz") == []
+    everything = _complete("sgim-repro run -a ")
+    assert set(ALGORITHMS) <= set(everything) and "sgim-d" in everything  # the registry's, the paper's nine first
+    assert everything[: len(ALGORITHMS)] == list(ALGORITHMS)
+    assert all(n.split("-")[0] in {s.split("-")[0] for s in REGISTRY} for n in everything)
+    assert _complete("sgim-repro run --env ")[: len(BUILTIN)] == list(BUILTIN)
