@@ -383,7 +383,10 @@ cache_app = typer.Typer(help="The run cache of fresh figure runs.", no_args_is_h
 
 @cache_app.command("list")
 def cache_list(cache: CacheOpt = None) -> None:
-    """List cached runs (key, algorithm, seed, size); a broken entry is one line saying what is wrong.
+    """List cached runs, one per line on stdout: key, algorithm, seed, protocol (quick, paper, tiny, or custom:
+    a sweep point, another world), config (the first 8 hex digits of its config hash, as in a run folder's
+    name and `sgim-repro inspect`), size; a broken entry is one line saying what is wrong. The count is said
+    on stderr.
 
     Only manifests are read: archives are checked when a figure uses them (a bad entry is then moved
     aside to .damaged/ and recomputed).
@@ -399,10 +402,14 @@ def cache_list(cache: CacheOpt = None) -> None:
             typer.echo(f"{r['key']}  broken: {r['problem']} ({size.strip()})")
         else:
             done = "" if r["complete"] else "  incomplete"
-            typer.echo(f"{r['key']}  {r['algorithm']!s:12s} seed {r['seed']!s:<3} {size}{done}")
+            config = (r["config_hash"] or "?")[:8]
+            typer.echo(
+                f"{r['key']}  {r['algorithm']!s:12s} seed {r['seed']!s:<3} {r['protocol'] or '?':7s} "
+                f"config {config:8s} {size}{done}"
+            )
     aside = len(set_aside_entries(cache))
     more = f"; {_count(aside, 'bad entry', 'bad entries')} set aside in {DAMAGED}/ (cache clear deletes them)"
-    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}{more if aside else ''}")
+    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}{more if aside else ''}", err=True)
 
 
 @cache_app.command("clear")

@@ -386,3 +386,24 @@ def test_shell_completion_of_algorithm_and_world_names():
     assert everything[: len(ALGORITHMS)] == list(ALGORITHMS)
     assert all(n.split("-")[0] in {s.split("-")[0] for s in REGISTRY} for n in everything)
     assert _complete("sgim-repro run --env ")[: len(BUILTIN)] == list(BUILTIN)
+
+
+def test_cache_list_rows_say_protocol_and_config_and_the_count_goes_to_stderr(tmp_path):
+    import dataclasses
+
+    from sgim_repro.analysis.runs import fresh_jobs, protocol_config
+    from sgim_repro.config import config_hash
+
+    cache = tmp_path / "cache"
+    tiny = protocol_config("tiny", "random")
+    other = dataclasses.replace(tiny, movements=40)  # no protocol's budget: custom
+    fresh_jobs([(dataclasses.replace(tiny, movements=300), 0), (other, 1)], cache_dir=cache)
+    res = runner.invoke(app, ["cache", "list", "--cache", str(cache)])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines() == [f"2 cached runs in {cache}"]
+    rows = sorted(res.stdout.splitlines(), key=lambda line: "seed 1" in line)
+    assert len(rows) == 2
+    first, second = (line.split() for line in rows)
+    assert first[1:7] == ["random", "seed", "0", "tiny", "config", config_hash(tiny)[:8]], rows
+    assert second[1:7] == ["random", "seed", "1", "custom", "config", config_hash(other)[:8]], rows
+    assert first[7:] == [first[7], "MB"]

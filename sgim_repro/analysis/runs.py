@@ -548,15 +548,19 @@ def is_cache(root: Path) -> bool:
 
 def list_cache(cache_dir: Path | None = None) -> list[dict]:
     """One row per cache entry (a key-named folder): key, algorithm, seed, complete (as its manifest says),
-    bytes, and ``problem`` (None, or why the entry is broken, in words). Reads manifests, not archives."""
+    ``config_hash`` (16 hex digits), ``protocol`` (the protocol whose config the run has, else ``custom``: a
+    sweep point, another world), bytes, and ``problem`` (None, or why the entry is broken, in words). Reads
+    manifests, not archives."""
     root = cache_root(cache_dir)
     rows = []
     if not root.is_dir():
         return rows
+    protocols: dict[str, dict[str, str]] = {}  # algorithm -> {config hash: protocol}, for the algorithms seen
     for d in sorted(root.iterdir()):
         if not _KEY.fullmatch(d.name) or d.is_symlink() or not d.is_dir():
             continue
         row = {"key": d.name, "algorithm": None, "seed": None, "complete": None, "problem": None}
+        row |= {"config_hash": None, "protocol": None}
         row["bytes"] = sum(f.stat().st_size for f in d.iterdir() if f.is_file())
         info = None
         try:
@@ -569,12 +573,27 @@ def list_cache(cache_dir: Path | None = None) -> list[dict]:
             row["problem"] = f"{MANIFEST} is not a JSON object"
         elif info is not None:
             row.update(algorithm=info.get("algorithm"), seed=info.get("seed"), complete=info.get("complete"))
+            row["config_hash"] = info.get("config_hash") if isinstance(info.get("config_hash"), str) else None
+            row["protocol"] = _protocol_of(row["algorithm"], row["config_hash"], protocols)
         if row["problem"] is None and not (d / ARCHIVE).is_file():
             row["problem"] = f"no {ARCHIVE}"
         if row["problem"] is None and not _our_files_only(d):
             row["problem"] = "it holds files that are not a cache entry's (cache clear leaves it alone)"
         rows.append(row)
     return rows
+
+
+def _protocol_of(algorithm, chash: str | None, hashes: dict[str, dict[str, str]]) -> str | None:
+    """The protocol whose config of ``algorithm`` has config hash ``chash``, else ``custom``; None when the
+    manifest does not say. ``hashes`` (algorithm -> {config hash: protocol}) is filled as algorithms are seen."""
+    if not isinstance(algorithm, str) or chash is None:
+        return None
+    if algorithm not in hashes:
+        try:
+            hashes[algorithm] = {config_hash(protocol_config(p, algorithm)): p for p in PROTOCOLS}
+        except ConfigError:  # not an algorithm of this sgim-repro
+            hashes[algorithm] = {}
+    return hashes[algorithm].get(chash, "custom")
 
 
 def set_aside_entries(cache_dir: Path | None = None) -> list[Path]:
