@@ -105,6 +105,17 @@ def test_sweep_is_resumable_and_figures_group_by_the_swept_field(sweep_file, tmp
     csv = (tmp_path / "f" / "fig3.csv").read_text().splitlines()
     assert csv[0].startswith("group,algorithm")
     assert {line.split(",")[0] for line in csv[1:]} == {"learner.window=10", "learner.window=30"}
+    # the selection's tables say the swept value on every row, in a column named by the field
+    from sgim_repro.analysis.selection import select_runs
+
+    sel = select_runs(runs=sweep_file, cache=cache, group_by="learner.window")
+    tabs = sel.tables()
+    for name in ("runs", "episodes", "evaluations"):
+        t = tabs[name]
+        assert t.columns[:4] == ["run", "algorithm", "seed", "learner.window"], (name, t.columns)
+        by_run = dict(t.select("run", "learner.window").unique().iter_rows())
+        assert by_run == {r: int(g.split("=")[1]) for r, g in sel.groups.items()}, name
+    assert tabs["runs"]["learner.window"].to_list().count(10) == 4 and tabs["runs"].height == 8
 
 
 @pytest.fixture(scope="module")

@@ -74,18 +74,45 @@ class Selection:
         origin: ``dataset``, ``stored`` (a folder of runs), ``sweep`` (a sweep file's cached runs) or
             ``protocol`` (fresh seeded runs).
         groups: with ``group_by``: run id (the ``run`` column of the tables) -> ``field=value``; else None.
+        group_by: the field the runs are grouped by (``learner.window``), or None.
+        values: with ``group_by``: run id -> the field's value in that run's config.
     """
 
     records: tuple[RunRecord, ...]
     source: str
     origin: str
     groups: dict[str, str] | None = None
+    group_by: str | None = None
+    values: dict[str, object] | None = None
 
     def tables(self, only: Iterable[str] | None = None) -> dict[str, pl.DataFrame]:
-        """The tables of the runs (:func:`sgim_repro.archive.tables.tables`), what ``figure`` plots from."""
+        """The tables of the runs (:func:`sgim_repro.archive.tables.tables`), what ``figure`` plots from. With
+        ``group_by``, every table with a ``run`` column has a column named by the field (``learner.window``)
+        holding its run's value, after ``seed``: a sweep's tables say the swept value on every row."""
         from ..archive.tables import tables
 
-        return tables([r.archive for r in self.records], only=only)
+        tabs = tables([r.archive for r in self.records], only=only)
+        if self.group_by is None or self.values is None:
+            return tabs
+        return {name: _with_value(t, self.group_by, self.values) for name, t in tabs.items()}
+
+
+def _with_value(table: pl.DataFrame, field: str, values: dict[str, object]) -> pl.DataFrame:
+    """``table`` with a column ``field``: each row's run's value (from ``values``, run id -> value), after
+    ``seed`` (or last); a table without a ``run`` column is returned as it is."""
+    import polars as pl
+
+    if "run" not in table.columns or field in table.columns:
+        return table
+    vals = list(values.values())
+    scalar = all(isinstance(v, bool | int | float | str) for v in vals)
+    mapping = {k: (v if scalar else repr(v)) for k, v in values.items()}
+    keys = pl.DataFrame({"run": list(mapping), field: list(mapping.values())}, strict=False)
+    keys = keys.with_columns(pl.col("run").cast(table.schema["run"]))
+    out = table.join(keys, on="run", how="left", maintain_order="left")
+    cols = [c for c in table.columns]
+    at = cols.index("seed") + 1 if "seed" in cols else len(cols)
+    return out.select([*cols[:at], field, *cols[at:]])
 
 
 @dataclass(frozen=True)
@@ -200,9 +227,12 @@ def select_runs(
     groups = None
     if group_by is not None:
         from ..archive.tables import run_ids
+        from ..config import get_value
 
         ids = run_ids([r.archive for r in recs])
         groups = {rid: group_value(r.config, group_by) for rid, r in zip(ids, recs, strict=True)}
+        values = {rid: get_value(r.config, group_by) for rid, r in zip(ids, recs, strict=True)}
+        return Selection(tuple(recs), source, origin, groups, group_by, values)
     return Selection(tuple(recs), source, origin, groups)
 
 
