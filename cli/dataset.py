@@ -32,7 +32,15 @@ def build(
         typer.Option("--format", help="tar: one file to publish; folder: the dataset unpacked."),
     ] = "tar",
     description: Annotated[str, typer.Option(help="One line saying what the runs are.")] = "",
-    licence: Annotated[str, typer.Option(help="Licence of the data.")] = "CC-BY-4.0",
+    licence: Annotated[
+        str | None,
+        typer.Option(
+            "--license",
+            "--licence",
+            help="The licence of the data, e.g. CC-BY-4.0 (an SPDX id), written into the dataset and its registry "
+            "entry; without it the dataset names no licence.",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite the dataset of that name and version in --out.")
     ] = False,

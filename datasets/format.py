@@ -107,10 +107,13 @@ def build(
     version: str,
     out: Path,
     description: str = "",
-    licence: str = "CC-BY-4.0",
+    licence: str | None = None,
     force: bool = False,
 ) -> Path:
     """Build a dataset from run directories; ``out`` ending in ``.tar`` makes one file, else a folder.
+
+    ``licence`` (an SPDX id such as ``CC-BY-4.0``) is written into the index only when given: the data are the
+    user's, and no licence is chosen for them.
 
     Deterministic: the same runs give the same bytes (sorted members, fixed tar headers, canonical JSON).
 
@@ -159,7 +162,7 @@ def build(
         "name": name,
         "version": version,
         "description": description,
-        "licence": licence,
+        **({"licence": licence} if licence else {}),
         "protocol": {
             "algorithms": sorted(configs),
             "seeds": sorted({e["seed"] for e in entries}),

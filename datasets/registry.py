@@ -192,7 +192,7 @@ def entry_for_tar(tar: Path, *, name: str, version: str, urls: list[str], descri
         "name": name,
         "version": version,
         "description": description or index.get("description", ""),
-        "licence": index.get("licence", ""),
+        **({"licence": index["licence"]} if index.get("licence") else {}),  # only the one the dataset has
         "sha256": sha,
         "bytes": size,
         "urls": urls,

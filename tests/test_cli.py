@@ -407,3 +407,41 @@ def test_cache_list_rows_say_protocol_and_config_and_the_count_goes_to_stderr(tm
     assert first[1:7] == ["random", "seed", "0", "tiny", "config", config_hash(tiny)[:8]], rows
     assert second[1:7] == ["random", "seed", "1", "custom", "config", config_hash(other)[:8]], rows
     assert first[7:] == [first[7], "MB"]
+
+
+def test_dataset_build_names_a_licence_only_when_given(tmp_path):
+    import tarfile
+
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    run_to_dir(RunConfig(algorithm="random", movements=20, eval_every=10), 0, tmp_path / "runs")
+
+    def build(*extra):
+        res = runner.invoke(
+            app,
+            [
+                "dataset",
+                "build",
+                str(tmp_path / "runs"),
+                "--name",
+                "mine",
+                "--version",
+                "1",
+                "--force",
+                *extra,
+                "--out",
+                str(tmp_path / "ds"),
+            ],
+        )
+        assert res.exit_code == 0, res.output
+        with tarfile.open(tmp_path / "ds" / "mine-1.tar") as tar:
+            index = json.loads(tar.extractfile("dataset.json").read())
+        return index, json.loads(res.stdout)["datasets"][0]
+
+    index, entry = build()
+    assert "licence" not in index and "licence" not in entry  # the user's data: no licence chosen for them
+    index, entry = build("--license", "CC0-1.0")
+    assert index["licence"] == "CC0-1.0" and entry["licence"] == "CC0-1.0"
+    index, entry = build("--licence", "MIT")  # the British spelling is the same option
+    assert index["licence"] == "MIT" and entry["licence"] == "MIT"

@@ -244,8 +244,10 @@ def _cli_fails(args: list[str], *names) -> str:
     res = runner.invoke(app, [str(a) for a in args])
     assert res.exit_code == 2, res.output
     assert isinstance(res.exception, SystemExit), res.exception
-    assert res.stderr.startswith("error: ") and res.stderr.count("\n") == 1, res.stderr
-    return _one_line(res.output, *names)
+    # off a terminal a command says its stages first (`figure: loading dataset ...`): the error is one line
+    said = [line for line in res.stderr.splitlines() if not line.startswith(("figure: ", "claims: ", "report: "))]
+    assert len(said) == 1 and said[0].startswith("error: "), res.stderr
+    return _one_line(said[0] + "\n", *names)
 
 
 # --- registries ---------------------------------------------------------------------------------------------------
