@@ -83,7 +83,45 @@ def inspect_command(
     if cfg is not None:
         from sgim_repro.config import to_commented_toml
 
-        typer.echo("\n# resolved config\n" + to_commented_toml(cfg))
+        keep = world_sections(cfg)
+        typer.echo(
+            f"\n# resolved config: the sections the {cfg.env} world reads, and any field set away from its default "
+            "(--json holds every field)\n" + to_commented_toml(cfg, keep)
+        )
+
+
+#: The fields of [world] that a world other than the tabletop arm reads (sgim_repro/env/world.py: reach_world,
+#: factory_world); the tabletop arm reads them all (its teachers, oracle and benchmark).
+WORLD_FIELDS_READ = {
+    "reach": {"world_seed", "reach_benchmark_size"},
+    "factory": {"world_seed", "benchmark_size", "random_benchmark_policies"},
+}
+
+
+def world_sections(cfg):
+    """``keep(path)`` for the config of a run in ``cfg.env``: the fields that world reads (the tabletop arm: its
+    [tabletop] and all of [world]; the reaching arm: [reach] and the [world] fields of its benchmark; an import
+    path: env_options and the [world] fields of a benchmark), the learner's and the run's own, and every field
+    set away from its default (a config differing there still says so)."""
+    from sgim_repro.config import get_value
+    from sgim_repro.experiment import RunConfig
+
+    default = RunConfig()
+    kind = cfg.env if cfg.env in ("tabletop", "reach") else "factory"
+
+    def keep(path: str) -> bool:
+        section, _, name = path.partition(".")
+        if get_value(cfg, path) != get_value(default, path):
+            return True
+        if section == "world":
+            return kind == "tabletop" or name in WORLD_FIELDS_READ[kind]
+        if section in ("tabletop", "reach"):
+            return section == kind
+        if path == "env_options":
+            return kind == "factory"
+        return True
+
+    return keep
 
 
 def verify_command(

@@ -300,8 +300,11 @@ def load_toml(cls: type, path: Any) -> Any:
     return from_dict(cls, data, str(p))
 
 
-def to_commented_toml(cfg: Any) -> str:
-    """The config as TOML, each field preceded by its doc and provenance tag as a comment."""
+def to_commented_toml(cfg: Any, keep: Callable[[str], bool] | None = None) -> str:
+    """The config as TOML, each field preceded by its doc and provenance tag as a comment.
+
+    ``keep(path)`` (a dotted field path, ``world.world_seed``): only the fields it keeps are written, and a
+    table none of whose fields is kept is left out; default every field."""
     import tomli_w
 
     def block(obj: Any, table: str | None) -> list[str]:
@@ -310,10 +313,13 @@ def to_commented_toml(cfg: Any) -> str:
         if table:
             doc = (type(obj).__doc__ or "").strip().splitlines()[0]
             lines += ["", f"[{table}]", f"# {doc}"]
+        head = len(lines)
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
             if dataclasses.is_dataclass(v):
                 nested.append((f.name, v))
+                continue
+            if keep is not None and not keep(f"{table}.{f.name}" if table else f.name):
                 continue
             lines.append(f"# {f.metadata.get('doc', '')} [{f.metadata.get('tag', '')}]")
             plain = (
@@ -322,6 +328,8 @@ def to_commented_toml(cfg: Any) -> str:
                 else ([list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v)
             )
             lines.append(tomli_w.dumps({f.name: plain}).strip())
+        if table and len(lines) == head:
+            lines = []  # no field of this table is kept
         for name, v in nested:
             lines += block(v, f"{table}.{name}" if table else name)
         return lines

@@ -445,3 +445,56 @@ def test_dataset_build_names_a_licence_only_when_given(tmp_path):
     assert index["licence"] == "CC0-1.0" and entry["licence"] == "CC0-1.0"
     index, entry = build("--licence", "MIT")  # the British spelling is the same option
     assert index["licence"] == "MIT" and entry["licence"] == "MIT"
+
+
+TOY_WORLD = """
+import math
+from sgim_repro.env.base import Outcome, OutcomeSpace, check_policy
+
+class Arm:
+    name, policy_dim, deterministic = "arm", 2, True
+    spaces = (OutcomeSpace("hand", ("x", "y"), (-1.0, -1.0), (1.0, 1.0)),)
+    def execute(self, policy, rng=None, *, trace=False):
+        a, b = (math.pi * v for v in check_policy(policy, 2))
+        return Outcome("hand", (0.6 * math.cos(a) + 0.4 * math.cos(a + b), 0.6 * math.sin(a) + 0.4 * math.sin(a + b)))
+
+def make():
+    return Arm()
+"""
+
+
+def test_inspect_shows_only_the_sections_the_world_reads_and_the_config_reads_back(tmp_path, monkeypatch):
+    from sgim_repro.config import apply_overrides, config_hash, load_toml
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    (tmp_path / "toy_world_for_inspect.py").write_text(TOY_WORLD)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    base = RunConfig(algorithm="random", movements=30, eval_every=10)
+    cfgs = {
+        "tabletop": base,
+        "reach": apply_overrides(base, ['env="reach"']),
+        "toy": apply_overrides(base, ['env="toy_world_for_inspect:make"']),
+        "reach, oracle set": apply_overrides(base, ['env="reach"', "world.oracle_pool=100"]),
+    }
+    shown = {}
+    for name, cfg in cfgs.items():
+        run = run_to_dir(cfg, 0, tmp_path / name.replace(" ", "").replace(",", "")).path
+        res = runner.invoke(app, ["inspect", str(run)])
+        assert res.exit_code == 0, res.output
+        toml = res.stdout.split("\n# resolved config", 1)[1].split("\n", 1)[1]
+        f = tmp_path / f"{name}.toml"
+        f.write_text(toml)
+        assert config_hash(load_toml(RunConfig, f)) == config_hash(cfg), name  # a valid config: the same one
+        shown[name] = res.stdout
+    tables = {name: {line for line in out.splitlines() if line.startswith("[")} for name, out in shown.items()}
+    assert tables["tabletop"] == {"[learner]", "[tabletop]", "[world]"}
+    assert tables["reach"] == {"[learner]", "[reach]", "[world]"}
+    assert tables["toy"] == {"[learner]", "[world]"}  # no tabletop physics for a world that has none
+    # a field the world does not read, set away from its default, is shown: the config says what it is
+    assert tables["reach, oracle set"] == tables["reach"]
+    assert "oracle_pool = 100" in shown["reach, oracle set"] and "oracle_tolerance" not in shown["reach, oracle set"]
+    assert "oracle_pool" in shown["tabletop"] and "oracle_pool" not in shown["toy"]
+    assert "random_benchmark_policies" in shown["toy"] and "reach_benchmark_size" in shown["reach"]
+    assert "env_options" in shown["toy"] and "env_options" not in shown["reach"]
+    assert len(shown["toy"].splitlines()) < len(shown["tabletop"].splitlines()) - 60
