@@ -329,13 +329,16 @@ def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
     # path) and compares bytes
     res = cli.invoke(app, ["verify", str(run_dir), "--env", MOUNTAIN_CAR, "-q"])
     assert res.exit_code == 0 and "identical" in res.output, res.output
-    # figure 3 from these runs: `figure 3 --runs` asks for all nine algorithms (a world without teachers runs
-    # two), so call the functions it calls, with sagg-riac alone
+    # figure 3 from these runs: `figure 3 --runs` draws the algorithms there (docs/gymnasium.md), sagg-riac alone
+    res = cli.invoke(app, ["figure", "3", "--runs", str(runs), "--out", str(tmp_path / "fig"), "-q"])
+    assert res.exit_code == 0, res.output
+    files = [tmp_path / "fig" / n for n in ("fig3.csv", "fig3a.png", "fig3b.png")]
+    assert all(f.stat().st_size > 400 for f in files) and "from 1 stored runs in" in res.stdout, res.output
+    # the same table as the functions it calls
     recs = stored_runs(runs)
     check_selection(recs, ["sagg-riac"], runs)
-    files = make("3", tables([r.archive for r in recs]), tmp_path / "fig")
-    assert {f.name for f in files} >= {"fig3.csv", "fig3a.png", "fig3b.png"}
-    assert all(f.stat().st_size > 400 for f in files)
+    again = make("3", tables([r.archive for r in recs]), tmp_path / "again")
+    assert (tmp_path / "again" / "fig3.csv").read_bytes() == files[0].read_bytes() and len(again) >= 3
     import polars as pl
 
     table = pl.read_csv(tmp_path / "fig" / "fig3.csv")
