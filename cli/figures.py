@@ -125,7 +125,9 @@ def figure_command(
         ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite the figure's existing files in --out.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Draw a figure of the paper from run archives: stored (--runs) or fresh seeded runs (cached).
 
@@ -230,7 +232,9 @@ def claims_command(
         typer.Option("--out", help="Also write the verdicts into this folder as claims.json (what --json prints)."),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite claims.json in --out.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Decide the paper's eight claims on runs, each by its statistic (docs/claims.md), and print the final errors.
 
@@ -311,7 +315,9 @@ def report_command(
     ] = None,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Write the reproduction report: for each of the paper's result sentences, our figure, the claim's
     statistic and verdict (also under the other empty-subspace readings), its row of the claims atlas (with

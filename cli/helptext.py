@@ -138,7 +138,7 @@ def usage_error_line(exc: Any) -> str:
             hint = "/".join(exc.param.opts) if isinstance(exc.param, TyperOption) else exc.param.display_name_raw
         elif isinstance(hint, list | tuple):
             hint = "/".join(hint)
-        text = re.sub(r"^(Value error|Assertion failed), ", "", message).rstrip(".")
+        text = _lower_first(re.sub(r"^(Value error|Assertion failed), ", "", message).rstrip("."))
         extra = ""
         param = exc.param
         if param is not None and param.type_descriptor.is_choice:

@@ -75,7 +75,9 @@ def run_command(
     web_port: WebPortOpt = 9090,
     bind: BindOpt = "127.0.0.1",
     animate: AnimateOpt = "auto",
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
 
@@ -117,9 +119,10 @@ def run_command(
             fail(str(exc))
     try:
         try:
-            worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
+            stages = Stages("run", quiet)
+            worlds = _worlds(cfgs, stages)  # and every run refused that cannot run there, before anything is written
             writable_folder(out, "--out")
-            _run_all(cfgs, seed_list, out, force, live, quiet, state, worlds)
+            _run_all(cfgs, seed_list, out, force, live, stages, state, worlds)
         except RunInterrupted as exc:
             fail(exc.message(), exc.exit_code)
         except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
@@ -148,7 +151,7 @@ def _distinct(cfgs: list) -> list:
     return list(seen.values())
 
 
-def _worlds(cfgs) -> dict:
+def _worlds(cfgs, stages: Stages) -> dict:
     """The world of every config (by world id), each config checked to run in it (else a one-line error)."""
     from sgim_repro.config import ConfigError
     from sgim_repro.experiment import check_runnable, load_world, world_id
@@ -157,7 +160,7 @@ def _worlds(cfgs) -> dict:
     for cfg in cfgs:
         key = world_id(cfg)
         if key not in worlds:
-            worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
+            worlds[key] = load_world(cfg, progress=lambda m: stages.line(f"building the world: {m}"))
         try:
             check_runnable(cfg, worlds[key])
         except ConfigError as exc:
@@ -165,7 +168,9 @@ def _worlds(cfgs) -> dict:
     return worlds
 
 
-def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bool, state: dict, worlds: dict) -> None:
+def _run_all(
+    cfgs, seed_list: list[int], out: Path, force: bool, live, stages: Stages, state: dict, worlds: dict
+) -> None:
     """Every (config, seed) run in turn, each a stage of the progress (a bar on a terminal, else one line on
     stderr), its result printed on stdout once its bar is gone; signals are acted on between episodes.
 
@@ -174,7 +179,6 @@ def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bo
     from sgim_repro.experiment import WorldError, world_id
     from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
-    stages = Stages("run", quiet)
     n_runs, i = len(cfgs) * len(seed_list), 0
     for cfg in cfgs:
         key = world_id(cfg)

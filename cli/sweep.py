@@ -38,7 +38,9 @@ def run(
     out: Annotated[
         Path | None, typer.Option("--out", help="Also copy the runs to OUT/<grid point>/<algorithm>-s<seed>/.")
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Run every (grid point, algorithm, seed) of a sweep that is not in the run cache yet.
 

@@ -123,7 +123,7 @@ def test_rich_keeps_bracketed_text_in_help():
     out = runner.invoke(app, ["sweep", "run", "--help"], env={"COLUMNS": "200"}).output
     assert "[set]" in out and "[grid]" in out and "[[variant]]" in out
     out = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "200"}).output
-    assert "<algorithm>-s<seed>[-<hash8>]/" in out and "events.mcap" in out and "events.jsonl" not in out
+    assert "OUT/<algorithm>-s<seed>-<hash8>/" in out and "events.mcap" in out and "events.jsonl" not in out
 
 
 def test_figure_stdout_holds_results_only_and_stderr_one_line_per_stage(tmp_path):
