@@ -156,7 +156,9 @@ def test_unknown_figure_and_protocol(tmp_path):
     res = runner.invoke(app, ["figure", "7", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "unknown figure '7'" in res.output
     res = runner.invoke(app, ["figure", "3", "--protocol", "huge", "--out", str(tmp_path)])
-    assert res.exit_code == 2 and res.output.splitlines() == ["error: --protocol: 'huge' is not one of quick, paper, tiny"]
+    assert res.exit_code == 2 and res.output.splitlines() == [
+        "error: --protocol: 'huge' is not one of quick, paper, tiny"
+    ]
 
 
 def test_claims_cli_on_tiny_runs(tiny):
