@@ -1,10 +1,11 @@
 """Progress on stderr, by stage: a bar on a terminal, one line per stage elsewhere, nothing with ``--quiet``.
 
 A command's work is a few stages (``figure``: select the runs, read their tables, draw each figure; ``run``: each
-run). On a terminal each stage is a transient bar (a spinner until its size is known), gone when the stage ends,
-so what the command prints next never lands on a stale bar. When stderr is not a terminal (a pipe, a log, CI)
-each stage is one line ``<command>: <stage>``, written when the stage starts; a stage that counts work it learns
-the size of on its first count (fresh runs: how many are cached) writes its line then.
+run). On a terminal each stage is a transient bar (a spinner and the time for a stage that counts nothing),
+erased when the stage ends, so what the command prints next never lands on a stale bar. When stderr is not a
+terminal (a pipe, a log, CI) each stage is one line ``<command>: <stage>``, written when the stage starts; a
+stage that counts work it learns the size of on its first count (fresh runs: how many are cached) writes its
+line then.
 """
 
 from __future__ import annotations
@@ -86,13 +87,12 @@ class Stages:
             TimeRemainingColumn,
         )
 
+        counts = total is not None or counted is not None  # a bar and a count; else a spinner and the time
+        columns = (BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TimeRemainingColumn()) if counts else ()
         bar = Progress(
             SpinnerColumn(),
             TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
+            *(columns or (TimeElapsedColumn(),)),
             console=self.console,
             transient=True,
             redirect_stdout=False,  # results go to stdout, never through the bar's console (stderr)
