@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 
 import typer
 
-from .common import fail, refuse_overwrite
+from .common import complete_algorithm, fail, refuse_overwrite
 
 DatasetOpt = Annotated[
     str | None,
@@ -51,25 +51,25 @@ JobsOpt = Annotated[
     typer.Option("--jobs", min=1, help="Worker processes for fresh runs, one run each (default: the number of cores)."),
 ]
 CacheOpt = Annotated[
-    Path | None, typer.Option("--cache", help="Run cache folder (default $XDG_CACHE_HOME/sgim-repro/runs).")
+    Path | None,
+    typer.Option("--cache", help="Run cache folder (default: sgim-repro/runs in $XDG_CACHE_HOME, or in ~/.cache)."),
 ]
 
 
-def _progress(quiet: bool):
-    """A transient progress bar of runs on stderr: off with ``quiet``, or when stderr is not a terminal (a
-    bar drawn into a pipe or a log is noise, and rich would end it with a blank line)."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    console = Console(stderr=True)
-    return Progress(
-        TextColumn("runs"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=console,
-        disable=quiet or not console.is_terminal,
-        transient=True,
+def _selection_stage(options: dict) -> tuple[str, object]:
+    """(the stage's words, the line of its first count) for selecting the runs of ``options``."""
+    runs, dataset, protocol = options.get("runs"), options.get("dataset"), options.get("protocol")
+    if dataset is not None:
+        return f"loading dataset {dataset}", None
+    if runs is not None and Path(runs).suffix == ".toml":
+        what = f"the cached runs of {runs}"
+        return f"reading {what}", lambda done, total: f"reading {what}: {total} runs"
+    if runs is not None:
+        return f"reading the stored runs in {runs}", None
+    what = f"the {protocol} protocol"
+    return (
+        f"runs of {what}",
+        lambda done, total: f"{total} runs of {what}: {done} in the run cache, {total - done} to make now",
     )
 
 
@@ -84,20 +84,13 @@ def executor_from(kind: str, jobs: int | None, scheduler: str | None):
         fail(str(exc))
 
 
-def _select(function, quiet: bool, **options):
-    """Call a run-selection function of :mod:`sgim_repro.analysis.selection` with a progress bar on stderr
-    (shown once runs are counted); a bad selection is one line ``error: ...``, exit 2."""
+def _select(function, stages, **options):
+    """Call a run-selection function of :mod:`sgim_repro.analysis.selection` as a stage of ``stages`` (a
+    :class:`~sgim_repro.cli.progress.Stages`); a bad selection is one line ``error: ...``, exit 2."""
+    text, counted = _selection_stage(options)
     try:
-        with _progress(quiet) as bar:
-            task = None
-
-            def progress(done: int, total: int) -> None:
-                nonlocal task
-                if task is None:
-                    task = bar.add_task("runs", total=total)
-                bar.update(task, completed=done, total=total)
-
-            return function(progress=progress, **options)
+        with stages.stage(text, counted=counted) as update:
+            return function(progress=update, **options)
     except ValueError as exc:  # RunSelectionError, SweepError, DatasetError: one line naming the value or file
         fail(str(exc))
 
@@ -128,10 +121,13 @@ def figure_command(
             "-a",
             help="The algorithms to draw (repeat, or commas: sgim-d,sagg-riac,sgim-acts). Default: the paper's nine "
             "(stored runs of another world: the algorithms present); figures 4 and 5 draw sgim-acts.",
+            autocompletion=complete_algorithm,
         ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite the figure's existing files in --out.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Draw a figure of the paper from run archives: stored (--runs) or fresh seeded runs (cached).
 
@@ -139,12 +135,12 @@ def figure_command(
     overwritten without --force. The same runs always give the same bytes, whether stored or fresh.
 
     Examples:
-      sgim-repro figure 3                        # quick protocol, fresh runs (cached for next time)
+      sgim-repro figure 3                  # the quick protocol's runs, cached
       sgim-repro figure all --protocol paper --jobs 2
       sgim-repro figure 4 --runs runs/
-      sgim-repro figure 3 --dataset quick          # the dataset shipped with the package: no runs
-      sgim-repro figure 3 --runs window.toml --group-by learner.window   # an ablation sweep
-      sgim-repro figure 3 --runs runs-d -a sgim-d,sagg-riac,sgim-acts     # SGIM-D beside two of the nine
+      sgim-repro figure 3 --dataset quick  # the shipped dataset: no runs
+      sgim-repro figure 3 --runs window.toml --group-by learner.window
+      sgim-repro figure 3 --runs runs-d -a sgim-d,sagg-riac,sgim-acts
     """
     from sgim_repro.analysis.selection import select_runs
     from sgim_repro.paper_figures import FIGURES, make, needed_algorithms
@@ -164,9 +160,12 @@ def figure_command(
         wanted = None  # the library's default: the paper's nine, or what another world's runs hold
     else:
         wanted = needed_algorithms(numbers)
+    from .progress import Stages
+
+    stages = Stages("figure", quiet)
     sel = _select(
         select_runs,
-        quiet,
+        stages,
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -178,10 +177,14 @@ def figure_command(
         jobs=jobs,
         scheduler=scheduler,
     )
-    tabs = sel.tables()
+    with stages.stage(f"reading the tables of {len(sel.records)} runs"):
+        tabs = sel.tables()
+    written = []
     for n in numbers:
-        for p in make(n, tabs, out, sel.groups):
-            typer.echo(f"wrote {p}")
+        with stages.stage(f"drawing figure {n}"):
+            written += make(n, tabs, out, sel.groups)
+    for p in written:
+        typer.echo(f"wrote {p}")
     typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 
 
@@ -203,11 +206,12 @@ GroupByOpt = Annotated[
 ]
 
 
-def _points(quiet: bool, **options):
-    """The points of :func:`~sgim_repro.analysis.selection.select_points` (claims, report)."""
+def _points(stages, **options):
+    """The points of :func:`~sgim_repro.analysis.selection.select_points` (claims, report), with their tables and
+    claims, as one stage of ``stages``."""
     from sgim_repro.analysis.selection import select_points
 
-    return _select(select_points, quiet, **options)
+    return _select(select_points, stages, **options)
 
 
 def claims_command(
@@ -228,7 +232,9 @@ def claims_command(
         typer.Option("--out", help="Also write the verdicts into this folder as claims.json (what --json prints)."),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Overwrite claims.json in --out.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Decide the paper's eight claims on runs, each by its statistic (docs/claims.md), and print the final errors.
 
@@ -241,16 +247,17 @@ def claims_command(
       sgim-repro claims --dataset quick --json
       sgim-repro claims --protocol paper --jobs 2
       sgim-repro claims --runs docs/study/paper.toml --group-by variant
-      sgim-repro claims --dataset quick --out results/    # results/claims.json too
+      sgim-repro claims --dataset quick --out results/  # results/claims.json
     """
     from sgim_repro.analysis.verdicts import Verdicts
 
     from .common import writable_folder
+    from .progress import Stages
 
     if out is not None:
         refuse_overwrite([out / "claims.json"], force)
     sel = _points(
-        quiet,
+        Stages("claims", quiet),
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -308,25 +315,32 @@ def report_command(
     ] = None,
     executor: ExecutorOpt = "local",
     scheduler: SchedulerOpt = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Write the reproduction report: for each of the paper's result sentences, our figure, the claim's
     statistic and verdict (also under the other empty-subspace readings), its row of the claims atlas (with
     --group-by over a study), the runs' provenance, and with --exploratory and --world those studies.
+
     Markdown (figures beside it) and one self-contained HTML page; the same runs give the same bytes.
 
     Examples:
       sgim-repro report --dataset quick --out report/
-      sgim-repro report --runs docs/study/confirm.toml --group-by variant --exploratory docs/study/paper.toml
-        --world docs/study/world.toml --out docs/
+      sgim-repro report --runs docs/study/confirm.toml --group-by variant \\
+        --exploratory docs/study/paper.toml --world docs/study/world.toml \\
+        --out docs/
     """
     from sgim_repro.paper_figures.report import write_report
     from sgim_repro.paper_figures.studies import build_extras
 
+    from .progress import Stages
+
     refuse_overwrite([out / "reproduction.md", out / "reproduction.html", out / "reproduction_files"], force)
     t0 = time.perf_counter()
+    stages = Stages("report", quiet)
     sel = _points(
-        quiet,
+        stages,
         runs=runs,
         dataset=dataset,
         protocol=protocol,
@@ -347,16 +361,21 @@ def report_command(
     for name, study in (("exploratory", exploratory), ("world", world)):
         if study is not None:
             how += f" --{name} {study.as_posix()}"
-            studies[name] = (study.as_posix(), list(_points(quiet, runs=study, group_by="variant", cache=cache).points))
+            studies[name] = (
+                study.as_posix(),
+                list(_points(stages, runs=study, group_by="variant", cache=cache).points),
+            )
     command = f"sgim-repro report {how} --out {out.as_posix()} --force"
     sweeps = [p.as_posix() for p in (runs, exploratory, world) if p is not None and p.suffix == ".toml"]
     if sweeps:
         command = " && ".join(f"sgim-repro sweep run {f} --jobs 2" for f in sweeps) + f" && {command}"
-    say = (lambda _m: None) if quiet else (lambda m: typer.echo(m, err=True))
-    extras = build_extras(
-        list(sel.points), headline_source=how.split()[1] if runs is not None else how, say=say, **studies
-    )
-    for p in write_report(list(sel.points), out, command, extras=extras):
+    with stages.stage("building the studies' views"):
+        extras = build_extras(
+            list(sel.points), headline_source=how.split()[1] if runs is not None else how, say=stages.line, **studies
+        )
+    with stages.stage(f"writing the report into {out}"):
+        written = write_report(list(sel.points), out, command, extras=extras)
+    for p in written:
         typer.echo(f"wrote {p}")
     typer.echo(f"from {sel.source} in {time.perf_counter() - t0:.0f} s")
 
@@ -370,7 +389,10 @@ cache_app = typer.Typer(help="The run cache of fresh figure runs.", no_args_is_h
 
 @cache_app.command("list")
 def cache_list(cache: CacheOpt = None) -> None:
-    """List cached runs (key, algorithm, seed, size); a broken entry is one line saying what is wrong.
+    """List cached runs, one per line on stdout: key, algorithm, seed, protocol (quick, paper, tiny, or custom:
+    a sweep point, another world), config (the first 8 hex digits of its config hash, as in a run folder's
+    name and `sgim-repro inspect`), size; a broken entry is one line saying what is wrong. The count is said
+    on stderr.
 
     Only manifests are read: archives are checked when a figure uses them (a bad entry is then moved
     aside to .damaged/ and recomputed).
@@ -386,10 +408,14 @@ def cache_list(cache: CacheOpt = None) -> None:
             typer.echo(f"{r['key']}  broken: {r['problem']} ({size.strip()})")
         else:
             done = "" if r["complete"] else "  incomplete"
-            typer.echo(f"{r['key']}  {r['algorithm']!s:12s} seed {r['seed']!s:<3} {size}{done}")
+            config = (r["config_hash"] or "?")[:8]
+            typer.echo(
+                f"{r['key']}  {r['algorithm']!s:12s} seed {r['seed']!s:<3} {r['protocol'] or '?':7s} "
+                f"config {config:8s} {size}{done}"
+            )
     aside = len(set_aside_entries(cache))
     more = f"; {_count(aside, 'bad entry', 'bad entries')} set aside in {DAMAGED}/ (cache clear deletes them)"
-    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}{more if aside else ''}")
+    typer.echo(f"{len(rows)} cached runs in {cache_root(cache)}{more if aside else ''}", err=True)
 
 
 @cache_app.command("clear")

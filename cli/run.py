@@ -18,11 +18,14 @@ from .common import (
     WebPortOpt,
     build_config,
     check_signals,
+    complete_algorithm,
+    complete_world,
     deferred_signals,
     fail,
     refuse_overwrite,
     writable_folder,
 )
+from .progress import Stages
 
 ALGOS = listing()  # random, sagg-riac, mimicry-1..3, emulation-1..3, sgim-acts (the paper's nine), sgim-d
 
@@ -31,7 +34,10 @@ def run_command(
     algorithm: Annotated[
         list[str] | None,
         typer.Option(
-            "--algorithm", "-a", help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts)."
+            "--algorithm",
+            "-a",
+            help=f"Algorithm(s): {ALGOS}. Repeat for several. Default: the config's (sgim-acts).",
+            autocompletion=complete_algorithm,
         ),
     ] = None,
     seeds: Annotated[str, typer.Option(help="Run seeds: 0-9 or 0,3,5 (at most 10,000).")] = "0",
@@ -43,7 +49,8 @@ def run_command(
         str | None,
         typer.Option(
             help="Environment: tabletop, reach, or an import path MODULE:FACTORY (e.g. toy_env:make; "
-            "docs/extending.md). Default: the config's (tabletop)."
+            "docs/extending.md). Default: the config's (tabletop).",
+            autocompletion=complete_world,
         ),
     ] = None,
     config: Annotated[
@@ -55,7 +62,8 @@ def run_command(
     out: Annotated[
         Path,
         typer.Option(
-            help="The folder to write into: one run directory per run, <algorithm>-s<seed>\\[-<hash8>]/ (below)."
+            help="The folder to write into: one run directory per run, named as said above (<algorithm>-s<seed>, "
+            "and -<hash8> when the config is not the default)."
         ),
     ] = Path("runs"),
     force: Annotated[bool, typer.Option("--force", help="Overwrite existing run directories.")] = False,
@@ -67,7 +75,9 @@ def run_command(
     web_port: WebPortOpt = 9090,
     bind: BindOpt = "127.0.0.1",
     animate: AnimateOpt = "auto",
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Run one or more algorithms for each seed and record every event of each run.
 
@@ -81,13 +91,13 @@ def run_command(
 
     Examples:
 
-      sgim-repro run --algorithm sgim-acts --seeds 0-9         # runs/sgim-acts-s0 ... runs/sgim-acts-s9
+      sgim-repro run --algorithm sgim-acts --seeds 0-9   # runs/sgim-acts-s0..s9
 
-      sgim-repro run -a sagg-riac --env reach --movements 5000  # runs/sagg-riac-s0-<hash8>
+      sgim-repro run -a sagg-riac --env reach --movements 5000
 
       sgim-repro run -a sagg-riac --env toy_env:make --movements 300
 
-      sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0   # watch it live, any free ports
+      sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0
     """
     from sgim_repro.inputs import parse_seed_list
     from sgim_repro.runner import RunInterrupted, run_dir_name
@@ -109,9 +119,10 @@ def run_command(
             fail(str(exc))
     try:
         try:
-            worlds = _worlds(cfgs)  # and every run refused that cannot run there, before anything is written
+            stages = Stages("run", quiet)
+            worlds = _worlds(cfgs, stages)  # and every run refused that cannot run there, before anything is written
             writable_folder(out, "--out")
-            _run_all(cfgs, seed_list, out, force, live, quiet, state, worlds)
+            _run_all(cfgs, seed_list, out, force, live, stages, state, worlds)
         except RunInterrupted as exc:
             fail(exc.message(), exc.exit_code)
         except Interrupted as exc:  # between runs, while building a world, or a third signal while finalising
@@ -140,7 +151,7 @@ def _distinct(cfgs: list) -> list:
     return list(seen.values())
 
 
-def _worlds(cfgs) -> dict:
+def _worlds(cfgs, stages: Stages) -> dict:
     """The world of every config (by world id), each config checked to run in it (else a one-line error)."""
     from sgim_repro.config import ConfigError
     from sgim_repro.experiment import check_runnable, load_world, world_id
@@ -149,7 +160,7 @@ def _worlds(cfgs) -> dict:
     for cfg in cfgs:
         key = world_id(cfg)
         if key not in worlds:
-            worlds[key] = load_world(cfg, progress=lambda m: typer.echo(f"building the world: {m}", err=True))
+            worlds[key] = load_world(cfg, progress=lambda m: stages.line(f"building the world: {m}"))
         try:
             check_runnable(cfg, worlds[key])
         except ConfigError as exc:
@@ -157,69 +168,53 @@ def _worlds(cfgs) -> dict:
     return worlds
 
 
-def _run_all(cfgs, seed_list: list[int], out: Path, force: bool, live, quiet: bool, state: dict, worlds: dict) -> None:
-    """Every (config, seed) run in turn, with a progress bar; signals are acted on between episodes.
+def _run_all(
+    cfgs, seed_list: list[int], out: Path, force: bool, live, stages: Stages, state: dict, worlds: dict
+) -> None:
+    """Every (config, seed) run in turn, each a stage of the progress (a bar on a terminal, else one line on
+    stderr), its result printed on stdout once its bar is gone; signals are acted on between episodes.
 
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
     """
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     from sgim_repro.experiment import WorldError, world_id
     from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
 
-    console = Console(stderr=True)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        disable=quiet or not console.is_terminal,  # a bar drawn into a pipe or a log is noise (and a blank line)
-        transient=True,
-        console=console,
-    ) as bar:
-        for cfg in cfgs:
-            key = world_id(cfg)
-            for s in seed_list:
-                task = bar.add_task(f"{cfg.algorithm} seed {s}", total=cfg.movements)
-                extra = _viewer_sink(live, cfg, s, out, worlds[key])
-                state["current"] = out / run_dir_name(cfg, s)
-                try:
-                    with deferred_signals():  # a signal stops the run at the end of an episode, never mid-event
-                        summary = run_to_dir(
-                            cfg,
-                            s,
-                            out,
-                            force=force,
-                            world=worlds[key],
-                            extra_sink=extra,
-                            progress=lambda n, total, t=task: (bar.update(t, completed=n), check_signals()),
-                        )
-                except RunExistsError as exc:
-                    fail(str(exc))
-                except WorldError as exc:  # the world broke mid-run: its record is a flagged prefix
-                    d = state["current"]
-                    fail(f"{exc}; {d / 'events.mcap'} keeps every event before it, flagged incomplete")
-                state["done"].append(summary.path)
-                state["current"] = None
-                bar.remove_task(task)
-                f = summary.final
-                errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
-                shares = ", ".join(f"{k} {v:.0%}" for k, v in summary.strategy_shares.items())
-                kinds = ", ".join(f"{k} {v:.0%}" for k, v in summary.kind_shares.items())
-                typer.echo(
-                    f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
-                    f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
-                )
-                check_signals()  # a signal held since the run's last episode: stop before the next run
+    n_runs, i = len(cfgs) * len(seed_list), 0
+    for cfg in cfgs:
+        key = world_id(cfg)
+        for s in seed_list:
+            i += 1
+            extra = _viewer_sink(live, cfg, s, out, worlds[key])
+            state["current"] = out / run_dir_name(cfg, s)
+            text = f"{cfg.algorithm} seed {s} ({i} of {n_runs}): {cfg.movements:,} movements"
+            try:
+                with stages.stage(text, total=cfg.movements) as update, deferred_signals():
+                    # a signal stops the run at the end of an episode, never mid-event
+                    summary = run_to_dir(
+                        cfg,
+                        s,
+                        out,
+                        force=force,
+                        world=worlds[key],
+                        extra_sink=extra,
+                        progress=lambda n, total, update=update: (update(n, total), check_signals()),
+                    )
+            except RunExistsError as exc:
+                fail(str(exc))
+            except WorldError as exc:  # the world broke mid-run: its record is a flagged prefix
+                d = state["current"]
+                fail(f"{exc}; {d / 'events.mcap'} keeps every event before it, flagged incomplete")
+            state["done"].append(summary.path)
+            state["current"] = None
+            f = summary.final  # printed once the run's bar is gone
+            errs = ", ".join(f"{k} {v:.4f}" for k, v in sorted(f.final_errors.items()))
+            shares = ", ".join(f"{k} {v:.0%}" for k, v in summary.strategy_shares.items())
+            kinds = ", ".join(f"{k} {v:.0%}" for k, v in summary.kind_shares.items())
+            typer.echo(
+                f"{summary.path}: {f.movements} movements in {summary.seconds:.1f} s; final error {f.final_mean_error:.4f} "
+                f"({errs}); strategies: {shares}; chosen outcomes: {kinds}"
+            )
+            check_signals()  # a signal held since the run's last episode: stop before the next run
 
 
 def _viewer_sink(live, cfg, seed: int, out: Path, world):

@@ -9,7 +9,8 @@ from typing import Annotated
 import typer
 
 from .common import fail
-from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt, _progress
+from .figures import CacheOpt, ExecutorOpt, JobsOpt, SchedulerOpt
+from .progress import Stages
 
 app = typer.Typer(help="Sweeps: ablation grids, resumable, on local processes or a Dask cluster.", no_args_is_help=True)
 SweepArg = Annotated[
@@ -37,7 +38,9 @@ def run(
     out: Annotated[
         Path | None, typer.Option("--out", help="Also copy the runs to OUT/<grid point>/<algorithm>-s<seed>/.")
     ] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="No progress on stderr (no bar, no stage lines).")
+    ] = False,
 ) -> None:
     """Run every (grid point, algorithm, seed) of a sweep that is not in the run cache yet.
 
@@ -45,7 +48,8 @@ def run(
 
     Examples:
       sgim-repro sweep run window.toml --jobs 2
-      sgim-repro sweep run window.toml --executor dask --scheduler tcp://10.0.0.5:8786
+      sgim-repro sweep run window.toml --executor dask \\
+        --scheduler tcp://10.0.0.5:8786
     """
     from sgim_repro.analysis.runs import RunSelectionError
     from sgim_repro.analysis.selection import copy_runs, run_sweep
@@ -58,15 +62,15 @@ def run(
     )
     t0 = time.perf_counter()
     try:
-        with _progress(quiet or done == total) as bar:
-            task = bar.add_task("runs", total=total)
+        stages = Stages("sweep run", quiet or done == total)
+        with stages.stage(f"making the {total - done} missing runs of {total}", total=total) as update:
             res = run_sweep(
                 sweep,
                 cache=cache,
                 executor=executor,
                 jobs=jobs,
                 scheduler=scheduler,
-                progress=lambda d, n: bar.update(task, completed=d, total=n),
+                progress=update,
                 records=out is not None,
             )
     except RunSelectionError as exc:

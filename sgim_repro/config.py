@@ -300,8 +300,11 @@ def load_toml(cls: type, path: Any) -> Any:
     return from_dict(cls, data, str(p))
 
 
-def to_commented_toml(cfg: Any) -> str:
-    """The config as TOML, each field preceded by its doc and provenance tag as a comment."""
+def to_commented_toml(cfg: Any, keep: Callable[[str], bool] | None = None) -> str:
+    """The config as TOML, each field preceded by its doc and provenance tag as a comment.
+
+    ``keep(path)`` (a dotted field path, ``world.world_seed``): only the fields it keeps are written, and a
+    table none of whose fields is kept is left out; default every field."""
     import tomli_w
 
     def block(obj: Any, table: str | None) -> list[str]:
@@ -310,10 +313,13 @@ def to_commented_toml(cfg: Any) -> str:
         if table:
             doc = (type(obj).__doc__ or "").strip().splitlines()[0]
             lines += ["", f"[{table}]", f"# {doc}"]
+        head = len(lines)
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
             if dataclasses.is_dataclass(v):
                 nested.append((f.name, v))
+                continue
+            if keep is not None and not keep(f"{table}.{f.name}" if table else f.name):
                 continue
             lines.append(f"# {f.metadata.get('doc', '')} [{f.metadata.get('tag', '')}]")
             plain = (
@@ -322,6 +328,8 @@ def to_commented_toml(cfg: Any) -> str:
                 else ([list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v)
             )
             lines.append(tomli_w.dumps({f.name: plain}).strip())
+        if table and len(lines) == head:
+            lines = []  # no field of this table is kept
         for name, v in nested:
             lines += block(v, f"{table}.{name}" if table else name)
         return lines
@@ -340,10 +348,28 @@ def field_path(cfg: Any, name: str) -> tuple[str, ...]:
         return paths[name]
     matches = [p for k, p in paths.items() if k.split(".")[-1] == name]
     if not matches:
-        raise ConfigError(f"unknown field {name!r}; known: {', '.join(sorted(paths))}")
+        raise ConfigError(f"unknown field {name!r}; {_closest_fields(name, paths)}")
     if len(matches) > 1:
         raise ConfigError(f"field {name!r} is ambiguous: {', '.join('.'.join(m) for m in matches)}")
     return matches[0]
+
+
+def _closest_fields(name: str, paths: Mapping[str, tuple[str, ...]]) -> str:
+    """``did you mean 'a' or 'b'?`` naming the fields closest to ``name`` (difflib; a bare name is matched to the
+    fields' last parts too), or where the names are listed when none is close."""
+    import difflib
+
+    full = sorted(paths)
+    close = difflib.get_close_matches(name, full, n=3, cutoff=0.75)
+    if not close:
+        by_last: dict[str, list[str]] = {}
+        for k in full:
+            by_last.setdefault(k.split(".")[-1], []).append(k)
+        last = difflib.get_close_matches(name.split(".")[-1], sorted(by_last), n=3, cutoff=0.75)
+        close = [k for b in last for k in by_last[b]][:3]
+    if close:
+        return "did you mean " + " or ".join(repr(c) for c in close) + "?"
+    return f"no field is close (`sgim-repro config show` lists all {len(full)} with their docs)"
 
 
 def apply_values(cfg: Any, values: Mapping[str, Any]) -> Any:

@@ -123,10 +123,10 @@ def test_rich_keeps_bracketed_text_in_help():
     out = runner.invoke(app, ["sweep", "run", "--help"], env={"COLUMNS": "200"}).output
     assert "[set]" in out and "[grid]" in out and "[[variant]]" in out
     out = runner.invoke(app, ["run", "--help"], env={"COLUMNS": "200"}).output
-    assert "<algorithm>-s<seed>[-<hash8>]/" in out and "events.mcap" in out and "events.jsonl" not in out
+    assert "OUT/<algorithm>-s<seed>-<hash8>/" in out and "events.mcap" in out and "events.jsonl" not in out
 
 
-def test_figure_stdout_holds_results_only(tmp_path):
+def test_figure_stdout_holds_results_only_and_stderr_one_line_per_stage(tmp_path):
     import subprocess
     import sys
 
@@ -150,6 +150,12 @@ def test_figure_stdout_holds_results_only(tmp_path):
             timeout=600,
         )
     assert p.returncode == 0, p.stderr
+    # stderr is not a terminal: one progress line per stage, nothing else
+    assert p.stderr.splitlines() == [
+        "figure: loading dataset quick",
+        "figure: reading the tables of 72 runs",
+        "figure: drawing figure 3",
+    ]
     lines = (tmp_path / "out.txt").read_text().splitlines()
     assert lines and lines[0].startswith("wrote "), lines  # no blank first line, no progress
     assert all(line.startswith(("wrote ", "from ")) for line in lines), lines
@@ -225,10 +231,51 @@ def test_view_out_is_the_folder_the_recording_goes_into(tmp_path):
     assert res.exit_code == 2 and not (tmp_path / "new").exists()
 
 
-def test_run_without_a_terminal_draws_no_bar_and_no_blank_line(tmp_path):
-    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path)])
+def test_run_without_a_terminal_says_one_line_per_run_and_draws_no_bar(tmp_path):
+    res = runner.invoke(app, ["run", "-a", "random", "-a", "sagg-riac", "--movements", "20", "--out", str(tmp_path)])
     assert res.exit_code == 0, res.output
-    assert res.stderr == "" and res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 1, res.output
+    assert res.stderr.splitlines() == [
+        "run: random seed 0 (1 of 2): 20 movements",
+        "run: sagg-riac seed 0 (2 of 2): 20 movements",
+    ]
+    assert res.stdout.startswith(str(tmp_path)) and res.stdout.count("\n") == 2, res.output
+    assert "\r" not in res.output and "\x1b" not in res.output
+    res = runner.invoke(app, ["run", "-a", "random", "--movements", "20", "--out", str(tmp_path), "--force", "-q"])
+    assert res.exit_code == 0 and res.stderr == "", res.output  # --quiet: no progress at all
+
+
+def test_on_a_terminal_a_run_s_result_is_printed_after_its_bar_is_gone(tmp_path):
+    """Under a pseudo-terminal (stdout and stderr both on it, as in a shell), each result line starts a clean
+    line: the bar was erased first, never written over (the old ``...1440/1500 0:00:01runs/...``)."""
+    import os
+    import pty
+    import re
+    import subprocess
+    import sys
+
+    main, sub = pty.openpty()
+    env = {**os.environ, "TERM": "xterm", "COLUMNS": "100"}
+    env.pop("NO_COLOR", None)
+    cmd = [sys.executable, "-P", "-m", "sgim_repro.cli", "run", "-a", "random", "--seeds", "0-1", "--movements", "600"]
+    p = subprocess.Popen([*cmd, "--out", str(tmp_path)], stdout=sub, stderr=sub, env=env)
+    os.close(sub)
+    chunks = []
+    while True:
+        try:
+            data = os.read(main, 65536)
+        except OSError:  # the other end closed: the command is done
+            break
+        if not data:
+            break
+        chunks.append(data)
+    assert p.wait(timeout=300) == 0
+    raw = b"".join(chunks).decode()
+    assert "━" in raw  # a bar was drawn
+    plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", raw)
+    segments = re.split(r"[\r\n]+", plain)
+    results = [seg for seg in segments if str(tmp_path) in seg]
+    assert len(results) == 2, segments
+    assert all(seg.startswith(str(tmp_path)) for seg in results), results
 
 
 def test_no_bracketed_help_text_is_eaten_by_rich_markup():
@@ -283,3 +330,171 @@ def test_version_says_the_record_schema():
     res = runner.invoke(app, ["--version"])
     assert res.exit_code == 0
     assert res.output.strip() == f"sgim-repro {__version__} (record schema {SCHEMA_VERSION})"
+
+
+def test_stages_off_a_terminal_one_line_each_a_counted_one_at_its_first_count(capsys):
+    from sgim_repro.cli.progress import Stages
+
+    st = Stages("figure", terminal=False)
+    with st.stage("loading dataset quick") as update:
+        update(3, 10)  # not a counted stage: its line was written at the start, no more
+    with st.stage("runs", counted=lambda done, total: f"{total} runs: {done} cached") as update:
+        update(4, 9)
+        update(5, 9)
+    with st.stage("a counted stage that never counts", counted=lambda d, t: "never"):
+        pass
+    assert capsys.readouterr().err.splitlines() == [
+        "figure: loading dataset quick",
+        "figure: 9 runs: 4 cached",
+        "figure: a counted stage that never counts",
+    ]
+    quiet = Stages("figure", quiet=True, terminal=False)
+    with quiet.stage("x", counted=lambda d, t: "y") as update:
+        update(1, 2)
+    quiet.line("z")
+    assert capsys.readouterr().err == ""
+
+
+def _complete(words: str) -> list[str]:
+    """What bash completion offers for ``words`` (the last one being completed), through Typer's machinery."""
+    parts = words.split(" ")
+    env = {"_SGIM_REPRO_COMPLETE": "complete_bash", "COMP_WORDS": words, "COMP_CWORD": str(len(parts) - 1)}
+    res = runner.invoke(app, [], env=env, prog_name="sgim-repro")
+    assert res.exit_code == 0, res.output
+    return res.stdout.split()
+
+
+def test_shell_completion_of_algorithm_and_world_names():
+    from sgim_repro.env.factory import BUILTIN
+    from sgim_repro.experiment import ALGORITHMS
+    from sgim_repro.learner.algorithms import REGISTRY
+
+    assert _complete("sgim-repro run -a sg") == ["sgim-acts", "sgim-d"]
+    assert _complete("sgim-repro run --algorithm mim") == ["mimicry-1", "mimicry-2", "mimicry-3"]
+    assert _complete("sgim-repro config show -a ra") == ["random"]
+    assert _complete("sgim-repro figure 3 -a sgim-d,sa") == ["sgim-d,sagg-riac"]  # the item after the comma
+    assert _complete("sgim-repro figure 3 -a sgim-d,sgim") == ["sgim-d,sgim-acts"]  # not sgim-d twice
+    assert _complete("sgim-repro run --env r") == ["reach"]
+    assert _complete("sgim-repro env check --env t") == ["tabletop"]
+    assert _complete("sgim-repro verify x --env sgim_repro.env.gym_adapter:m") == [
+        "sgim_repro.env.gym_adapter:mountain_car",
+        "sgim_repro.env.gym_adapter:make",
+    ]
+    assert _complete("sgim-repro run -a zz") == []
+    everything = _complete("sgim-repro run -a ")
+    assert set(ALGORITHMS) <= set(everything) and "sgim-d" in everything  # the registry's, the paper's nine first
+    assert everything[: len(ALGORITHMS)] == list(ALGORITHMS)
+    assert all(n.split("-")[0] in {s.split("-")[0] for s in REGISTRY} for n in everything)
+    assert _complete("sgim-repro run --env ")[: len(BUILTIN)] == list(BUILTIN)
+
+
+def test_cache_list_rows_say_protocol_and_config_and_the_count_goes_to_stderr(tmp_path):
+    import dataclasses
+
+    from sgim_repro.analysis.runs import fresh_jobs, protocol_config
+    from sgim_repro.config import config_hash
+
+    cache = tmp_path / "cache"
+    tiny = protocol_config("tiny", "random")
+    other = dataclasses.replace(tiny, movements=40)  # no protocol's budget: custom
+    fresh_jobs([(dataclasses.replace(tiny, movements=300), 0), (other, 1)], cache_dir=cache)
+    res = runner.invoke(app, ["cache", "list", "--cache", str(cache)])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines() == [f"2 cached runs in {cache}"]
+    rows = sorted(res.stdout.splitlines(), key=lambda line: "seed 1" in line)
+    assert len(rows) == 2
+    first, second = (line.split() for line in rows)
+    assert first[1:7] == ["random", "seed", "0", "tiny", "config", config_hash(tiny)[:8]], rows
+    assert second[1:7] == ["random", "seed", "1", "custom", "config", config_hash(other)[:8]], rows
+    assert first[7:] == [first[7], "MB"]
+
+
+def test_dataset_build_names_a_licence_only_when_given(tmp_path):
+    import tarfile
+
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    run_to_dir(RunConfig(algorithm="random", movements=20, eval_every=10), 0, tmp_path / "runs")
+
+    def build(*extra):
+        res = runner.invoke(
+            app,
+            [
+                "dataset",
+                "build",
+                str(tmp_path / "runs"),
+                "--name",
+                "mine",
+                "--version",
+                "1",
+                "--force",
+                *extra,
+                "--out",
+                str(tmp_path / "ds"),
+            ],
+        )
+        assert res.exit_code == 0, res.output
+        with tarfile.open(tmp_path / "ds" / "mine-1.tar") as tar:
+            index = json.loads(tar.extractfile("dataset.json").read())
+        return index, json.loads(res.stdout)["datasets"][0]
+
+    index, entry = build()
+    assert "licence" not in index and "licence" not in entry  # the user's data: no licence chosen for them
+    index, entry = build("--license", "CC0-1.0")
+    assert index["licence"] == "CC0-1.0" and entry["licence"] == "CC0-1.0"
+    index, entry = build("--licence", "MIT")  # the British spelling is the same option
+    assert index["licence"] == "MIT" and entry["licence"] == "MIT"
+
+
+TOY_WORLD = """
+import math
+from sgim_repro.env.base import Outcome, OutcomeSpace, check_policy
+
+class Arm:
+    name, policy_dim, deterministic = "arm", 2, True
+    spaces = (OutcomeSpace("hand", ("x", "y"), (-1.0, -1.0), (1.0, 1.0)),)
+    def execute(self, policy, rng=None, *, trace=False):
+        a, b = (math.pi * v for v in check_policy(policy, 2))
+        return Outcome("hand", (0.6 * math.cos(a) + 0.4 * math.cos(a + b), 0.6 * math.sin(a) + 0.4 * math.sin(a + b)))
+
+def make():
+    return Arm()
+"""
+
+
+def test_inspect_shows_only_the_sections_the_world_reads_and_the_config_reads_back(tmp_path, monkeypatch):
+    from sgim_repro.config import apply_overrides, config_hash, load_toml
+    from sgim_repro.experiment import RunConfig
+    from sgim_repro.runner import run_to_dir
+
+    (tmp_path / "toy_world_for_inspect.py").write_text(TOY_WORLD)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    base = RunConfig(algorithm="random", movements=30, eval_every=10)
+    cfgs = {
+        "tabletop": base,
+        "reach": apply_overrides(base, ['env="reach"']),
+        "toy": apply_overrides(base, ['env="toy_world_for_inspect:make"']),
+        "reach, oracle set": apply_overrides(base, ['env="reach"', "world.oracle_pool=100"]),
+    }
+    shown = {}
+    for name, cfg in cfgs.items():
+        run = run_to_dir(cfg, 0, tmp_path / name.replace(" ", "").replace(",", "")).path
+        res = runner.invoke(app, ["inspect", str(run)])
+        assert res.exit_code == 0, res.output
+        toml = res.stdout.split("\n# resolved config", 1)[1].split("\n", 1)[1]
+        f = tmp_path / f"{name}.toml"
+        f.write_text(toml)
+        assert config_hash(load_toml(RunConfig, f)) == config_hash(cfg), name  # a valid config: the same one
+        shown[name] = res.stdout
+    tables = {name: {line for line in out.splitlines() if line.startswith("[")} for name, out in shown.items()}
+    assert tables["tabletop"] == {"[learner]", "[tabletop]", "[world]"}
+    assert tables["reach"] == {"[learner]", "[reach]", "[world]"}
+    assert tables["toy"] == {"[learner]", "[world]"}  # no tabletop physics for a world that has none
+    # a field the world does not read, set away from its default, is shown: the config says what it is
+    assert tables["reach, oracle set"] == tables["reach"]
+    assert "oracle_pool = 100" in shown["reach, oracle set"] and "oracle_tolerance" not in shown["reach, oracle set"]
+    assert "oracle_pool" in shown["tabletop"] and "oracle_pool" not in shown["toy"]
+    assert "random_benchmark_policies" in shown["toy"] and "reach_benchmark_size" in shown["reach"]
+    assert "env_options" in shown["toy"] and "env_options" not in shown["reach"]
+    assert len(shown["toy"].splitlines()) < len(shown["tabletop"].splitlines()) - 60
