@@ -3,15 +3,20 @@
 Entity paths, relative to a run's prefix (``""`` for one run, ``runs/<label>/`` when several are compared):
 
 * ``world/...``: the table seen from above, in metres (y drawn upwards): ``subspace/<type>`` outlines,
-  ``benchmark/<type>`` points and ``teachers/<name>``' demonstrated outcomes (static); ``outcomes``, one
-  row per movement, accumulated up to the time cursor; ``goal`` and ``demonstration`` of the current
-  episode; ``arm`` and ``ball_path`` of the last re-executed movement.
+  ``benchmark/<type>`` points and ``teachers/<name>``' demonstrated outcomes (static); ``legend``, the
+  colour legend (static); ``outcomes``, one row per movement, accumulated up to the time cursor; ``goal``
+  and ``demonstration`` of the current episode; ``arm`` and ``ball_path`` of the last re-executed movement.
 * ``animation/...``: chosen episodes played in the movement's own time on the ``animation`` timeline
   (seconds): ``learner/{arm,ball,ball_path,release}``, ``teacher/{arm,ball,ball_path,release}`` (the
-  teacher's body executing its demonstration), ``goal``, ``demonstrated``.
-* ``lanes/{strategy,teacher,kind}``: ``StateChange`` lanes of the choices (``kind``: the outcome type chosen).
+  teacher's body executing its demonstration), ``goal``, ``demonstrated``; ``animation_distance/learner``
+  and ``animation_distance/teacher-<n>``: the ball's distance to the goal (m); ``animation_log``: one line
+  per animated movement.
+* ``shares/{strategy,kind}``: stacked bars of the share of episodes per strategy and per outcome type
+  chosen, one per window of 1/40 of the budget (what Fig. 4 shows); ``shares/axes``, ``shares/labels``
+  (static), ``shares/cursor`` (the time cursor, moved at each evaluation).
 * ``regions/<type>/boxes``, ``regions/<type>/labels``: the region tree's leaves, normalised.
-* ``error/<type>``, ``error/mean``: benchmark error; ``competence/<strategy>``;
+* ``log10_error/<type>``, ``log10_error/mean``: log10 of the benchmark error; ``competence/<strategy>``: the
+  mean competence of the strategy's last 20 episodes;
   ``interest/strategy/<strategy>``: the largest interest of the strategy over the current regions;
   ``interest/map/...``: the strategy x region heat map with the top pairs (every pair's own series is in
   the archive's ``interest`` table: ~190 of them for 10k movements, too many to read as lines).
@@ -41,9 +46,12 @@ DEMONSTRATION = "world/demonstration"
 ARM = "world/arm"
 BALL_PATH = "world/ball_path"
 ANIM = "animation"
-LANES = "lanes"
+LEGEND = "world/legend"
+ANIM_DISTANCE = "animation_distance"
+ANIM_LOG = "animation_log"
+SHARES = "shares"
 REGIONS = "regions"
-ERROR = "error"
+ERROR = "log10_error"
 COMPETENCE = "competence"
 INTEREST_BY_STRATEGY = "interest/strategy"
 INTEREST_MAP = "interest/map"
@@ -141,6 +149,22 @@ def animation_view(run: RunView, name: str | None = None):
     )
 
 
+def shares_view(run: RunView, name: str | None = None):
+    """The stacked share bars of the whole run (every window, whatever the cursor) and the time cursor."""
+    from .shares import CHART_WIDTH
+
+    rrb = _rrb()
+    whole = rrb.VisibleTimeRanges(
+        timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+    )
+    return _spatial(
+        run.path(SHARES),
+        name or "choices over time: strategy (Fig. 4a) and outcome type (Fig. 4b)",
+        overrides={run.path(f"{SHARES}/strategy"): whole, run.path(f"{SHARES}/kind"): whole},
+        bounds=(-0.3, CHART_WIDTH + 0.45, -1.16, 0.42),
+    )
+
+
 def interest_map_view(run: RunView):
     return _spatial(run.path(INTEREST_MAP), "interest at the cursor: strategy x region")
 
@@ -150,24 +174,39 @@ def regions_view(run: RunView):
 
 
 def run_layout(run: RunView):
-    """The layout of one run: scene and animation | curves | interest, regions, choices and log."""
+    """The layout of one run on the ``movement`` timeline: scene and choices | curves | interest, regions, log."""
     rrb = _rrb()
     return rrb.Horizontal(
-        rrb.Vertical(table_view(run), animation_view(run), row_shares=[3, 2]),
+        rrb.Vertical(table_view(run), shares_view(run), row_shares=[3, 2]),
         rrb.Vertical(
-            series_view(run.path(ERROR), "benchmark error (fraction of the diagonal)"),
-            series_view(run.path(COMPETENCE), "competence by strategy"),
+            series_view(run.path(ERROR), "log10 of the benchmark error (fraction of the diagonal): -2 is 0.01"),
+            series_view(run.path(COMPETENCE), "competence by strategy: mean of its last 20 episodes"),
             series_view(run.path(INTEREST_BY_STRATEGY), "interest by strategy (max over regions)"),
         ),
         rrb.Vertical(
             interest_map_view(run),
             regions_view(run),
-            rrb.StateTimelineView(origin=run.path(LANES), name="choices", time_view=_whole_timeline()),
             rrb.TextLogView(origin=run.path(LOG), name="log"),
-            row_shares=[3, 3, 2, 1],
+            row_shares=[3, 3, 1],
         ),
         column_shares=[4, 4, 3],
         name=run.label,
+    )
+
+
+def animation_layout(run: RunView):
+    """The layout of one run on the ``animation`` timeline: the animated episodes, the ball's distance to the
+    goal through each movement, and a line per animated movement (every pane has data on that timeline)."""
+    rrb = _rrb()
+    return rrb.Horizontal(
+        animation_view(run, "animated episodes (the timeline 'animation')"),
+        rrb.Vertical(
+            series_view(run.path(ANIM_DISTANCE), "the ball's distance to the goal (m) through each movement"),
+            rrb.TextLogView(origin=run.path(ANIM_LOG), name="animated movements"),
+            row_shares=[3, 2],
+        ),
+        column_shares=[3, 2],
+        name=f"{run.label}: animation",
     )
 
 
@@ -195,29 +234,29 @@ def compare_layout(runs: Sequence[RunView]):
             *(overlay(f"{ERROR}/{k}", f"benchmark error, {k}") for k in kinds),
         ),
         rrb.Horizontal(*(table_view(r, f"{r.label}: table (m)") for r in runs)),
-        rrb.Horizontal(
-            *(
-                rrb.StateTimelineView(origin=r.path(LANES), name=f"{r.label}: choices", time_view=_whole_timeline())
-                for r in runs
-            )
-        ),
-        row_shares=[3, 4, 2],
+        rrb.Horizontal(*(shares_view(r, f"{r.label}: choices over time") for r in runs)),
+        row_shares=[3, 4, 3],
         name="compare",
     )
 
 
-def default_blueprint(runs: Sequence[RunView] | None = None, timeline: str = TIMELINE):
+def default_blueprint(runs: Sequence[RunView] | None = None, timeline: str = TIMELINE, *, animate: bool = True):
     """The layout shipped with the package: one run's layout, or for several a comparison tab first and
-    one tab per run. View and container ids are derived from their place in the layout, so the same runs
-    always give the same blueprint. ``timeline``: the one the time panel starts on (``movement`` or
-    ``animation``; the animation starts paused at its beginning)."""
+    one tab per run; with ``animate``, an animation tab per run after those (the panes of the ``movement``
+    tabs have no data on the ``animation`` timeline, and the other way round). View and container ids are
+    derived from their place in the layout, so the same runs always give the same blueprint. ``timeline``:
+    the one the time panel starts on (``movement`` or ``animation``; the animation starts paused at its
+    beginning), and the tab open first: the first run's animation tab for ``animation``."""
     if timeline not in (TIMELINE, ANIMATION):
         raise ValueError(f"timeline must be {TIMELINE} or {ANIMATION}, got {timeline!r}")
     rrb = _rrb()
     runs = list(runs) if runs else [RunView("run")]
-    root = (
-        run_layout(runs[0]) if len(runs) == 1 else rrb.Tabs(compare_layout(runs), *map(run_layout, runs), active_tab=0)
-    )
+    tabs = ([compare_layout(runs)] if len(runs) > 1 else []) + [run_layout(r) for r in runs]
+    first_animation = len(tabs)
+    if animate:
+        tabs += [animation_layout(r) for r in runs]
+    active = first_animation if animate and timeline == ANIMATION else 0
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=active)
     _stable_ids(root, "sgim-repro")
     return rrb.Blueprint(
         root,

@@ -34,13 +34,32 @@ def outline(space, polar: bool) -> np.ndarray:
     return display(pts)
 
 
-def table_bounds(env, margin: float = 0.05) -> tuple[float, float, float, float]:
-    """(x min, x max, y min, y max) of every subspace and the arm's base, display coordinates, plus a margin."""
+#: the share of the table's width added on its left for the colour legend
+LEGEND_ROOM = 0.3
+
+
+def _extent(env, margin: float) -> tuple[float, float, float, float]:
     polar = getattr(env, "name", "") == "tabletop"
     pts = np.vstack([outline(s, polar) for s in env.spaces] + [np.zeros((1, 2))])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = margin * float(max(hi - lo))
     return float(lo[0] - pad), float(hi[0] + pad), float(lo[1] - pad), float(hi[1] + pad)
+
+
+def table_bounds(env, margin: float = 0.05) -> tuple[float, float, float, float]:
+    """(x min, x max, y min, y max) of every subspace and the arm's base, display coordinates, plus a margin,
+    and :data:`LEGEND_ROOM` of the width on the left for the colour legend (:func:`legend_positions`)."""
+    x0, x1, y0, y1 = _extent(env, margin)
+    return x0 - LEGEND_ROOM * (x1 - x0), x1, y0, y1
+
+
+def legend_positions(env, n: int, margin: float = 0.05) -> list[tuple[float, float]]:
+    """Where the ``n`` lines of the table's colour legend go: a column in the room :func:`table_bounds` keeps
+    on the left, from the top down, a line every 4.5% of the table's height."""
+    x0, x1, y0, y1 = _extent(env, margin)
+    x = x0 - LEGEND_ROOM * (x1 - x0) / 2
+    step = 0.045 * (y1 - y0)
+    return [(x, y0 + step * (i + 0.5)) for i in range(n)]
 
 
 def arm_bounds(env, margin: float = 0.3) -> tuple[float, float, float, float]:

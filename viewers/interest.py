@@ -7,6 +7,7 @@ Pure bookkeeping on event fields (no Rerun): :class:`InterestTable` is fed ``Reg
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -167,18 +168,30 @@ def heat_map(table: InterestTable, colour_of, *, top: int = 3) -> HeatMap:
         f"top {k}: {leaf.kind} {leaf.id} x {s} = {v:.4f}" for k, (leaf, s, v) in enumerate(table.top(top), start=1)
     ]
     sx = (PANE[0] - _NAMES - 10.0) / w
-    sy = min(2.0 * _LINE, (PANE[1] - _LINE * (2.5 + len(lines))) / n)
+    rows = id_rows(sx, max((len(str(rid)) for rid in layout if rid is not None), default=1))
+    sy = min(2.0 * _LINE, (PANE[1] - _LINE * (3.5 + rows + len(lines))) / n)
     grey = (60, 60, 60)
     labels = [(-_NAMES / 2, (i + 0.5) * sy, s, colour_of(s)) for i, s in enumerate(table.strategies)]
     ids = [(x, rid) for x, rid in enumerate(layout) if rid is not None]
-    step = max(1, -(-int(_LINE * 1.2) // max(int(sx), 1)))  # room for a two-digit id
+    rows = id_rows(sx, max((len(str(rid)) for _, rid in ids), default=1))
     bottom = n * sy
-    labels += [
-        ((x + 0.5) * sx, bottom + _LINE * 0.7, str(rid), grey) for k, (x, rid) in enumerate(ids) if k % step == 0
-    ]
+    labels += [((x + 0.5) * sx, bottom + _LINE * (0.7 + k % rows), str(rid), grey) for k, (x, rid) in enumerate(ids)]
     for kind in table.kinds:
         xs = [x for (x, _), leaf in zip(ids, cols, strict=True) if leaf.kind == kind]
         if xs:
             labels.append(((xs[0] + xs[-1] + 1) / 2 * sx, -_LINE * 0.7, kind, grey))
-    labels += [(w * sx / 2, bottom + _LINE * (1.9 + k), line, grey) for k, line in enumerate(lines)]
+    below = bottom + _LINE * (rows + 0.6)
+    labels.append((-_NAMES / 2, -_LINE * 0.7, "strategy", grey))
+    labels.append((w * sx / 2, below, "region (id), grouped by outcome type", grey))
+    labels += [(w * sx / 2, below + _LINE * (1.2 + k), line, grey) for k, line in enumerate(lines)]
     return HeatMap(img, (sx, sy), labels)
+
+
+#: the width of one character of a label, and the padding of its box (pane pixels)
+_CHAR, _PAD = 7.5, 8.0
+
+
+def id_rows(column: float, digits: int) -> int:
+    """Rows the region ids are staggered over so that every column is labelled: a label of ``digits`` digits
+    needs ``digits * 7.5 + 8`` pixels; ``column`` pixels per column, so ids ``rows`` columns apart share a row."""
+    return max(1, math.ceil((digits * _CHAR + _PAD) / max(column, 1e-9)))

@@ -61,7 +61,14 @@ class LiveView:
 
     def sink(self, recording_id: str, world, path: Path | None = None) -> RerunSink:
         """The sink of one run (``save``: to ``path``, an .rrd); it does not wait for the trace worker."""
-        rec = recording(recording_id, self.mode, path, server=self.server, timeline=self.timeline)
+        rec = recording(
+            recording_id,
+            self.mode,
+            path,
+            server=self.server,
+            timeline=self.timeline,
+            animate=parse_episodes(self.animate) != "none",
+        )
         return RerunSink(rec, world, trace=self.trace, animate=self.animate)
 
     def finish(self, say) -> None:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 from sgim_repro.archive.reader import Archive, ArchiveError, read_archive
 from sgim_repro.archive.verify import archive_path, config_of
 
+from .animation import parse_episodes
 from .blueprint import RunView
 from .geometry import arm_bounds, table_bounds
 from .rerun_sink import RerunSink, recording
@@ -98,7 +99,16 @@ def replay(
         names = labels([f"{st.algorithm}-s{seed}" for st, seed in zip(starts, seeds, strict=True)])
         views = [RunView(n, f"runs/{n}/", st.algorithm, *b) for n, st, b in zip(names, starts, bounds, strict=True)]
         rid = "compare-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:12]
-    rec = recording(rid, mode, path, runs=views, server=server, connect=connect, timeline=timeline)
+    rec = recording(
+        rid,
+        mode,
+        path,
+        runs=views,
+        server=server,
+        connect=connect,
+        timeline=timeline,
+        animate=parse_episodes(animate) != "none",
+    )
     total = 0
     try:
         for arc, view in zip(archives, views, strict=True):

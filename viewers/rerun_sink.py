@@ -28,7 +28,7 @@ from ..events import EVENT_TYPES, Event
 from . import blueprint as bp
 from .animation import Animator, Segment, motion_of, parse_episodes, teacher_body_env
 from .blueprint import ANIMATION, APP_ID, TIMELINE, RunView, default_blueprint
-from .geometry import arm_bounds, display, outline
+from .geometry import arm_bounds, display, legend_positions, outline
 from .interest import InterestTable, Leaf, heat_map
 from .palette import (
     BLACK,
@@ -40,6 +40,7 @@ from .palette import (
     rgb,
 )
 from .rows import Rows, send_static, u8
+from .shares import CHART_WIDTH, Rolling, Window, WindowShares, log10_error, share_window, stacked_bars
 
 __all__ = ["APP_ID", "HANDLERS", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
@@ -60,6 +61,8 @@ LIVE_SEND_EVERY = 2.0
 PICTURE_EVERY = 100
 #: boxes of the regions pane smaller than this (normalised) in a dimension are labelled on hover only
 LABEL_MIN_SIZE = 0.07
+#: the share chart's outcome-type strip, below the strategy bars (display y, the bars span -1..0)
+KIND_STRIP = (0.16, 0.36)
 
 
 class RerunSink:
@@ -150,6 +153,12 @@ class RerunSink:
         self._picture_due: int | None = None  # a picture skipped since the last one
         self._traced_any = False
         self._untraceable = False  # the environment gives no traces: nothing more is re-executed
+        self.budget = 0
+        self._strategy_shares = WindowShares(share_window(0))
+        self._kind_shares = WindowShares(share_window(0))
+        self._shares_done = False
+        self._distance_styled: set[str] = set()
+        self._competence = Rolling()
         self._closed = False
 
     def _start_worker(self, env, given: tuple[str, Mapping[str, Any]] | None):
@@ -237,15 +246,11 @@ class RerunSink:
                     radii=[-2.0] * len(demos),
                 ).partition([len(demos)]),
             )
-        send_static(
-            rec,
-            self.path(f"{bp.LANES}/strategy"),
-            rr.StateConfiguration.columns(
-                values=list(self.strategies),
-                labels=list(self.strategies),
-                colors=u8([self.strategy_colour(s) for s in self.strategies]),
-            ).partition([len(self.strategies)]),
-        )
+        self.budget = budget
+        self._strategy_shares = WindowShares(share_window(budget))
+        self._kind_shares = WindowShares(share_window(budget))
+        self._legend()
+        self._share_chart()
         # the regions pane's subspace titles
         send_static(
             rec,
@@ -265,6 +270,97 @@ class RerunSink:
 
     def _outline(self, s) -> np.ndarray:
         return outline(s, self.polar)
+
+    def _legend(self) -> None:
+        """The table's colour legend (static): the outcomes' strategy colours, the benchmark, the teachers'
+        demonstrations, the goal; coloured text in the room :func:`~.geometry.table_bounds` keeps on the left."""
+        lines = [("outcomes by strategy:", (60, 60, 60))]
+        lines += [(s, self.strategy_colour(s)) for s in self.strategies]
+        if self.world.benchmark:
+            lines.append(("benchmark", BLACK))
+        for n in range(1, len(self.world.teachers) + 1):
+            lines.append((f"teacher {n}'s demos", rgb(TEACHER_HEX.get(n, "#7f7f7f"))))
+        lines.append(("goal: large dot", (60, 60, 60)))
+        if self.trace != "none":
+            lines.append(("arm: a traced movement", (60, 60, 60)))
+        pos = legend_positions(self.env, len(lines))
+        send_static(
+            self.rec,
+            self.path(bp.LEGEND),
+            rr.Points2D.columns(
+                positions=pos,
+                labels=[text for text, _ in lines],
+                colors=u8([c for _, c in lines]),
+                radii=[0.0] * len(lines),
+            ).partition([len(lines)]),
+        )
+
+    def _share_chart(self) -> None:
+        """The share chart's frame (static): axes, ticks, the names of the strategies and outcome types."""
+        w = CHART_WIDTH
+        k0, k1 = KIND_STRIP
+        axes = [np.array([(0.0, -1.0), (0.0, 0.0), (w, 0.0)])]
+        axes += [np.array([(-0.03, -f), (0.0, -f)]) for f in (0.25, 0.5, 0.75, 1.0)]
+        axes += [np.array([(f * w, 0.0), (f * w, 0.03)]) for f in (0.25, 0.5, 0.75, 1.0)]
+        axes += [np.array([(0.0, k0), (0.0, k1)])]
+        send_static(
+            self.rec,
+            self.path(f"{bp.SHARES}/axes"),
+            rr.LineStrips2D.columns(strips=axes, colors=u8([GREY] * len(axes)), radii=[-0.75] * len(axes)).partition(
+                [len(axes)]
+            ),
+        )
+        grey = (60, 60, 60)
+        budget = self.budget or self._strategy_shares.width * 40
+        texts = [(-0.12, -f, f"{100 * f:.0f}%", grey) for f in (0.0, 0.5, 1.0)]
+        texts += [(f * w, 0.08, f"{round(f * budget):,}", grey) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
+        texts.append((w / 2, -1.08, f"share of episodes, windows of {self._strategy_shares.width:,} movements", grey))
+        n = max(len(self.strategies), 1)
+        texts += [(w + 0.22, -(i + 0.5) / n, s, self.strategy_colour(s)) for i, s in enumerate(self.strategies)]
+        texts.append((-0.16, (k0 + k1) / 2, "type", grey))
+        m = max(len(self.kinds), 1)
+        texts += [(w + 0.22, k0 + (k1 - k0) * (i + 0.5) / m, k, self.kind_colour(k)) for i, k in enumerate(self.kinds)]
+        send_static(
+            self.rec,
+            self.path(f"{bp.SHARES}/labels"),
+            rr.Points2D.columns(
+                positions=[(x, y) for x, y, _, _ in texts],
+                labels=[t for _, _, t, _ in texts],
+                colors=u8([c for _, _, _, c in texts]),
+                radii=[0.0] * len(texts),
+            ).partition([len(texts)]),
+        )
+
+    def _share_bars(self, windows: list[Window], which: str) -> None:
+        """The stacked bars of closed windows: strategies (0..1 upwards) or outcome types (the strip below)."""
+        strategies = which == "strategy"
+        labels, colour = (self.strategies, self.strategy_colour) if strategies else (self.kinds, self.kind_colour)
+        k0, k1 = KIND_STRIP
+        rows = self._rows_of(f"{bp.SHARES}/{which}", rr.LineStrips2D)
+        for win in windows:
+            bars = stacked_bars(win, labels, self.budget)
+            if strategies:
+                strips = [np.array([(b.x, -b.low), (b.x, -b.high)]) for b in bars]
+            else:
+                strips = [np.array([(b.x, k0 + (k1 - k0) * b.low), (b.x, k0 + (k1 - k0) * b.high)]) for b in bars]
+            rows.add(
+                win.end,
+                strips=strips,
+                colors=[colour(b.label) for b in bars],
+                radii=[b.half_width for b in bars],
+                labels=[b.text for b in bars],
+                show_labels=[False] * len(bars),
+            )
+
+    def _finish_shares(self, movements: int) -> None:
+        """Close the last share windows at the run's end (once)."""
+        if self._shares_done:
+            return
+        self._shares_done = True
+        for shares, which in ((self._strategy_shares, "strategy"), (self._kind_shares, "kind")):
+            last = shares.finish(movements)
+            if last is not None:
+                self._share_bars([last], which)
 
     def _text(self, t: int, text: str) -> None:
         self._rows_of(bp.LOG, rr.TextLog).add(t, text=[text])
@@ -293,10 +389,8 @@ class RerunSink:
         self._first_of_episode = True
         t = ev.movements_before
         colour = self.strategy_colour(ev.strategy)
-        self._rows_of(f"{bp.LANES}/strategy", rr.StateChange).add(t, state=[ev.strategy])
-        teacher = f"teacher-{ev.teacher}" if ev.teacher else "none"
-        self._rows_of(f"{bp.LANES}/teacher", rr.StateChange).add(t, state=[teacher])
-        self._rows_of(f"{bp.LANES}/kind", rr.StateChange).add(t, state=[ev.kind])
+        self._share_bars(self._strategy_shares.add(t, ev.strategy), "strategy")
+        self._share_bars(self._kind_shares.add(t, ev.kind), "kind")
         self._rows_of(bp.GOAL, rr.Points2D).add(t, positions=[self.xy(ev.goal)], colors=[colour], radii=[-5.0])
         self.animator.decision(ev.episode, ev.movements_before, ev.strategy, self.xy(ev.goal))
 
@@ -331,9 +425,8 @@ class RerunSink:
         self._first_of_episode = False
 
     def _on_EpisodeCompetence(self, ev) -> None:
-        self._point(
-            ev.movements_after, f"{bp.COMPETENCE}/{ev.strategy}", ev.competence, self.strategy_colour(ev.strategy)
-        )
+        mean = self._competence.add(ev.strategy, ev.competence)
+        self._point(ev.movements_after, f"{bp.COMPETENCE}/{ev.strategy}", mean, self.strategy_colour(ev.strategy))
 
     def _on_InterestUpdate(self, ev) -> None:
         t = self._movements
@@ -355,9 +448,14 @@ class RerunSink:
         )
 
     def _on_Evaluation(self, ev) -> None:
+        t = ev.movements_after
         for kind, err in sorted(ev.errors.items()):
-            self._point(ev.movements_after, f"{bp.ERROR}/{kind}", err, self.kind_colour(kind))
-        self._point(ev.movements_after, f"{bp.ERROR}/mean", ev.mean_error, self.kind_colour("mean"), width=3.0)
+            self._point(t, f"{bp.ERROR}/{kind}", log10_error(err), self.kind_colour(kind))
+        self._point(t, f"{bp.ERROR}/mean", log10_error(ev.mean_error), self.kind_colour("mean"), width=3.0)
+        x = t / max(self.budget, t, 1) * CHART_WIDTH
+        self._rows_of(f"{bp.SHARES}/cursor", rr.LineStrips2D).add(
+            t, strips=[np.array([(x, -1.02), (x, KIND_STRIP[1] + 0.02)])], colors=[(30, 30, 30)], radii=[-1.0]
+        )
         if ev.movements_after - self._flushed_at >= self.flush_every and (
             self.deterministic or time.monotonic() - self._flushed_clock >= LIVE_SEND_EVERY
         ):
@@ -365,6 +463,7 @@ class RerunSink:
             self._flush()
 
     def _on_RunFinished(self, ev) -> None:
+        self._finish_shares(ev.movements)
         self._text(ev.movements, f"finished: {ev.movements} movements, final error {ev.final_mean_error:.4f}")
 
     # ----- interest: the heat map, the regions pane, the best interest of each strategy --------------
@@ -534,8 +633,27 @@ class RerunSink:
         parts = [("learner", seg.learner, LEARNER, f"learner ({seg.strategy})")]
         if seg.teacher is not None:
             parts.append(("teacher", seg.teacher, tc, f"teacher {seg.teacher_id}'s body"))
+        ends = []
         for who, mo, colour, label in parts:
             n, m = len(mo.times), len(mo.ball_times)
+            if seg.goal is not None and m:
+                d = np.hypot(*(np.asarray(mo.ball) - np.asarray(seg.goal)).T)
+                series = "learner" if who == "learner" else f"teacher-{seg.teacher_id}"
+                if series not in self._distance_styled:
+                    self._distance_styled.add(series)
+                    send_static(
+                        self.rec,
+                        self.path(f"{bp.ANIM_DISTANCE}/{series}"),
+                        rr.SeriesLines.columns(
+                            colors=u8([colour]),
+                            widths=[2.0],
+                            names=["learner's ball" if who == "learner" else f"teacher {seg.teacher_id}'s ball"],
+                        ).partition([1]),
+                    )
+                dist = self._rows_of(f"{bp.ANIM_DISTANCE}/{series}", rr.Scalars, ANIMATION)
+                dist.extend((seg.start + mo.ball_times).tolist(), scalars=d.tolist())
+                dist.add(seg.end + 0.25, scalars=[math.nan])  # a gap before the next segment
+                ends.append(f"{'the learner' if who == 'learner' else 'the teacher'}'s ball ends {d[-1]:.3f} m")
             self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION).extend(
                 (seg.start + mo.times).tolist(),
                 strips=list(mo.joints),
@@ -557,6 +675,9 @@ class RerunSink:
                 radii=[0.025],
                 labels=["release"],
             )
+        self._rows_of(bp.ANIM_LOG, rr.TextLog, ANIMATION).add(
+            seg.start, text=[seg.caption + (f"; {' and '.join(ends)} from the goal" if ends else "")]
+        )
         x0, x1, y0, y1 = self._anim_bounds
         marks = [
             ("caption", ((x0 + x1) / 2, y0 + 0.06 * (y1 - y0)), seg.caption, (60, 60, 60), 0.0),
@@ -621,6 +742,7 @@ class RerunSink:
         if self._closed:
             return
         self._closed = True
+        self._finish_shares(self._movements)  # a cut archive has no RunFinished
         self._flush(last=True)
         if self._worker is not None:
             self._worker.close()
@@ -643,6 +765,7 @@ def recording(
     server=None,
     connect: str | None = None,
     timeline: str = TIMELINE,
+    animate: bool = True,
 ):
     """An explicit recording stream for one run (or several, see ``runs``), with the default blueprint.
 
@@ -654,12 +777,13 @@ def recording(
         path: the .rrd file for ``save``.
         runs: the :class:`~.blueprint.RunView` of each run the recording will hold (default: one, no prefix).
         timeline: the timeline the viewer starts on (``movement`` or ``animation``).
+        animate: whether episodes are animated (the layout then has an animation tab per run).
 
     The stream sends no wall-clock properties (no start time): the same events give the same recording.
     """
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
     rec.send_recording_name(recording_id)
-    layout = default_blueprint(runs, timeline)
+    layout = default_blueprint(runs, timeline, animate=animate)
     if mode == "save":
         if path is None:
             raise ValueError("mode 'save' needs a path")
