@@ -1,6 +1,8 @@
 """The viewer's pure parts, on hand-made inputs: colours, the interest table and heat map, the choice and
 layout of animated episodes, the blueprint's ids, the table's bounds."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -186,3 +188,112 @@ def test_the_screenshot_script_skips_without_a_browser(tmp_path):
     assert res.returncode == 0
     assert res.stderr.startswith("skipped: --browser") and "apt-get install -y chromium" in res.stderr
     assert not (tmp_path / "shots").exists()
+
+
+# ----- a long run's summaries: log error, windowed shares, rolling competence ------------------------------
+def test_log10_error_and_its_floor():
+    from sgim_repro.viewers.shares import ERROR_FLOOR, log10_error
+
+    assert log10_error(0.01) == pytest.approx(-2.0) and log10_error(1.0) == 0.0
+    assert log10_error(0.0) == log10_error(ERROR_FLOOR / 10) == pytest.approx(-6.0)  # never minus infinity
+
+
+def test_share_window_cuts_the_budget_into_forty():
+    from sgim_repro.viewers.shares import share_window
+
+    assert share_window(10_000) == 250 and share_window(10_001) == 251 and share_window(7) == 1
+    assert share_window(0) == 100  # no budget known
+
+
+def test_window_shares_by_hand():
+    from sgim_repro.viewers.shares import WindowShares
+
+    w = WindowShares(10)
+    assert w.add(0, "a") == [] and w.add(3, "b") == [] and w.add(9, "a") == []
+    closed = w.add(25, "b")  # closes [0, 10) and the empty [10, 20)
+    assert [(c.start, c.end, c.counts) for c in closed] == [(0, 10, {"a": 2, "b": 1}), (10, 20, {})]
+    assert closed[0].n == 3 and closed[0].share("a") == pytest.approx(2 / 3) and closed[1].share("a") == 0.0
+    last = w.finish(27)
+    assert (last.start, last.end, last.counts) == (20, 27, {"b": 1})
+    assert w.finish(30) is None  # nothing left
+    with pytest.raises(ValueError, match="at least 1 movement"):
+        WindowShares(0)
+
+
+def test_rolling_mean_by_hand():
+    from sgim_repro.viewers.shares import Rolling
+
+    r = Rolling(2)
+    assert r.add("a", 1.0) == 1.0 and r.add("a", 0.0) == 0.5
+    assert r.add("b", -1.0) == -1.0  # each name its own window
+    assert r.add("a", -1.0) == -0.5  # the first value left the window
+    with pytest.raises(ValueError, match="at least 1"):
+        Rolling(0)
+
+
+def test_share_image_by_hand():
+    from sgim_repro.viewers.shares import Window, share_image
+
+    colours = {"a": (1, 1, 1), "b": (2, 2, 2), "c": (3, 3, 3)}
+    wins = [Window(0, 10, {"a": 3, "b": 1}), Window(10, 20, {}), Window(20, 30, {"c": 1, "a": 1})]
+    img = share_image(wins, ("a", "b"), colours.__getitem__, columns=4, height=4)
+    assert img.shape == (4, 4, 3) and img.dtype == np.uint8
+    # column 0 from the top: b (25%), then a (75%) down to the bottom
+    assert [tuple(p) for p in img[:, 0]] == [(2, 2, 2), (1, 1, 1), (1, 1, 1), (1, 1, 1)]
+    assert (img[:, 1] == 255).all() and (img[:, 3] == 255).all()  # an empty window, a column without one
+    # column 2: a first (the bottom half), the unknown c after the known labels (the top half)
+    assert [tuple(p) for p in img[:, 2]] == [(3, 3, 3), (3, 3, 3), (1, 1, 1), (1, 1, 1)]
+
+
+def test_every_heat_map_column_is_labelled_staggered_so_ids_do_not_overlap():
+    from sgim_repro.viewers.interest import _CHAR, _PAD, id_rows
+
+    assert id_rows(30.0, 2) == 1 and id_rows(10.0, 2) == 3 and id_rows(23.0, 2) == 1 and id_rows(22.9, 2) == 2
+    t = InterestTable(("throw",), (2,), ("a",))
+    ids = list(range(1, 41))
+    for k, rid in enumerate(ids):  # 40 leaves: far more columns than a label's width
+        t.leaves[rid] = Leaf(rid, "throw", (k / 40, 0.0), ((k + 1) / 40, 1.0))
+    del t.leaves[0]
+    hm = heat_map(t, lambda s: (0, 0, 0))
+    id_labels = [(x, y, text) for x, y, text, _ in hm.labels if text.isdigit()]
+    assert sorted(int(text) for _, _, text in id_labels) == ids  # every column
+    by_row = {}
+    for x, y, text in id_labels:
+        by_row.setdefault(y, []).append((x, text))
+    assert len(by_row) > 1
+    for row in by_row.values():
+        row.sort()
+        for (x0, t0), (x1, t1) in itertools.pairwise(row):
+            assert x1 - x0 >= max(len(t0), len(t1)) * _CHAR + _PAD - 1e-9  # in pane pixels: no overlap
+    texts = [label[2] for label in hm.labels]
+    assert "strategy" in texts and "region (id), grouped by outcome type" in texts
+
+
+def _tab_names(bp) -> list[str]:
+    root = bp.root_container
+    return [str(c.name) for c in root.contents] if type(root).__name__ == "Tabs" else [str(root.name)]
+
+
+def test_the_animation_has_its_own_tab_opened_by_the_animation_timeline():
+    one = RunView("a-s0")
+    assert _tab_names(default_blueprint([one])) == ["a-s0", "a-s0: animation"]
+    assert _tab_names(default_blueprint([one], animate=False)) == ["a-s0"]  # nothing animated: no empty tab
+    assert default_blueprint([one]).root_container.active_tab == 0
+    assert default_blueprint([one], "animation").root_container.active_tab == 1
+    two = [RunView("a-s0", "runs/a-s0/"), RunView("b-s0", "runs/b-s0/")]
+    assert _tab_names(default_blueprint(two)) == ["compare", "a-s0", "b-s0", "a-s0: animation", "b-s0: animation"]
+    assert default_blueprint(two, "animation").root_container.active_tab == 3
+    assert _tab_names(default_blueprint(two, "animation", animate=False)) == ["compare", "a-s0", "b-s0"]
+    assert default_blueprint(two, "animation", animate=False).root_container.active_tab == 0
+
+
+def test_legend_positions_lie_in_the_room_the_table_bounds_keep(world):
+    from sgim_repro.viewers.geometry import LEGEND_ROOM, legend_positions, outline, table_bounds
+
+    x0, x1, y0, y1 = table_bounds(world.env)
+    drawn = np.vstack([outline(s, polar=True) for s in world.env.spaces])
+    room_end = drawn[:, 0].min()
+    pos = legend_positions(world.env, 12)
+    assert all(x0 < x < room_end and y0 < y < y1 for x, y in pos)
+    assert [y for _, y in pos] == sorted(y for _, y in pos)  # top down
+    assert room_end - x0 >= LEGEND_ROOM * (x1 - room_end)

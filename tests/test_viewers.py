@@ -88,7 +88,7 @@ def entities(text: str) -> set[str]:
     return set(re.findall(r" - (/\S+) - data columns", text))
 
 
-def test_rrd_contents_have_the_timelines_lanes_and_one_outcomes_entity(run_dir, tmp_path):
+def test_rrd_contents_have_the_timelines_shares_and_one_outcomes_entity(run_dir, tmp_path):
     from rerun.chunk import RrdReader  # noqa: F401 - the reader exists in this rerun version
 
     out = tmp_path / "v.rrd"
@@ -98,16 +98,28 @@ def test_rrd_contents_have_the_timelines_lanes_and_one_outcomes_entity(run_dir, 
     res = subprocess.run([str(rerun), "rrd", "print", "-vv", str(out)], capture_output=True, text=True, timeout=120)
     text = res.stdout + res.stderr
     for needle in (
-        "lanes/strategy",
-        "error/mean",
+        "shares/strategy",
+        "log10_error/mean",
         "world/benchmark/place",
         "index_name: movement",
         "index_name: animation",
     ):
         assert needle in text, needle
     paths = entities(rrd_print(out))
-    for p in ("/world/outcomes", "/interest/map/cells", "/interest/strategy/autonomous", "/animation/learner/arm"):
+    for p in (
+        "/world/outcomes",
+        "/world/legend",
+        "/shares/strategy",
+        "/shares/kind",
+        "/shares/cursor",
+        "/interest/map/cells",
+        "/interest/strategy/autonomous",
+        "/animation/learner/arm",
+        "/animation_distance/learner",
+        "/animation_log",
+    ):
         assert p in paths, p
+    assert not [p for p in paths if p.startswith("/lanes")]  # the choice lanes gave way to the share bars
     assert not [p for p in paths if p.startswith("/world/outcomes/")]  # one entity with a timeline, not one per batch
     assert "RecordingInfo:name" in text and "start_time" not in text  # no wall-clock start time in the recording
 
@@ -133,8 +145,9 @@ def test_several_runs_in_one_recording(run_dir, tmp_path):
     assert "3 runs" in res.output
     paths = entities(rrd_print(out))
     for label in ("sgim-acts-s0", "sagg-riac-s0", "sgim-acts-s0-2"):  # the same run twice gets a suffix
-        assert f"/runs/{label}/error/mean" in paths, label
-    assert "/error/mean" not in paths
+        assert f"/runs/{label}/log10_error/mean" in paths, label
+        assert f"/runs/{label}/shares/strategy" in paths, label
+    assert "/log10_error/mean" not in paths
     assert rrd_verify(out).returncode == 0
 
 
@@ -319,3 +332,55 @@ def test_an_environment_without_traces_is_said_once_and_not_re_executed(tmp_path
     assert not [line for line in log_lines(path) if "trace worker" in line]  # the worker rebuilt it
     assert 0 < len(submitted) < cfg.movements  # it stopped asking
     assert "/world/arm" not in entities(rrd_print(path))
+
+
+def column_rows(path: Path, entity: str, column: str) -> list[tuple[int, object]]:
+    """(movement, value) of every row of one entity's column in a recording, in chunk order."""
+    from rerun.chunk import RrdReader
+
+    out = []
+    for chunk in RrdReader(path).stream():
+        if str(chunk.entity_path) == entity:
+            batch = chunk.to_record_batch()
+            if column in batch.schema.names and "movement" in batch.schema.names:
+                times = batch.column(batch.schema.names.index("movement")).to_pylist()
+                values = batch.column(batch.schema.names.index(column)).to_pylist()
+                out += list(zip(times, values, strict=True))
+    return out
+
+
+def test_the_long_run_summaries_are_the_archives_numbers(run_dir, tmp_path):
+    """log10 of every evaluation's error, and the last share image is the shares of the archive's decisions
+    counted per window of 1/40 of the budget (by the movement each episode starts at)."""
+    import math
+
+    import numpy as np
+
+    from sgim_repro.archive.reader import read_archive
+    from sgim_repro.archive.verify import archive_path
+    from sgim_repro.viewers.palette import STRATEGY_HEX, rgb
+
+    out = tmp_path / "s.rrd"
+    res = runner.invoke(app, ["view", str(run_dir), "--save", str(out), "--trace", "none", "--animate", "none"])
+    assert res.exit_code == 0, res.output
+    events = read_archive(archive_path(run_dir)).events()
+    evals = [e for e in events if type(e).__name__ == "Evaluation"]
+    logged = sorted(column_rows(out, "/log10_error/mean", "Scalars:scalars"))
+    assert [t for t, _ in logged] == [e.movements_after for e in evals]
+    assert [v[0] for _, v in logged] == pytest.approx([math.log10(e.mean_error) for e in evals])
+
+    decisions = [e for e in events if type(e).__name__ == "Decision"]
+    width = -(-1200 // 40)
+    start = next(e for e in events if type(e).__name__ == "RunStarted")
+    columns, rows = 40, 200
+    images = column_rows(out, "/shares/strategy", "Image:buffer")
+    t_last, buffer = max(images, key=lambda r: r[0])
+    img = np.asarray(buffer, dtype=np.uint8).reshape(rows, columns, 3)
+    for k in range(columns):
+        chosen = [d.strategy for d in decisions if d.movements_before // width == k]
+        bottom_up = img[::-1, k]
+        for s in start.strategies:  # each strategy's pixel rows: its share of the window, to half a pixel
+            share = chosen.count(s) / len(chosen)
+            mine = int((bottom_up == rgb(STRATEGY_HEX[s])).all(axis=1).sum())
+            assert abs(mine - share * rows) <= 1.0, (k, s, mine, share)
+    assert t_last == 1200

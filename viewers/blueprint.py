@@ -150,18 +150,13 @@ def animation_view(run: RunView, name: str | None = None):
 
 
 def shares_view(run: RunView, name: str | None = None):
-    """The stacked share bars of the whole run (every window, whatever the cursor) and the time cursor."""
+    """The stacked share bars of the windows closed up to the cursor, and the cursor."""
     from .shares import CHART_WIDTH
 
-    rrb = _rrb()
-    whole = rrb.VisibleTimeRanges(
-        timeline=TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
-    )
     return _spatial(
         run.path(SHARES),
-        name or "choices over time: strategy (Fig. 4a) and outcome type (Fig. 4b)",
-        overrides={run.path(f"{SHARES}/strategy"): whole, run.path(f"{SHARES}/kind"): whole},
-        bounds=(-0.3, CHART_WIDTH + 0.45, -1.16, 0.42),
+        name or "choices so far: strategy (Fig. 4a) and outcome type (Fig. 4b)",
+        bounds=(-0.3, CHART_WIDTH + 0.6, -1.2, 0.42),
     )
 
 
@@ -171,6 +166,22 @@ def interest_map_view(run: RunView):
 
 def regions_view(run: RunView):
     return _spatial(run.path(REGIONS), "regions (normalised), coloured by best strategy")
+
+
+def text_log_view(origin: str, name: str, timeline: str = TIMELINE):
+    """A text log showing only its timeline's column and the text (not the entity path or the level)."""
+    import rerun.blueprint.archetypes as rrba
+    import rerun.blueprint.encodings as rrbe
+
+    columns = rrba.TextLogColumns(
+        timeline_columns=[rrbe.TimelineColumn(timeline)],
+        text_log_columns=[
+            rrbe.TextLogColumn("EntityPath", visible=False),
+            rrbe.TextLogColumn("LogLevel", visible=False),
+            rrbe.TextLogColumn("Body"),
+        ],
+    )
+    return _rrb().TextLogView(origin=origin, name=name, columns=columns)
 
 
 def run_layout(run: RunView):
@@ -186,7 +197,7 @@ def run_layout(run: RunView):
         rrb.Vertical(
             interest_map_view(run),
             regions_view(run),
-            rrb.TextLogView(origin=run.path(LOG), name="log"),
+            text_log_view(run.path(LOG), "log"),
             row_shares=[3, 3, 1],
         ),
         column_shares=[4, 4, 3],
@@ -202,10 +213,10 @@ def animation_layout(run: RunView):
         animation_view(run, "animated episodes (the timeline 'animation')"),
         rrb.Vertical(
             series_view(run.path(ANIM_DISTANCE), "the ball's distance to the goal (m) through each movement"),
-            rrb.TextLogView(origin=run.path(ANIM_LOG), name="animated movements"),
+            text_log_view(run.path(ANIM_LOG), "animated movements", ANIMATION),
             row_shares=[3, 2],
         ),
-        column_shares=[3, 2],
+        column_shares=[5, 4],
         name=f"{run.label}: animation",
     )
 
@@ -230,12 +241,12 @@ def compare_layout(runs: Sequence[RunView]):
 
     return rrb.Vertical(
         rrb.Horizontal(
-            overlay(f"{ERROR}/mean", "benchmark error, mean over outcome types"),
-            *(overlay(f"{ERROR}/{k}", f"benchmark error, {k}") for k in kinds),
+            overlay(f"{ERROR}/mean", "log10 of the benchmark error, mean over outcome types"),
+            *(overlay(f"{ERROR}/{k}", f"log10 of the benchmark error, {k}") for k in kinds),
         ),
         rrb.Horizontal(*(table_view(r, f"{r.label}: table (m)") for r in runs)),
         rrb.Horizontal(*(shares_view(r, f"{r.label}: choices over time") for r in runs)),
-        row_shares=[3, 4, 3],
+        row_shares=[3, 3, 3],
         name="compare",
     )
 

@@ -142,7 +142,7 @@ class HeatMap:
 
 
 #: the (width, height) in screen pixels the heat map is laid out for (its pane in a 1600 x 1000 window)
-PANE = (380.0, 250.0)
+PANE = (380.0, 340.0)
 #: room for the strategy names, the height of a label line (both in pane pixels)
 _NAMES, _LINE = 90.0, 17.0
 

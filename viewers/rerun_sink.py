@@ -40,7 +40,7 @@ from .palette import (
     rgb,
 )
 from .rows import Rows, send_static, u8
-from .shares import CHART_WIDTH, Rolling, Window, WindowShares, log10_error, share_window, stacked_bars
+from .shares import CHART_WIDTH, Rolling, Window, WindowShares, log10_error, share_image, share_window
 
 __all__ = ["APP_ID", "HANDLERS", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
@@ -63,6 +63,8 @@ PICTURE_EVERY = 100
 LABEL_MIN_SIZE = 0.07
 #: the share chart's outcome-type strip, below the strategy bars (display y, the bars span -1..0)
 KIND_STRIP = (0.16, 0.36)
+#: pixel rows of the strategy share image (a share's resolution: 0.5%); the outcome-type strip has a fifth
+SHARE_ROWS = 200
 
 
 class RerunSink:
@@ -157,6 +159,7 @@ class RerunSink:
         self._strategy_shares = WindowShares(share_window(0))
         self._kind_shares = WindowShares(share_window(0))
         self._shares_done = False
+        self._windows: dict[str, list[Window]] = {"strategy": [], "kind": []}
         self._distance_styled: set[str] = set()
         self._competence = Rolling()
         self._closed = False
@@ -260,6 +263,7 @@ class RerunSink:
                 labels=list(self.kinds),
                 colors=u8([self.kind_colour(k) for k in self.kinds]),
                 radii=[0.0] * len(self.kinds),
+                show_labels=[True] * len(self.kinds),
             ).partition([len(self.kinds)]),
         )
         self._text(0, f"{ev.algorithm} seed {ev.seed}: config {ev.config_hash}, world {ev.world_data_hash}")
@@ -274,15 +278,15 @@ class RerunSink:
     def _legend(self) -> None:
         """The table's colour legend (static): the outcomes' strategy colours, the benchmark, the teachers'
         demonstrations, the goal; coloured text in the room :func:`~.geometry.table_bounds` keeps on the left."""
-        lines = [("outcomes by strategy:", (60, 60, 60))]
+        lines = [("outcomes:", (60, 60, 60))]
         lines += [(s, self.strategy_colour(s)) for s in self.strategies]
         if self.world.benchmark:
             lines.append(("benchmark", BLACK))
         for n in range(1, len(self.world.teachers) + 1):
-            lines.append((f"teacher {n}'s demos", rgb(TEACHER_HEX.get(n, "#7f7f7f"))))
-        lines.append(("goal: large dot", (60, 60, 60)))
+            lines.append((f"teacher {n} demos", rgb(TEACHER_HEX.get(n, "#7f7f7f"))))
+        lines.append(("goal: big dot", (60, 60, 60)))
         if self.trace != "none":
-            lines.append(("arm: a traced movement", (60, 60, 60)))
+            lines.append(("arm: traced", (60, 60, 60)))
         pos = legend_positions(self.env, len(lines))
         send_static(
             self.rec,
@@ -292,6 +296,7 @@ class RerunSink:
                 labels=[text for text, _ in lines],
                 colors=u8([c for _, c in lines]),
                 radii=[0.0] * len(lines),
+                show_labels=[True] * len(lines),
             ).partition([len(lines)]),
         )
 
@@ -314,12 +319,12 @@ class RerunSink:
         budget = self.budget or self._strategy_shares.width * 40
         texts = [(-0.12, -f, f"{100 * f:.0f}%", grey) for f in (0.0, 0.5, 1.0)]
         texts += [(f * w, 0.08, f"{round(f * budget):,}", grey) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
-        texts.append((w / 2, -1.08, f"share of episodes, windows of {self._strategy_shares.width:,} movements", grey))
+        texts.append((w / 2, -1.1, f"share of episodes, windows of {self._strategy_shares.width:,} movements", grey))
         n = max(len(self.strategies), 1)
-        texts += [(w + 0.22, -(i + 0.5) / n, s, self.strategy_colour(s)) for i, s in enumerate(self.strategies)]
+        texts += [(w + 0.3, -(i + 0.5) / n, s, self.strategy_colour(s)) for i, s in enumerate(self.strategies)]
         texts.append((-0.16, (k0 + k1) / 2, "type", grey))
         m = max(len(self.kinds), 1)
-        texts += [(w + 0.22, k0 + (k1 - k0) * (i + 0.5) / m, k, self.kind_colour(k)) for i, k in enumerate(self.kinds)]
+        texts += [(w + 0.3, k0 + (k1 - k0) * (i + 0.5) / m, k, self.kind_colour(k)) for i, k in enumerate(self.kinds)]
         send_static(
             self.rec,
             self.path(f"{bp.SHARES}/labels"),
@@ -328,29 +333,33 @@ class RerunSink:
                 labels=[t for _, _, t, _ in texts],
                 colors=u8([c for _, _, _, c in texts]),
                 radii=[0.0] * len(texts),
+                show_labels=[True] * len(texts),
             ).partition([len(texts)]),
         )
 
     def _share_bars(self, windows: list[Window], which: str) -> None:
-        """The stacked bars of closed windows: strategies (0..1 upwards) or outcome types (the strip below)."""
+        """The stacked bars of every window closed so far, as one image (strategies: 0..1 upwards; outcome
+        types: the strip below), redrawn when windows close (the latest at the cursor: the choices so far)."""
+        if not windows:
+            return
+        done = self._windows[which]
+        done.extend(windows)
         strategies = which == "strategy"
         labels, colour = (self.strategies, self.strategy_colour) if strategies else (self.kinds, self.kind_colour)
-        k0, k1 = KIND_STRIP
-        rows = self._rows_of(f"{bp.SHARES}/{which}", rr.LineStrips2D)
-        for win in windows:
-            bars = stacked_bars(win, labels, self.budget)
-            if strategies:
-                strips = [np.array([(b.x, -b.low), (b.x, -b.high)]) for b in bars]
-            else:
-                strips = [np.array([(b.x, k0 + (k1 - k0) * b.low), (b.x, k0 + (k1 - k0) * b.high)]) for b in bars]
-            rows.add(
-                win.end,
-                strips=strips,
-                colors=[colour(b.label) for b in bars],
-                radii=[b.half_width for b in bars],
-                labels=[b.text for b in bars],
-                show_labels=[False] * len(bars),
-            )
+        width = self._strategy_shares.width
+        columns = max(-(-self.budget // width), len(done), 1)
+        height = SHARE_ROWS if strategies else SHARE_ROWS // 5
+        img = share_image(done, labels, colour, columns, height)
+        top, span = (-1.0, 1.0) if strategies else (KIND_STRIP[0], KIND_STRIP[1] - KIND_STRIP[0])
+        t = done[-1].end
+        self._rows_of(f"{bp.SHARES}/{which}", rr.Image).add(
+            t,
+            buffer=[img.tobytes()],
+            format=[rr.components.ImageFormat(width=columns, height=height, color_model="RGB", channel_datatype="U8")],
+        )
+        self._rows_of(f"{bp.SHARES}/{which}", rr.Transform3D, key="transform").add(
+            t, translation=[(0.0, top, 0.0)], scale=[(CHART_WIDTH / columns, span / height, 1.0)]
+        )
 
     def _finish_shares(self, movements: int) -> None:
         """Close the last share windows at the run's end (once)."""
@@ -499,6 +508,7 @@ class RerunSink:
             labels=[text for _, _, text, _ in hm.labels],
             colors=u8([c for _, _, _, c in hm.labels]),
             radii=[0.0] * len(hm.labels),
+            show_labels=[True] * len(hm.labels),
         )
         self._regions(t)
 
@@ -537,6 +547,7 @@ class RerunSink:
                 labels=shown,
                 colors=u8([(60, 60, 60)] * len(shown)) if shown else np.zeros((0, 3), np.uint8),
                 radii=[0.0] * len(shown),
+                show_labels=[True] * len(shown),
             )
 
     # ----- traced movements: the table's arm, and the animation ------------------------------------
@@ -653,7 +664,7 @@ class RerunSink:
                 dist = self._rows_of(f"{bp.ANIM_DISTANCE}/{series}", rr.Scalars, ANIMATION)
                 dist.extend((seg.start + mo.ball_times).tolist(), scalars=d.tolist())
                 dist.add(seg.end + 0.25, scalars=[math.nan])  # a gap before the next segment
-                ends.append(f"{'the learner' if who == 'learner' else 'the teacher'}'s ball ends {d[-1]:.3f} m")
+                ends.append(f"{d[-1]:.2f} m" if who == "learner" else f"teacher {seg.teacher_id}'s {d[-1]:.2f} m")
             self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION).extend(
                 (seg.start + mo.times).tolist(),
                 strips=list(mo.joints),
@@ -675,9 +686,7 @@ class RerunSink:
                 radii=[0.025],
                 labels=["release"],
             )
-        self._rows_of(bp.ANIM_LOG, rr.TextLog, ANIMATION).add(
-            seg.start, text=[seg.caption + (f"; {' and '.join(ends)} from the goal" if ends else "")]
-        )
+        self._rows_of(bp.ANIM_LOG, rr.TextLog, ANIMATION).add(seg.start, text=[segment_line(seg, ends)])
         x0, x1, y0, y1 = self._anim_bounds
         marks = [
             ("caption", ((x0 + x1) / 2, y0 + 0.06 * (y1 - y0)), seg.caption, (60, 60, 60), 0.0),
@@ -749,6 +758,12 @@ class RerunSink:
             self._worker = None
         if self.close_recording:
             self.rec.disconnect()
+
+
+def segment_line(seg: Segment, ends: list[str]) -> str:
+    """The animation log's line for an animated movement: where the balls end, then the caption."""
+    where = f"the ball ends {ends[0]} from the goal" + (f" ({ends[1]}); " if len(ends) > 1 else "; ") if ends else ""
+    return f"movement {seg.movement}: {where}episode {seg.episode} ({seg.strategy}), attempt {seg.attempt}"
 
 
 #: Each event type's handler: the sink's ``_on_<type name>`` method (one for every type of the record: a type

@@ -6,10 +6,10 @@ Each picture is of ``sgim-repro view ... --serve`` as a user gets it (the comman
 subprocess on free loopback ports and stopped with SIGTERM afterwards), opened in Chromium at 1600 x 1000:
 
 * ``whole-run.png``: one run, the default layout, the time cursor at the end: the whole learning curve;
-* ``interest.png``: the interest heat map and the regions pane of the same page, at twice the resolution;
-* ``animation.png``: the ``animation`` timeline (``--timeline animation``) and the cursor put mid-movement
-  in a mimicry episode (teacher 3's mirrored body beside the learner's attempt); ``animation-pane.png``:
-  its animation pane;
+* ``interest.png``: the interest heat map and the regions pane, cropped from the same picture;
+* ``animation.png``: the ``animation`` timeline (``--timeline animation``, which opens the animation tab) and
+  the cursor put mid-movement in a mimicry episode (teacher 3's mirrored body beside the learner's attempt);
+  ``animation-pane.png``: its animation pane;
 * ``compare.png``: two runs (SGIM-ACTS and SAGG-RIAC, same seed) in the comparison tab.
 
 Needs Playwright (``pip install playwright``) and a Chromium it may drive: the system one
@@ -40,9 +40,11 @@ PLAY_BUTTON = (27, TIME_ROW)
 #: where the mouse waits while a picture is taken (the empty middle of the top bar: no tooltip)
 RESTING = (1150, 15)
 #: the interest heat map and regions panes in the default layout (left, top, right, bottom)
-INTEREST_PANES = (1165, 36, 1600, 660)
-#: the animation pane (left, top, right, bottom)
-ANIMATION_PANE = (0, 598, 582, 972)
+INTEREST_PANES = (1165, 62, 1600, 845)
+#: the animation pane of the animation tab (left, top, right, bottom)
+ANIMATION_PANE = (0, 62, 888, 972)
+#: milliseconds Playwright waits for a picture (the software rasteriser on a busy machine is slow)
+PAGE_TIMEOUT = 180_000
 
 
 class Skip(Exception):
@@ -293,6 +295,7 @@ def main() -> int:
         try:
             with Served(str(run_a)) as srv:
                 page = chrome.new_page(viewport=VIEWPORT)
+                page.set_default_timeout(PAGE_TIMEOUT)
                 page.goto(srv.url)
                 whole = settle(page)
                 (args.out / "whole-run.png").write_bytes(whole)
@@ -300,6 +303,7 @@ def main() -> int:
             crop(whole, INTEREST_PANES, args.out / "interest.png")
             with Served(str(run_a), "--animate", str(episode), "--trace", "none", "--timeline", "animation") as srv:
                 page = chrome.new_page(viewport=VIEWPORT)
+                page.set_default_timeout(PAGE_TIMEOUT)
                 page.goto(srv.url)
                 settle(page)
                 pause(page)
@@ -313,6 +317,7 @@ def main() -> int:
             crop(moving, ANIMATION_PANE, args.out / "animation-pane.png")
             with Served(str(run_a), str(run_b)) as srv:
                 page = chrome.new_page(viewport=VIEWPORT)
+                page.set_default_timeout(PAGE_TIMEOUT)
                 page.goto(srv.url)
                 (args.out / "compare.png").write_bytes(settle(page))
                 page.close()

@@ -12,6 +12,8 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 #: windows a run's budget is cut into for the share bars (10,000 movements: windows of 250, ~25 episodes)
 SHARE_WINDOWS = 40
 #: episodes of one strategy in its rolling mean of competence
@@ -102,31 +104,18 @@ class Rolling:
         return math.fsum(q) / len(q)  # fsum: the same mean whatever came before (no drifting running sum)
 
 
-@dataclass(frozen=True)
-class Bar:
-    """One coloured part of a stacked bar: ``label``'s share of the window, from ``low`` to ``high`` (0..1
-    stacked), centred on ``x`` (scene units), ``half_width`` wide each side."""
-
-    label: str
-    x: float
-    half_width: float
-    low: float
-    high: float
-    text: str
-
-
-def stacked_bars(window: Window, labels: Sequence[str], budget: int, width: float = CHART_WIDTH) -> list[Bar]:
-    """The parts of ``window``'s bar, one per label with a share > 0, stacked in ``labels`` order from 0 up;
-    x spans ``[0, width]`` for movements ``[0, budget]`` (labels the order does not know come last, by name)."""
-    span = max(budget, window.end, 1)
-    x0, x1 = window.start / span * width, window.end / span * width
-    order = list(labels) + sorted(set(window.counts) - set(labels))
-    out, low = [], 0.0
-    for lab in order:
-        s = window.share(lab)
-        if s <= 0:
+def share_image(windows: Sequence[Window], labels: Sequence[str], colour_of, columns: int, height: int) -> np.ndarray:
+    """The stacked share bars of ``windows`` as an RGB image of shape (height, columns, 3), uint8: column k is
+    window k, its pixels from the bottom up coloured by ``labels`` in order (labels the order does not know
+    last, by name), each as many rows as its share; a pixel goes to the label whose part of the bar holds the
+    pixel's centre. Columns without a window (or an empty one) are white. ``colour_of``: label -> rgb."""
+    img = np.full((height, columns, 3), 255, dtype=np.uint8)
+    centres = (np.arange(height)[::-1] + 0.5) / height  # row 0 is the top: a share of 100%
+    for k, win in enumerate(windows[:columns]):
+        if not win.n:
             continue
-        text = f"{lab}: {100 * s:.0f}% of {window.n} episodes, movements {window.start}-{window.end}"
-        out.append(Bar(lab, (x0 + x1) / 2, (x1 - x0) / 2, low, low + s, text))
-        low += s
-    return out
+        order = list(labels) + sorted(set(win.counts) - set(labels))
+        edges = np.cumsum([win.counts.get(lab, 0) for lab in order]) / win.n
+        part = np.minimum(np.searchsorted(edges, centres, side="right"), len(order) - 1)
+        img[:, k] = np.asarray([colour_of(lab) for lab in order], dtype=np.uint8)[part]
+    return img
