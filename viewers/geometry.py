@@ -55,10 +55,11 @@ def table_bounds(env, margin: float = 0.05) -> tuple[float, float, float, float]
 
 def legend_positions(env, n: int, margin: float = 0.05) -> list[tuple[float, float]]:
     """Where the ``n`` lines of the table's colour legend go: a column in the room :func:`table_bounds` keeps
-    on the left, from the top down, a line every 4.5% of the table's height."""
+    on the left, from the top down, a line every 6.5% of the table's height (less for more than 14 lines: they
+    fill 95% of it), so that the lines do not overlap in a pane of 270 pixels or more."""
     x0, x1, y0, y1 = _extent(env, margin)
     x = x0 - LEGEND_ROOM * (x1 - x0) / 2
-    step = 0.045 * (y1 - y0)
+    step = min(0.065, 0.95 / max(n, 1)) * (y1 - y0)
     return [(x, y0 + step * (i + 0.5)) for i in range(n)]
 
 

@@ -40,7 +40,7 @@ from .palette import (
     rgb,
 )
 from .rows import Rows, send_static, u8
-from .shares import CHART_WIDTH, Rolling, Window, WindowShares, log10_error, share_image, share_window
+from .shares import CHART_WIDTH, SHARE_WINDOWS, Rolling, Window, WindowShares, log10_error, share_image, share_window
 
 __all__ = ["APP_ID", "HANDLERS", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
@@ -316,7 +316,7 @@ class RerunSink:
             ),
         )
         grey = (60, 60, 60)
-        budget = self.budget or self._strategy_shares.width * 40
+        budget = self.budget or self._strategy_shares.width * SHARE_WINDOWS  # no budget known: 40 windows
         texts = [(-0.12, -f, f"{100 * f:.0f}%", grey) for f in (0.0, 0.5, 1.0)]
         texts += [(f * w, 0.08, f"{round(f * budget):,}", grey) for f in (0.0, 0.25, 0.5, 0.75, 1.0)]
         texts.append((w / 2, -1.1, f"share of episodes, windows of {self._strategy_shares.width:,} movements", grey))
@@ -347,7 +347,7 @@ class RerunSink:
         strategies = which == "strategy"
         labels, colour = (self.strategies, self.strategy_colour) if strategies else (self.kinds, self.kind_colour)
         width = self._strategy_shares.width
-        columns = max(-(-self.budget // width), len(done), 1)
+        columns = max(-(-(self.budget or width * SHARE_WINDOWS) // width), len(done))
         height = SHARE_ROWS if strategies else SHARE_ROWS // 5
         img = share_image(done, labels, colour, columns, height)
         top, span = (-1.0, 1.0) if strategies else (KIND_STRIP[0], KIND_STRIP[1] - KIND_STRIP[0])
@@ -663,7 +663,9 @@ class RerunSink:
                     )
                 dist = self._rows_of(f"{bp.ANIM_DISTANCE}/{series}", rr.Scalars, ANIMATION)
                 dist.extend((seg.start + mo.ball_times).tolist(), scalars=d.tolist())
-                dist.add(seg.end + 0.25, scalars=[math.nan])  # a gap before the next segment
+                dist.add(
+                    seg.end + 0.25, scalars=[]
+                )  # cleared: a gap before the next segment (NaN != NaN in rrd compare)
                 ends.append(f"{d[-1]:.2f} m" if who == "learner" else f"teacher {seg.teacher_id}'s {d[-1]:.2f} m")
             self._rows_of(f"{bp.ANIM}/{who}/arm", rr.LineStrips2D, ANIMATION).extend(
                 (seg.start + mo.times).tolist(),
