@@ -156,7 +156,7 @@ def shares_view(run: RunView, name: str | None = None):
     return _spatial(
         run.path(SHARES),
         name or "choices so far: strategy (Fig. 4a) and outcome type (Fig. 4b)",
-        bounds=(-0.3, CHART_WIDTH + 0.6, -1.2, 0.42),
+        bounds=(-0.3, CHART_WIDTH + 0.6, -1.2, 0.47),
     )
 
 
