@@ -119,7 +119,7 @@ def main() -> None:
 
     from sgim_repro.events import SCHEMA_VERSION
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     with tempfile.TemporaryDirectory() as tmp:
         s = run_to_dir(RunConfig(algorithm=args.algorithm, movements=args.movements), 0, Path(tmp))

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from sgim_repro.analysis.executors import DaskExecutor, LocalExecutor
-from sgim_repro.analysis.runs import PROTOCOLS, fresh_runs, protocol_config
+from sgim_repro.analysis.run_cache import PROTOCOLS, fresh_runs, protocol_config
 from sgim_repro.experiment import ALGORITHMS
 
 

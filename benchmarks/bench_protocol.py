@@ -53,7 +53,7 @@ def _use_arm(path: str | None) -> None:
 
 def _job(args: tuple[str, int, int, str]) -> tuple[str, int, dict, float, float, str, str, int]:
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     algorithm, seed, movements, out = args
     c0 = time.process_time()
@@ -82,7 +82,7 @@ def run_pass(algorithms, seeds, movements: int, jobs: int, arm: Path | None) -> 
 
 def _noop(_: int) -> None:
     import sgim_repro.experiment
-    import sgim_repro.runner  # noqa: F401
+    import sgim_repro.run_dirs  # noqa: F401
 
 
 def print_errors(algorithms, results, movements: int) -> None:

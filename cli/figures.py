@@ -399,7 +399,7 @@ def cache_list(cache: CacheOpt = None) -> None:
 
     Example: sgim-repro cache list --cache /scratch/sgim-runs
     """
-    from sgim_repro.analysis.runs import DAMAGED, cache_root, list_cache, set_aside_entries
+    from sgim_repro.analysis.run_cache import DAMAGED, cache_root, list_cache, set_aside_entries
 
     rows = list_cache(cache)
     for r in rows:
@@ -428,7 +428,7 @@ def cache_clear(cache: CacheOpt = None) -> None:
 
     Example: sgim-repro cache clear    # the default cache, $XDG_CACHE_HOME/sgim-repro/runs
     """
-    from sgim_repro.analysis.runs import CacheError, cache_root, clear_cache
+    from sgim_repro.analysis.run_cache import CacheError, cache_root, clear_cache
 
     root = cache_root(cache)
     if not root.exists() and not root.is_symlink():

@@ -100,7 +100,7 @@ def run_command(
       sgim-repro run --movements 2000 --viewer serve --port 0 --web-port 0
     """
     from sgim_repro.inputs import parse_seed_list
-    from sgim_repro.runner import RunInterrupted, run_dir_name
+    from sgim_repro.run_dirs import RunInterrupted, run_dir_name
 
     try:
         seed_list = parse_seed_list(seeds, "the list")
@@ -177,7 +177,7 @@ def _run_all(
     ``state``: ``done`` (the run directories completed) and ``current`` (the one in progress, or None).
     """
     from sgim_repro.experiment import WorldError, world_id
-    from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
+    from sgim_repro.run_dirs import RunExistsError, run_dir_name, run_to_dir
 
     n_runs, i = len(cfgs) * len(seed_list), 0
     for cfg in cfgs:
@@ -222,7 +222,7 @@ def _viewer_sink(live, cfg, seed: int, out: Path, world):
     if live is None:
         return None
     from sgim_repro.config import config_hash
-    from sgim_repro.runner import run_dir_name
+    from sgim_repro.run_dirs import run_dir_name
     from sgim_repro.viewers.replay import recording_id
 
     rid = recording_id(cfg.algorithm, seed, config_hash(cfg))

@@ -51,7 +51,7 @@ def run(
       sgim-repro sweep run window.toml --executor dask \\
         --scheduler tcp://10.0.0.5:8786
     """
-    from sgim_repro.analysis.runs import RunSelectionError
+    from sgim_repro.analysis.run_cache import RunSelectionError
     from sgim_repro.analysis.selection import copy_runs, run_sweep
     from sgim_repro.analysis.sweep import status
 

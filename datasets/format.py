@@ -37,7 +37,7 @@ from sgim_repro.archive.reader import Archive, ArchiveError, read_archive, read_
 from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.config import canonical_json
 from sgim_repro.inputs import read_input
-from sgim_repro.runner import ARCHIVE, MANIFEST
+from sgim_repro.run_dirs import ARCHIVE, MANIFEST
 from sgim_repro.storage import atomic_folder, atomic_open, user_cache_dir
 
 from .folder import read_index, read_verified, sha256_bytes, sha256_file, unpack, verify_folder

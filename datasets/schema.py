@@ -19,7 +19,7 @@ from typing import Annotated, Any
 
 import msgspec
 
-from sgim_repro.runner import ARCHIVE
+from sgim_repro.run_dirs import ARCHIVE
 
 FORMAT = 1
 INDEX = "dataset.json"

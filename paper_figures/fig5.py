@@ -7,15 +7,18 @@ import polars as pl
 
 from sgim_repro.analysis.shares import decisions_of
 
-from .style import KIND_COLOUR, STRATEGY_COLOUR, caption, new_figure
+from .style import KIND_COLOUR, STRATEGY_COLOUR, budget_note, caption, new_figure
 
 CAPTION = "Share of all SGIM-ACTS episodes (all runs pooled) by the kind of outcome the learner chose and the strategy (and teacher) it used."
 
 
 def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
-    """Columns: kind, strategy, method, teacher, episodes, share (of all episodes), share_within_kind."""
+    """Columns: kind, strategy, method, teacher, episodes, share (of all episodes), share_within_kind, runs
+    (SGIM-ACTS runs pooled), movements (their largest budget)."""
     dec = decisions_of(tables, "sgim-acts")
     total = dec.height
+    runs = dec["run"].n_unique()
+    budget = int(dec["movements"].max()) if total else 0
     strategies = [s for s in STRATEGY_COLOUR if s in set(dec["strategy"].to_list())]
     kinds = sorted(set(dec["kind"].to_list()), key=lambda k: (k != "throw", k))
     rows = []
@@ -25,7 +28,17 @@ def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
             n = dec.filter((pl.col("kind") == kind) & (pl.col("strategy") == s)).height
             method, _, t = s.partition("-")
             rows.append(
-                (kind, s, method, int(t) if t else None, n, n / total if total else 0.0, n / n_kind if n_kind else 0.0)
+                (
+                    kind,
+                    s,
+                    method,
+                    int(t) if t else None,
+                    n,
+                    n / total if total else 0.0,
+                    n / n_kind if n_kind else 0.0,
+                    runs,
+                    budget,
+                )
             )
     return pl.DataFrame(
         rows,
@@ -37,6 +50,8 @@ def data(tables: dict[str, pl.DataFrame]) -> pl.DataFrame:
             "episodes": pl.Int64,
             "share": pl.Float64,
             "share_within_kind": pl.Float64,
+            "runs": pl.Int64,
+            "movements": pl.Int64,
         },
         orient="row",
     )
@@ -58,5 +73,6 @@ def plot(table: pl.DataFrame) -> dict:
     ax.set_title("Fig. 5: kind x strategy x teacher chosen by SGIM-ACTS")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    caption(fig, CAPTION)
+    note = budget_note(int(table["movements"].max()), table["runs"].to_list()) if table.height else ""
+    caption(fig, f"{note[:1].upper()}{note[1:]}. {CAPTION}" if note else CAPTION)
     return {"fig5": fig}

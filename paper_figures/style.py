@@ -136,7 +136,7 @@ def log_axis(ax) -> None:
 def budget_note(movements: int, runs: list[int]) -> str:
     """What the figure is drawn from, for the image itself: the protocol (the one whose budget the runs have,
     as ``claims`` reads it; none for another budget), the budget and the runs per curve (n, the seeds)."""
-    from sgim_repro.analysis.runs import PROTOCOLS
+    from sgim_repro.analysis.run_cache import PROTOCOLS
 
     protocol = next((p for p, v in PROTOCOLS.items() if v["movements"] == movements), None)
     lo, hi = min(runs), max(runs)

@@ -29,7 +29,7 @@ from sgim_repro.events import (
     vector_fields,
 )
 from sgim_repro.experiment import RunConfig, run
-from sgim_repro.runner import RunExistsError, run_dir_name, run_to_dir
+from sgim_repro.run_dirs import RunExistsError, run_dir_name, run_to_dir
 from sgim_repro.sinks import MemorySink, Tee
 
 CFG = RunConfig(movements=2500, eval_every=250)
@@ -417,7 +417,7 @@ def test_appended_archive_is_not_blamed_on_the_mcap_library(world, tmp_path):
 def test_a_run_interrupted_midway_is_finalised_as_an_incomplete_prefix(world, tmp_path):
     import signal
 
-    from sgim_repro.runner import RunInterrupted
+    from sgim_repro.run_dirs import RunInterrupted
 
     cfg = RunConfig(algorithm="sagg-riac", movements=3000)
 

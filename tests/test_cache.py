@@ -11,7 +11,7 @@ import pytest
 import typer
 from typer.testing import CliRunner
 
-from sgim_repro.analysis.runs import (
+from sgim_repro.analysis.run_cache import (
     CACHE_TAG,
     DAMAGED,
     PROTOCOLS,
@@ -329,7 +329,7 @@ def test_one_overwrite_rule_for_every_command_that_writes(tmp_path, capsys):
     assert capsys.readouterr().err == f"error: {a} exists; pass --force to overwrite it\n"
     runs = tmp_path / "runs"
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_dir_name
+    from sgim_repro.run_dirs import run_dir_name
 
     (runs / run_dir_name(RunConfig(algorithm="random", movements=5), 0)).mkdir(parents=True)
     tar = tmp_path / "d.tar"

@@ -191,7 +191,7 @@ def test_constrained_fields_set_together_are_checked_once(tmp_path):
 
 def test_run_folders_never_collide(tmp_path):
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_dir_name
+    from sgim_repro.run_dirs import run_dir_name
 
     assert run_dir_name(RunConfig(algorithm="random"), 3) == "random-s3"
     small = run_dir_name(RunConfig(algorithm="random", movements=20), 3)
@@ -310,7 +310,7 @@ def test_inspect_names_the_record_schema_and_its_clock(tmp_path):
     """A schema-4 run and a schema-1 archive (the shipped quick@1 dataset's) each say their version and clock."""
     from sgim_repro.datasets import load
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     new = run_to_dir(RunConfig(movements=30, eval_every=10), 0, tmp_path).path
     old = load("quick@1").path / "random-s0"
@@ -391,7 +391,7 @@ def test_shell_completion_of_algorithm_and_world_names():
 def test_cache_list_rows_say_protocol_and_config_and_the_count_goes_to_stderr(tmp_path):
     import dataclasses
 
-    from sgim_repro.analysis.runs import fresh_jobs, protocol_config
+    from sgim_repro.analysis.run_cache import fresh_jobs, protocol_config
     from sgim_repro.config import config_hash
 
     cache = tmp_path / "cache"
@@ -413,7 +413,7 @@ def test_dataset_build_names_a_licence_only_when_given(tmp_path):
     import tarfile
 
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     run_to_dir(RunConfig(algorithm="random", movements=20, eval_every=10), 0, tmp_path / "runs")
 
@@ -466,7 +466,7 @@ def make():
 def test_inspect_shows_only_the_sections_the_world_reads_and_the_config_reads_back(tmp_path, monkeypatch):
     from sgim_repro.config import apply_overrides, config_hash, load_toml
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     (tmp_path / "toy_world_for_inspect.py").write_text(TOY_WORLD)
     monkeypatch.syspath_prepend(str(tmp_path))

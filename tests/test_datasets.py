@@ -14,7 +14,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from sgim_repro.analysis.runs import fresh_runs, protocol_config
+from sgim_repro.analysis.run_cache import fresh_runs, protocol_config
 from sgim_repro.archive.tables import tables
 from sgim_repro.cli.app import app
 from sgim_repro.datasets import DatasetError, build, fetch, load, registry

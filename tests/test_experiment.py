@@ -18,7 +18,7 @@ from sgim_repro.events import (
     RunStarted,
 )
 from sgim_repro.experiment import ALGORITHMS, RunConfig, run
-from sgim_repro.runner import run_dir_name
+from sgim_repro.run_dirs import run_dir_name
 from sgim_repro.sinks import MemorySink
 
 TINY = 300

@@ -257,7 +257,7 @@ def test_builtin_records_of_an_older_schema_are_byte_identical(tmp_path, env, al
 
 @pytest.mark.parametrize(("env", "algorithm"), list(GOLDEN_V4))
 def test_builtin_records_in_the_current_schema_are_pinned(tmp_path, env, algorithm):
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     s = run_to_dir(RunConfig(algorithm=algorithm, env=env, movements=300, eval_every=100), 3, tmp_path)
     assert hashlib.sha256((s.path / "events.mcap").read_bytes()).hexdigest() == GOLDEN_V4[(env, algorithm)]
@@ -266,7 +266,7 @@ def test_builtin_records_in_the_current_schema_are_pinned(tmp_path, env, algorit
 def test_an_import_path_world_is_archived_named_and_verified(tmp_path, monkeypatch):
     from sgim_repro.archive.reader import read_archive
     from sgim_repro.archive.verify import verify
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     mod = tmp_path / "toy_env_for_verify.py"
     mod.write_text(
@@ -312,7 +312,7 @@ def test_figure_3_draws_sgim_d_when_asked_and_another_world_as_it_is(tmp_path, w
 
     from sgim_repro.analysis import select_runs
     from sgim_repro.cli.app import app
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     for algo in ("sgim-d", "sagg-riac"):
         run_to_dir(RunConfig(algorithm=algo, movements=60, eval_every=30), 0, tmp_path / "runs", world=world)

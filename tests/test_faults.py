@@ -46,7 +46,7 @@ from sgim_repro.cli.app import app
 from sgim_repro.config import canonical_json
 from sgim_repro.events import EVENT_TYPES, Movement, json_schema
 from sgim_repro.experiment import RunConfig, run
-from sgim_repro.runner import run_dir_name, run_to_dir
+from sgim_repro.run_dirs import run_dir_name, run_to_dir
 from sgim_repro.sinks import MemorySink, Tee
 
 runner = CliRunner()

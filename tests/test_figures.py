@@ -6,7 +6,7 @@ import polars as pl
 import pytest
 from typer.testing import CliRunner
 
-from sgim_repro.analysis.runs import (
+from sgim_repro.analysis.run_cache import (
     PROTOCOLS,
     RunSelectionError,
     check_selection,
@@ -57,6 +57,9 @@ def test_fig4_and_fig5_shares(tiny):
     assert f5["episodes"].sum() == n_sgim
     assert f5["share"].sum() == pytest.approx(1.0)
     assert set(f5["strategy"].to_list()) <= set(ALGORITHMS["sgim-acts"])
+    sgim_runs = [r for r in recs if r.algorithm == "sgim-acts"]
+    assert set(f5["runs"].to_list()) == {len(sgim_runs)}  # the caption's n: the SGIM-ACTS runs pooled
+    assert set(f5["movements"].to_list()) == {max(r.config.movements for r in sgim_runs)}
 
 
 def test_every_figure_renders_and_is_byte_stable(tiny, tmp_path):
@@ -142,7 +145,7 @@ def test_run_selection_errors_say_what_is_missing(tiny, tmp_path):
 
 def test_mixed_configs_are_refused(tiny, tmp_path, world):
     from sgim_repro.experiment import RunConfig
-    from sgim_repro.runner import run_to_dir
+    from sgim_repro.run_dirs import run_to_dir
 
     _, recs, _ = tiny
     runs = tmp_path / "runs"

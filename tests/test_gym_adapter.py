@@ -305,7 +305,7 @@ MOUNTAIN_CAR = "sgim_repro.env.gym_adapter:mountain_car"
 def test_sagg_riac_on_mountain_car_end_to_end(tmp_path):
     from typer.testing import CliRunner
 
-    from sgim_repro.analysis.runs import check_selection, stored_runs
+    from sgim_repro.analysis.run_cache import check_selection, stored_runs
     from sgim_repro.archive.tables import tables
     from sgim_repro.cli.app import app
     from sgim_repro.paper_figures import make

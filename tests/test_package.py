@@ -77,7 +77,7 @@ def test_the_import_contracts_are_kept(tmp_path):
 
 #: the files added under sgim_repro/ (name: source), and the contracts they break (by the start of their names)
 VIOLATIONS = {
-    "upward import": ({"env/_bad.py": "from sgim_repro.analysis import runs\n"}, {"Layers", "No cycles"}),
+    "upward import": ({"env/_bad.py": "from sgim_repro.analysis import run_cache\n"}, {"Layers", "No cycles"}),
     "module in no layer": ({"_bad.py": ""}, {"Layers"}),
     "cycle in a layer": (
         {"learner/_bad_a.py": "from . import _bad_b\n", "learner/_bad_b.py": "def f():\n    from . import _bad_a\n"},

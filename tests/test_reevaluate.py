@@ -8,7 +8,7 @@ from sgim_repro.archive.reader import read_archive
 from sgim_repro.archive.tables import tables
 from sgim_repro.env.tabletop import TabletopArm, TabletopConfig
 from sgim_repro.experiment import RunConfig
-from sgim_repro.runner import run_to_dir
+from sgim_repro.run_dirs import run_to_dir
 
 COLS = ["run", "algorithm", "seed", "movement", "episode", "kind", "error"]
 

@@ -110,7 +110,7 @@ protocol = "tiny"
 
 
 def test_a_sweep_selection_waits_for_its_runs_then_groups_by_the_field(tiny, tmp_path):
-    from sgim_repro.analysis.runs import fresh_jobs
+    from sgim_repro.analysis.run_cache import fresh_jobs
     from sgim_repro.analysis.sweep import load_sweep
 
     cache, _, _ = tiny
@@ -292,7 +292,7 @@ def test_the_cli_says_a_bad_selection_in_one_line(tmp_path, args, needle):
 def test_the_selection_is_exported_and_runs_imports_nothing_built_on_it():
     assert analysis.select_runs is selection.select_runs and analysis.select_points is selection.select_points
     assert set(analysis.__all__) <= set(dir(analysis))
-    src = Path(analysis.__file__).with_name("runs.py").read_text()
+    src = Path(analysis.__file__).with_name("run_cache.py").read_text()
     imported = {n.module for n in ast.walk(ast.parse(src)) if isinstance(n, ast.ImportFrom) and n.level == 1}
     assert not imported & {"sweep", "study", "selection"}, imported  # they import runs: no cycle
     lib = Path(selection.__file__).read_text()
@@ -302,7 +302,7 @@ def test_the_selection_is_exported_and_runs_imports_nothing_built_on_it():
 def test_a_missing_seed_is_suggested_with_its_own_algorithms_settings():
     """The command an error suggests for an algorithm's missing seeds has that algorithm's settings, not those of
     whichever run came first (another algorithm's, in a folder that mixes configs)."""
-    from sgim_repro.analysis.runs import RunRecord, check_selection
+    from sgim_repro.analysis.run_cache import RunRecord, check_selection
     from sgim_repro.config import apply_values
     from sgim_repro.experiment import RunConfig
 

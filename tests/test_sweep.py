@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from sgim_repro.analysis.executors import DaskExecutor, make_executor
-from sgim_repro.analysis.runs import fresh_runs, protocol_config
+from sgim_repro.analysis.run_cache import fresh_runs, protocol_config
 from sgim_repro.analysis.sweep import SweepError, load_sweep, status
 from sgim_repro.cli.app import app
 

@@ -30,7 +30,7 @@ from sgim_repro.datasets import format as dsformat
 from sgim_repro.datasets.format import TableCacheWarning
 from sgim_repro.events import RENAMED, Movement, unpack_vector, vector_fields
 from sgim_repro.experiment import RunConfig, load_world, run
-from sgim_repro.runner import run_to_dir
+from sgim_repro.run_dirs import run_to_dir
 
 
 # ----- a reference reader and table builder ---------------------------------------------------------------------

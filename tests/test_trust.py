@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
 from sgim_repro.experiment import RunConfig
-from sgim_repro.runner import run_to_dir
+from sgim_repro.run_dirs import run_to_dir
 
 runner = CliRunner()
 
@@ -95,7 +95,7 @@ def test_a_dataset_of_that_run_imports_nothing_either(evil_run, tmp_path):
     res = runner.invoke(app, ["view", str(unpacked.parent), "--save", str(tmp_path / "y.rrd")])
     assert res.exit_code == 2 and not marker.exists(), res.output
     from sgim_repro.analysis.reevaluate import ReevaluationError, reevaluate_records
-    from sgim_repro.analysis.runs import stored_runs
+    from sgim_repro.analysis.run_cache import stored_runs
 
     with pytest.raises(ReevaluationError, match="--trust-env"):
         reevaluate_records(stored_runs(run.parent))
@@ -221,7 +221,7 @@ def test_a_failed_fetch_deletes_nothing_of_the_users(tmp_path, monkeypatch):
 
 @pytest.mark.fault("foreign-folder")
 def test_a_cache_folder_of_the_users_is_never_tagged(tmp_path):
-    from sgim_repro.analysis.runs import CACHE_TAG
+    from sgim_repro.analysis.run_cache import CACHE_TAG
 
     mine = tmp_path / "thesis"
     mine.mkdir()

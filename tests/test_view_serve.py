@@ -19,7 +19,7 @@ from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
 from sgim_repro.experiment import RunConfig
-from sgim_repro.runner import run_to_dir
+from sgim_repro.run_dirs import run_to_dir
 from sgim_repro.viewers import serve
 
 CLI = [sys.executable, "-P", "-c", "from sgim_repro.cli.app import main; main()"]

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from sgim_repro.cli.app import app
 from sgim_repro.experiment import RunConfig
-from sgim_repro.runner import run_to_dir
+from sgim_repro.run_dirs import run_to_dir
 
 runner = CliRunner()
 

@@ -263,7 +263,7 @@ def main() -> int:
         run_a, run_b = args.runs
     else:
         from sgim_repro.experiment import RunConfig
-        from sgim_repro.runner import run_dir_name
+        from sgim_repro.run_dirs import run_dir_name
 
         run_a, run_b = (
             args.work / run_dir_name(RunConfig(algorithm=a, movements=args.movements), 0)

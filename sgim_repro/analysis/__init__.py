@@ -16,14 +16,14 @@ from importlib import import_module
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from .runs import PROTOCOLS, RunRecord, RunSelectionError
+    from .run_cache import PROTOCOLS, RunRecord, RunSelectionError
     from .selection import PointSelection, Selection, SweepRun, copy_runs, run_sweep, select_points, select_runs
     from .sweep import SweepError
 
 _EXPORTS = {
-    "PROTOCOLS": "runs",
-    "RunRecord": "runs",
-    "RunSelectionError": "runs",
+    "PROTOCOLS": "run_cache",
+    "RunRecord": "run_cache",
+    "RunSelectionError": "run_cache",
     "SweepError": "sweep",
     "PointSelection": "selection",
     "Selection": "selection",

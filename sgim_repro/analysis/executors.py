@@ -32,7 +32,7 @@ class RunBytes:
 def run_job(config: dict, seed: int) -> RunBytes:
     """Execute one run on this worker; return its bytes (nothing is left on the worker)."""
     from ..experiment import RunConfig, load_world
-    from ..runner import ARCHIVE, MANIFEST, run_to_dir
+    from ..run_dirs import ARCHIVE, MANIFEST, run_to_dir
 
     cfg = from_dict(RunConfig, config, "a job")
     with tempfile.TemporaryDirectory(prefix="sgim-repro-job-") as tmp:

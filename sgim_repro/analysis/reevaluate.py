@@ -181,7 +181,7 @@ def reevaluate_records(
     points: bool = False,
     at: str = "all",
 ) -> pl.DataFrame:
-    """:func:`reevaluate` over runs (:class:`~sgim_repro.analysis.runs.RunRecord`), one archive at a time (a
+    """:func:`reevaluate` over runs (:class:`~sgim_repro.analysis.run_cache.RunRecord`), one archive at a time (a
     run's movements are read, replayed and dropped before the next), each in its own world; ``benchmark``
     (default: each run's world's own) replaces the benchmark of every run."""
     from ..archive.tables import run_ids, tables

@@ -15,7 +15,7 @@ a study (or one point of a selection) with their tables and claims. ``sgim-repro
 gets the same runs, so the same tables and bytes.
 
 Every bad selection raises a ``ValueError`` whose message is one line naming the value or file at fault:
-:class:`~sgim_repro.analysis.runs.RunSelectionError` (missing, incomplete or mixed runs, an unknown
+:class:`~sgim_repro.analysis.run_cache.RunSelectionError` (missing, incomplete or mixed runs, an unknown
 protocol, algorithm or seed list, an executor that cannot start), or, from the loaders,
 :class:`~sgim_repro.analysis.sweep.SweepError` (a bad sweep file) and ``DatasetError`` (a dataset that
 cannot be loaded). Nothing here prints: progress and warnings go to the callbacks given.
@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 from ..experiment import ALGORITHMS
-from .runs import (
+from .run_cache import (
     PROTOCOLS,
     RunRecord,
     RunSelectionError,

@@ -16,7 +16,7 @@ from scipy import stats as sps
 
 from ..experiment import ALGORITHMS
 from .claims import ClaimResult, ClaimsConfig, check_claims
-from .runs import RunRecord, RunSelectionError, stored_runs
+from .run_cache import RunRecord, RunSelectionError, stored_runs
 from .stats import welch_interval
 from .sweep import Sweep, cached_runs, load_sweep
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from ..config import ConfigError, apply_values
 from ..experiment import ALGORITHM_EXPECT, RunConfig, is_algorithm, world_id
 from ..inputs import InputError, parse_seed_list, read_input
-from .runs import (
+from .run_cache import (
     ARCHIVE,
     MANIFEST,
     PROTOCOLS,

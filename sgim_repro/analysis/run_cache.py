@@ -32,7 +32,7 @@ from ..archive.reader import MAGIC, Archive, ArchiveError, read_archive
 from ..archive.verify import config_of
 from ..config import ConfigError, config_hash, get_value
 from ..experiment import ALGORITHMS, RunConfig, load_world, world_id
-from ..runner import ARCHIVE, MANIFEST
+from ..run_dirs import ARCHIVE, MANIFEST
 from ..storage import staging_folder, user_cache_dir, write_bytes_atomic
 
 #: Protocols: seeds and movement budget. quick and tiny keep the paper's evaluation period.
@@ -73,7 +73,7 @@ RUN_CODE = (
     "config.py",
     "seeding.py",
     "sinks.py",
-    "runner.py",
+    "run_dirs.py",
     "archive/writer.py",
     "__init__.py",
 )
