@@ -512,3 +512,58 @@ def test_messages_decode_in_bulk_as_one_by_one(runs, tmp_path, version):
     ):
         bad = [*good[:2], edit(good[2]), good[3]]
         assert bad[2] != good[2] and messages_frame(Movement, bad, 3) is None
+
+
+# ----- the copies of many archives read together -------------------------------------------------------------------
+def test_copies_read_together_are_each_archive_s_copy(runs, monkeypatch):
+    """copies_of gives, archive by archive, what copy_of gives (None for a schema-3 archive among them), and the
+    tables of a group are those of its archives read one by one: also across a group boundary."""
+    from sgim_repro.archive.columnar import copies_of
+
+    paths = [runs["sgim-acts"], runs["reach"], runs["sweep-a"], runs["sweep-b"]]
+    arcs = [R.read_archive(p) for p in paths]
+    v3 = R.read_archive(as_version(runs["reach"], 3, runs["sgim-acts"].parent.parent / "v3-together"))
+    got = copies_of([*arcs, v3])
+    assert got[-1] is None and copy_of(v3) is None
+    for arc, copy in zip(arcs, got, strict=False):
+        want = copy_of(arc)
+        assert list(copy) == list(want)
+        for name in want:
+            assert copy[name].equals(want[name]), name
+    alone = [T.tables([a]) for a in [*arcs, v3]]
+    for group in (2, 64):
+        monkeypatch.setattr(T, "GROUP", group)
+        together = T.tables([*paths, v3])
+        for name in T.TABLE_NAMES:
+            assert together[name].drop("run").equals(pl.concat([t[name] for t in alone]).drop("run")), name
+
+
+def test_one_damaged_copy_among_many_is_named_as_if_read_alone(runs):
+    """A copy with another column type, or one row short, among good ones: the group is read archive by archive
+    and the error names that archive's file, as tables([it]) alone would; an earlier damaged copy is named before
+    a later file that cannot be read."""
+    from sgim_repro.archive.columnar import copies_of, frame, to_parquet
+
+    paths = [runs["sgim-acts"], runs["reach"], runs["sweep-a"]]
+    for label, damage in {
+        "type": lambda df: df.with_columns(pl.col("episode").cast(pl.Int32)),
+        "short": lambda df: df.head(df.height - 1),
+    }.items():
+        arcs = [R.read_archive(p) for p in paths]
+        bad = arcs[1]
+        moves = frame(Movement, bad.decoded("movement"))
+        bad.attachments = {**bad.attachments, "tables/movements.parquet": to_parquet(damage(moves))}
+        assert copies_of(arcs) == [None, None, None], label
+        with pytest.raises(R.ArchiveError) as alone:
+            T.tables([bad])
+        with pytest.raises(R.ArchiveError) as together:
+            T.tables(arcs)
+        assert str(together.value) == str(alone.value) and str(bad.path) in str(together.value), label
+
+        def then_unreadable(arcs=arcs):
+            yield from arcs
+            raise R.ArchiveError("/nowhere/events.mcap: not an MCAP archive")
+
+        with pytest.raises(R.ArchiveError) as first:
+            T.tables(then_unreadable())
+        assert str(first.value) == str(alone.value), label

@@ -20,6 +20,7 @@ import msgspec
 import numpy as np
 import polars as pl
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from ..events import (
     PACKED_VECTORS,
@@ -233,6 +234,11 @@ def from_parquet(data: bytes, cls: type[Event] | str) -> pl.DataFrame:
         raise ValueError(
             f"not a Parquet table ({(str(exc).strip().splitlines() or [type(exc).__name__])[0]})"
         ) from None
+    return _checked(df, cls)
+
+
+def _checked(df: pl.DataFrame, cls: type[Event] | str) -> pl.DataFrame:
+    """``df`` if it has table ``cls``'s columns and types and no null where its event type allows none."""
     event = not isinstance(cls, str)
     want = event_schema(cls) if event else OTHER_COLUMNS[cls]
     if dict(df.schema) != want:
@@ -264,14 +270,53 @@ def copy_of(arc: typing.Any) -> dict[str, pl.DataFrame] | None:
             df = from_parquet(arc.attachments[att], cls)
         except ValueError as exc:
             raise ValueError(f"its columnar copy does not match its schema: attachment {att!r}: {exc}") from None
-        if name == "evaluations":
-            topic, rows = "evaluation", df.select("movement", "episode").n_unique()
-        else:
-            topic, rows = (RunStarted.TOPIC, df.height) if name == "run" else (cls.TOPIC, df.height)
+        topic, rows = _rows(name, df)
         if rows != arc.count(topic):
             raise ValueError(
                 f"its columnar copy does not match its messages: attachment {att!r} has {rows} rows for "
                 f"{arc.count(topic)} {topic} messages"
             )
         out[name] = df
+    return out
+
+
+def _rows(name: str, df: pl.DataFrame) -> tuple[str, int]:
+    """The topic whose message count table ``name``'s copy ``df`` must match, and its count in ``df``."""
+    if name == "evaluations":
+        return "evaluation", df.select("movement", "episode").n_unique()
+    return (RunStarted.TOPIC if name == "run" else EVENT_TABLES[name].TOPIC), df.height
+
+
+def copies_of(arcs: list[typing.Any]) -> list[dict[str, pl.DataFrame] | None]:
+    """:func:`copy_of` of each archive where it is a whole copy that checks out, each table's Parquet read for all
+    of them in one polars call (quick's 72 archives: 0.10 s against 0.75 s one archive at a time, measured: the
+    cost is polars' per-call setup); None for the others, and for all of them if any copy does not check out (a
+    damaged one, a schema that differs between them): :func:`copy_of`, archive by archive, then decides and names
+    it. The frames are those :func:`copy_of` gives."""
+    names = {n: ATTACHMENT.format(name=n) for n in COPY_TABLES}
+    idx = [i for i, a in enumerate(arcs) if not a.cut and all(att in a.attachments for att in names.values())]
+    none: list[dict[str, pl.DataFrame] | None] = [None] * len(arcs)
+    if len(idx) < 2:
+        return none
+    out = list(none)
+    try:
+        for name, att in names.items():
+            blobs = [arcs[i].attachments[att] for i in idx]
+            files = [pq.ParquetFile(pa.BufferReader(b)) for b in blobs]
+            if any(f.schema_arrow != files[0].schema_arrow for f in files):
+                return none
+            df = _checked(pl.read_parquet(blobs), EVENT_TABLES.get(name, name))
+            rows = [f.metadata.num_rows for f in files]
+            if sum(rows) != df.height:
+                return none
+            start = 0
+            for i, n in zip(idx, rows, strict=True):
+                part = df.slice(start, n)
+                start += n
+                topic, count = _rows(name, part)
+                if count != arcs[i].count(topic):
+                    return none
+                out[i] = {**(out[i] or {}), name: part}
+    except (ValueError, OSError, pl.exceptions.PolarsError, pa.ArrowException):
+        return none
     return out

@@ -29,6 +29,7 @@ from .columnar import (
     EVALUATION_COLUMNS,
     EVENT_TABLES,
     RUN_COLUMNS,
+    copies_of,
     copy_of,
     evaluations_frame,
     event_schema,
@@ -169,8 +170,8 @@ def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None 
     """The eight tables of a set of archives (each concatenated over runs, in the given order).
 
     ``only``: build just these tables (``runs`` and ``evaluations`` are always built). ``archives`` is read
-    once, in order, one archive at a time (a generator that reads each lazily keeps one in memory besides the
-    tables); an item may be an archive's path: a whole schema-4 archive is then read from its summary and its
+    once, in order, in groups of :data:`GROUP` (a generator that reads each lazily keeps at most a group in memory
+    besides the tables; their columnar copies are read together); an item may be an archive's path: a whole schema-4 archive is then read from its summary and its
     columnar copy alone, its chunks CRC-checked but not decompressed (but the two that hold its start and end
     events); any other, record by record (:func:`~sgim_repro.archive.reader.read_archive`). The tables are the
     same either way.
@@ -186,12 +187,44 @@ def tables(archives: Iterable[Archive | str | Path], only: Iterable[str] | None 
             f"unknown table(s) {', '.join(sorted(want - set(TABLE_NAMES)))}; expected {', '.join(TABLE_NAMES)}"
         )
     b = _Builder(want)
-    for arc in archives:
-        if isinstance(arc, Archive):
-            b.add(arc)
-        else:
-            b.add(*_read(Path(arc)))
+    group: list[tuple[Archive, Path | None]] = []
+    items = iter(archives)
+    while True:
+        try:
+            item = next(items, None)
+            if item is None:
+                break
+            group.append((item, None) if isinstance(item, Archive) else _read(Path(item)))
+        except Exception:
+            _add_group(b, group)  # an earlier archive's error comes first
+            raise
+        if len(group) == GROUP:
+            _add_group(b, group)
+            group = []
+    _add_group(b, group)
     return b.finish()
+
+
+#: Archives whose columnar copies are read together (:func:`~sgim_repro.archive.columnar.copies_of`); this
+#: many archives' copies are held at once. benchmarks/bench_tables.py on quick@2: 64 gave cold tables 0.27x the
+#: walk but 2.25x the tables' memory (warm process), 16 gave 0.34x and 1.88x, 8 0.45x and 1.73x, one at a time
+#: 0.63x and 1.65x.
+GROUP = 16
+
+
+def _add_group(b: _Builder, group: list[tuple[Archive, Path | None]]) -> None:
+    """Add the archives of ``group`` in order, their copies read together where they check out; an archive read
+    from its summary (its path given) whose copy does not check out alone is read again record by record."""
+    copies = copies_of([arc for arc, _ in group])
+    for (arc, path), copy in zip(group, copies, strict=True):
+        if copy is None and path is not None:
+            try:
+                copy = copy_of(arc)
+            except ValueError:
+                copy = None
+            if copy is None:
+                arc = read_archive(path)
+        b.add(arc, copy)
 
 
 def _from_messages(arc: Archive, cls: type) -> pl.DataFrame:
@@ -204,15 +237,9 @@ def _from_messages(arc: Archive, cls: type) -> pl.DataFrame:
     return df if df is not None else frame(cls, arc.decoded(cls.TOPIC))
 
 
-def _read(path: Path) -> tuple[Archive, dict[str, pl.DataFrame] | None]:
-    """An archive's file for its tables: from its summary and columnar copy alone where they are whole and
-    check out (:func:`~sgim_repro.archive.reader.read_archive_summary`), else read record by record."""
+def _read(path: Path) -> tuple[Archive, Path | None]:
+    """An archive's file for its tables: its summary alone where it is whole and checks out
+    (:func:`~sgim_repro.archive.reader.read_archive_summary`), with its path (its copy then decides whether that
+    suffices: :func:`_add_group`); else read record by record, with no path."""
     arc = read_archive_summary(path)
-    if arc is not None:
-        try:
-            copy = copy_of(arc)
-        except ValueError:
-            copy = None
-        if copy is not None:
-            return arc, copy
-    return read_archive(path), None
+    return (arc, path) if arc is not None else (read_archive(path), None)
