@@ -9,7 +9,12 @@ with every run of ``batch`` consecutive movement messages replaced by ONE messag
 matrix each, as schema 3 packs one vector), and the columnar copy without its movements table (the batches are
 already columns). It prints the sizes per 10,000 movements of schema 4 as written and of the batched variant,
 and the time to turn a million batched movements into a polars table (mcap's reader, msgspec, numpy) beside
-``tables([path])`` of schema 4 on the same movements, in the same command.
+``tables([path])`` of schema 4 on the same movements, in the same command. It also walks both records with mcap's
+stream reader (bench_tables' baseline) and prints what the batched record's eight tables would cost against its
+own walk: its seven other tables from the copy (timed on the schema-4 copies, which hold the same seven) plus its
+movements from the batches. Batching makes the walk itself about four times cheaper (a quarter of the messages),
+so the batched record's tables cost about twice its walk: the first target (0.5x) and the third (2 MB) are not
+met by one record, measured here in one command.
 
     python benchmarks/bench_batched_movements.py [--dataset quick] [--batch 1000] [--repeat 3]
 
@@ -28,10 +33,11 @@ from pathlib import Path
 import msgspec
 import numpy as np
 import polars as pl
+from bench_tables import walk
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from sgim_repro.archive.tables import tables
+from sgim_repro.archive.tables import TABLE_NAMES, tables
 from sgim_repro.datasets.format import load
 
 MOVEMENT_TABLE = "tables/movements.parquet"
@@ -157,6 +163,7 @@ def main() -> None:
     t4 = tables(paths)["movements"].select("index", "episode", "kind", "policy", "value")
     print(f"{ds.name}: {len(paths)} runs, {moves} movements")
     print(f"  archive per 10,000 movements: schema 4 as written {sum(p.stat().st_size for p in paths) * per:.2f} MB")
+    others = [n for n in TABLE_NAMES if n != "movements"]
     for mode in ("episode", "count"):
         out = [tmp / f"{mode}-{i}.mcap" for i in range(len(paths))]
         for p, q in zip(paths, out, strict=True):
@@ -170,12 +177,22 @@ def main() -> None:
         )
         tb = pl.concat([batched_table(q) for q in out])
         same = t4.equals(tb.with_columns(pl.col(c).cast(t4[c].dtype) for c in ("index", "episode")))
-        r4 = [timed(lambda: tables(paths)) for _ in range(args.repeat)]
-        rb = [timed(lambda out=out: [batched_table(q) for q in out]) for _ in range(args.repeat)]
+        r4, rb, ro, w4, wb = [], [], [], [], []
+        for _ in range(args.repeat):
+            r4.append(timed(lambda: tables(paths)))
+            rb.append(timed(lambda out=out: [batched_table(q) for q in out]))
+            ro.append(timed(lambda: tables(paths, only=others)))
+            w4.append(timed(lambda: walk(paths)))
+            wb.append(timed(lambda out=out: walk(out)))
+        m = statistics.median
+        eight = [b + o for b, o in zip(rb, ro, strict=True)]
         print(
             f"  batched by {mode} (at most {args.batch}): {sum(q.stat().st_size for q in out) * per:.2f} MB per 10k, "
             f"{moves / n_msgs:.1f} movements per message; the same movements table: {same}; its movements table "
-            f"{statistics.median(rb):.2f} s (mcap's reader) vs schema 4's eight tables {statistics.median(r4):.2f} s"
+            f"{m(rb):.2f} s (mcap's reader) vs schema 4's eight tables {m(r4):.2f} s\n"
+            f"    walk with mcap's stream reader: schema 4 {m(w4):.2f} s, batched {m(wb):.2f} s; eight tables: "
+            f"schema 4 {m(r4) / m(w4):.2f}x its walk, batched {m(eight):.2f} s = {m(eight) / m(wb):.2f}x its walk "
+            f"({m(eight) / m(w4):.2f}x schema 4's)"
         )
     if args.million and args.million.exists():
         big = tmp / "million.mcap"
