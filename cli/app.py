@@ -23,6 +23,7 @@ from .archive import inspect_command, verify_command
 from .common import describe_error, fail, handle_signals
 from .figures import cache_app, claims_command, figure_command, report_command
 from .run import run_command
+from .teach import teach_command
 from .view import view_command
 
 #: exit status of an unexpected exception (a bug, not the user's input): sysexits' EX_SOFTWARE
@@ -136,6 +137,7 @@ app.command("run")(run_command)
 app.command("inspect")(inspect_command)
 app.command("verify")(verify_command)
 app.command("view")(view_command)
+app.command("teach")(teach_command)
 app.command("figure")(figure_command)
 app.command("claims")(claims_command)
 app.command("report")(report_command)

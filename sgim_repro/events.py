@@ -99,6 +99,9 @@ class Event(msgspec.Struct, frozen=True, kw_only=True):
     """Base of all events; ``TOPIC`` names the stream."""
 
     TOPIC: ClassVar[str] = ""
+    #: Written only by runs that have one (a person teacher's events): the writer registers its channel with its
+    #: first event, so a record without one is byte for byte what it was before the type existed.
+    ON_DEMAND: ClassVar[bool] = False
 
     def to_dict(self) -> dict[str, Any]:
         """Fields as a JSON-able dict (tuples become lists)."""
@@ -229,6 +232,47 @@ class RunFinished(Event):
     final_mean_error: float
 
 
+class TeachRequest(Event):
+    """The learner asks the person a request (``sgim-repro teach``; docs/teach.md)."""
+
+    TOPIC: ClassVar[str] = "teach_request"
+    ON_DEMAND: ClassVar[bool] = True
+    request_id: int  # 0-based, among the run's requests to the person
+    episode: int
+    movements_before: int
+    teacher: int  # the person's teacher number
+    request: str  # "mimicry" | "emulation" | "teacher"
+    kind: str  # the goal's outcome type
+    goal: tuple[float, ...]
+
+
+class TeachPreview(Event):
+    """A movement the person tried for a pending request, executed in the learner's physics without noise (not
+    one of the learner's movements)."""
+
+    TOPIC: ClassVar[str] = "teach_preview"
+    ON_DEMAND: ClassVar[bool] = True
+    request_id: int
+    policy: tuple[float, ...]
+    kind: str
+    value: tuple[float, ...]
+    seconds: float  # since the request
+
+
+class TeachAnswer(Event):
+    """How a request to the person ended: a demonstration (its policy and the outcome it reached, without noise),
+    a skip, or no answer within the timeout; and the person's response time."""
+
+    TOPIC: ClassVar[str] = "teach_answer"
+    ON_DEMAND: ClassVar[bool] = True
+    request_id: int
+    answer: str  # "demonstration" | "skip" | "no answer"
+    policy: tuple[float, ...]  # empty unless a demonstration
+    kind: str  # "" unless a demonstration
+    outcome: tuple[float, ...]
+    response_time: float  # seconds from the request to its end
+
+
 EVENT_TYPES: tuple[type[Event], ...] = (
     RunStarted,
     Decision,
@@ -239,7 +283,12 @@ EVENT_TYPES: tuple[type[Event], ...] = (
     RegionSplit,
     Evaluation,
     RunFinished,
+    TeachRequest,
+    TeachPreview,
+    TeachAnswer,
 )
+#: The types whose channels every record registers (the rest: with their first event).
+CORE_TYPES: tuple[type[Event], ...] = tuple(t for t in EVENT_TYPES if not t.ON_DEMAND)
 TOPICS: dict[str, type[Event]] = {t.TOPIC: t for t in EVENT_TYPES}
 
 
@@ -296,6 +345,8 @@ def json_schema(cls: type[Event], version: int = SCHEMA_VERSION) -> dict[str, An
     versions 1 to 3 as they were written, kept in ``sgim_repro/data/record-schemas-v1-v3.json`` (re-written
     byte for byte by ``verify``)."""
     if version < RENAMED_IN:
+        if cls.ON_DEMAND:
+            raise ValueError(f"{cls.TOPIC} events exist from schema version {RENAMED_IN} on, not in {version}")
         return _legacy_schemas()[str(version)][cls.TOPIC]
     (body,) = msgspec.json.schema_components([cls])[1].values()
     props = body["properties"]

@@ -6,6 +6,7 @@ as a typed event to a sink. It never imports a viewer or a file format.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from collections.abc import Callable
@@ -33,6 +34,9 @@ from .events import (
     RegionSplit,
     RunFinished,
     RunStarted,
+    TeachAnswer,
+    TeachPreview,
+    TeachRequest,
 )
 from .learner import algorithms
 from .learner.config import LearnerConfig
@@ -41,6 +45,7 @@ from .learner.memory import Memory
 from .learner.strategies import competence, make_strategy
 from .seeding import generator
 from .sinks import Sink
+from .teach.person import PersonRequest
 
 #: The nine algorithms of spec §5 in the tabletop world (three teachers): one core, each a strategy set. Every
 #: algorithm is declared once, in :mod:`sgim_repro.learner.algorithms`; these names are read from there.
@@ -128,6 +133,14 @@ class RunConfig(Config):
         "ours",
         sparse=True,
     )
+    person: Literal["none", "only", "beside"] = option(
+        "none",
+        "A person as a teacher (sgim-repro teach, docs/teach.md): none; only, the person is the world's one teacher "
+        "(teacher 1); beside, the person is one more teacher after the world's own (teacher 4 in the tabletop). A "
+        "run with a person is made by `sgim-repro teach` and replayed from its record by `verify`.",
+        "ours",
+        sparse=True,
+    )
     learner: LearnerConfig = field(default_factory=LearnerConfig, metadata={"doc": "The learner.", "tag": "ours"})
     tabletop: TabletopConfig = field(
         default_factory=TabletopConfig, metadata={"doc": "The tabletop arm.", "tag": "ours"}
@@ -149,6 +162,19 @@ class RunConfig(Config):
     def strategy_names(self, n_teachers: int = 3) -> tuple[str, ...]:
         """The strategies this run uses in a world with ``n_teachers`` teachers."""
         return self.strategies or algorithm_strategies(self.algorithm, n_teachers)
+
+
+def with_person(world: World, cfg: RunConfig, person: Any) -> World:
+    """``world`` with ``person`` (a :class:`~sgim_repro.teach.person.PersonTeacher`) among its teachers as
+    ``cfg.person`` says: the only one, or one more after the world's own.
+
+    Raises:
+        ConfigError: ``cfg.person`` is ``none``.
+    """
+    if cfg.person == "none":
+        raise ConfigError("RunConfig.person = 'none': set it to 'only' or 'beside' for a run with a person")
+    teachers = (person,) if cfg.person == "only" else (*world.teachers, person)
+    return dataclasses.replace(world, teachers=teachers)
 
 
 def world_id(cfg: RunConfig) -> tuple:
@@ -226,6 +252,8 @@ class _Run:
         self.spaces = {s.name: s for s in self.env.spaces}
         self.bench = {k: np.asarray(v, dtype=np.float64) for k, v in world.benchmark.items()}
         self.episode = 0
+        self.person_requests = 0
+        self.person_times: list[float] = []  # the person's response times, in order
         self.last_eval: Evaluation | None = None
 
     # ----- one movement ---------------------------------------------------------------------------
@@ -264,10 +292,12 @@ class _Run:
         *,
         rule: str | None = None,
         turn: int = 0,
-    ) -> Demo:
+    ) -> Demo | None:
         t = self.world.teacher(teacher)
         if rule is None:
             rule = self.cfg.learner.mimicry_request if request == "mimicry" else "random"
+        if getattr(t, "person", False):
+            return self._ask_person(t, teacher, request, space, goal)
         d = t.answer(Request(request, space, goal, rule, self.cfg.learner.mimicry_k, turn), self.rng_teachers)
         policy = tuple(float(x) for x in d.policy)
         if len(policy) != self.env.policy_dim or d.kind not in self.spaces:
@@ -285,6 +315,64 @@ class _Run:
                 kind=d.kind,
                 outcome=tuple(d.outcome),
                 policy=policy,
+            )
+        )
+        return d
+
+    def _ask_person(self, t, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo | None:
+        """A request to a person (:mod:`sgim_repro.teach.person`): the request, the person's previews and answer as
+        events, then the demonstration's; None for a skip or no answer (the strategy goes on without one)."""
+        req = PersonRequest(
+            self.person_requests, self.episode, len(self.memory), teacher, request, space.name, tuple(goal)
+        )
+        self.person_requests += 1
+        self.sink.emit(
+            TeachRequest(
+                request_id=req.request_id,
+                episode=req.episode,
+                movements_before=req.movements_before,
+                teacher=teacher,
+                request=request,
+                kind=req.kind,
+                goal=req.goal,
+            )
+        )
+        a = t.ask(req)
+        self.person_times.append(a.response_time)
+        for pv in a.previews:
+            self.sink.emit(
+                TeachPreview(
+                    request_id=req.request_id, policy=pv.policy, kind=pv.kind, value=pv.value, seconds=pv.seconds
+                )
+            )
+        self.sink.emit(
+            TeachAnswer(
+                request_id=req.request_id,
+                answer=a.answer,
+                policy=a.policy,
+                kind=a.kind,
+                outcome=a.outcome,
+                response_time=a.response_time,
+            )
+        )
+        if a.answer != "demonstration":
+            return None
+        if len(a.policy) != self.env.policy_dim or a.kind not in self.spaces:
+            raise ValueError(
+                f"the person (teacher {teacher}) answered a policy of {len(a.policy)} numbers of type {a.kind!r}; this "
+                f"environment takes {self.env.policy_dim} and has types {', '.join(self.spaces)}"
+            )
+        d = Demo(req.request_id, a.policy, a.kind, a.outcome)
+        self.sink.emit(
+            Demonstration(
+                episode=self.episode,
+                movements_before=len(self.memory),
+                teacher=teacher,
+                request=request,
+                index=d.index,
+                kind=d.kind,
+                outcome=d.outcome,
+                policy=d.policy,
             )
         )
         return d
@@ -325,6 +413,13 @@ def check_runnable(cfg: RunConfig, world: World) -> list:
             strategy in a world without teachers.
     """
     n_teachers = len(world.teachers)
+    has_person = any(getattr(t, "person", False) for t in world.teachers)
+    if (cfg.person != "none") != has_person:
+        raise ConfigError(
+            f"RunConfig.person = {cfg.person!r}, but this world "
+            + ("has a person teacher" if has_person else "has no person teacher")
+            + ": a run with a person is made by `sgim-repro teach` and replayed by `verify` (docs/teach.md)"
+        )
     try:
         return [make_strategy(s, n_teachers) for s in cfg.strategy_names(n_teachers)]
     except ConfigError:
@@ -376,6 +471,7 @@ def run(
     )
     r.evaluate()  # at 0 movements
 
+    priced = 0  # the person's answers the strategies' costs account for (learner.person_time_cost)
     while len(r.memory) < cfg.movements:
         # 1. the meta level chooses what to aim at and how
         choice = meta.choose(r.rng_learner)
@@ -396,6 +492,9 @@ def run(
         # 2. the policy level executes the strategy, within the budget
         n = min(cfg.learner.episode_movements, cfg.movements - len(r.memory))
         result = strategy.run(ctx, r.spaces[choice.kind], choice.goal, n)
+        if cfg.learner.person_time_cost and len(r.person_times) != priced:
+            priced = len(r.person_times)
+            price_person(meta, strategies, world, cfg.learner, r.person_times)
         # 3. the outcome level measures competence and credits it to the region holding the credited goal
         comp = competence(r.spaces.__getitem__, result.credit_kind, result.credit_goal, result.outcomes)
         region = meta.credit(
@@ -434,6 +533,16 @@ def run(
     )
     sink.emit(final)
     return final
+
+
+def price_person(meta: MetaLevel, strategies: list, world: World, learner: LearnerConfig, times: list[float]) -> None:
+    """The cost of every strategy that asks the person: its ``strategy_cost`` x (1 + ``person_time_cost`` x the
+    person's mean response time so far, in minutes)."""
+    factor = 1.0 + learner.person_time_cost * (sum(times) / len(times)) / 60.0
+    for si, s in enumerate(strategies):
+        if s.teacher is not None and getattr(world.teacher(s.teacher), "person", False):
+            meta.costs[si] = learner.cost(s.name) * factor
+    meta.refresh_weights()
 
 
 def emit_interest(sink: Sink, meta: MetaLevel, episode: int, region, strategies: tuple[str, ...]) -> None:

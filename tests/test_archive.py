@@ -17,6 +17,7 @@ from sgim_repro.archive.tables import TABLE_NAMES, schemas, tables
 from sgim_repro.archive.verify import verify
 from sgim_repro.archive.writer import McapSink
 from sgim_repro.events import (
+    CORE_TYPES,
     EVENT_TYPES,
     RENAMED,
     SCHEMA_VERSION,
@@ -75,7 +76,7 @@ def test_reference_reader_with_crc_validation(recorded):
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
         topics = {c.topic for c in summary.channels.values()}
-        assert topics == {t.TOPIC for t in EVENT_TYPES}
+        assert topics == {t.TOPIC for t in CORE_TYPES}  # the on-demand ones (a person teacher's) only when used
         assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
         msgs = list(reader.iter_messages(log_time_order=False))
     assert len(msgs) == len(events)
@@ -308,7 +309,11 @@ def test_tables_equal_what_the_run_logged(recorded):
 
 
 def test_every_event_type_has_a_json_schema():
-    for cls in EVENT_TYPES:
+    for cls in set(EVENT_TYPES) - set(CORE_TYPES):  # on demand (a person teacher's): from version 4 on only
+        assert json_schema(cls)["$id"].endswith("/v4")
+        with pytest.raises(ValueError, match="from schema version 4 on"):
+            json_schema(cls, 3)
+    for cls in CORE_TYPES:
         s, v3 = json_schema(cls), json_schema(cls, 3)
         assert s["$id"].endswith("/v4") and s["additionalProperties"] is False
         assert s["title"] == v3["title"] == f"sgim_repro.{cls.__name__}"

@@ -248,14 +248,14 @@ def handmade(out: Path, src: R.Archive, messages, version: int = 3, **writer) ->
     from mcap.writer import CompressionType, Writer
 
     from sgim_repro.config import canonical_json
-    from sgim_repro.events import EVENT_TYPES, json_schema
+    from sgim_repro.events import CORE_TYPES, json_schema
 
     out.parent.mkdir()
     with open(out, "wb") as f:
         w = Writer(f, compression=CompressionType.ZSTD, **writer)
         w.start(profile="sgim-repro", library="test")
         ch = {}
-        for cls in EVENT_TYPES:
+        for cls in CORE_TYPES:
             sch = json_schema(cls, version)
             ch[cls.TOPIC] = w.register_channel(
                 cls.TOPIC, "json", w.register_schema(sch["title"], "jsonschema", canonical_json(sch).encode())

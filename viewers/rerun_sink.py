@@ -471,6 +471,16 @@ class RerunSink:
             self._flushed_at, self._flushed_clock = ev.movements_after, time.monotonic()
             self._flush()
 
+    def _on_TeachRequest(self, ev) -> None:
+        self._text(ev.movements_before, f"asked the person (teacher {ev.teacher}) for {ev.request} of a {ev.kind}")
+
+    def _on_TeachPreview(self, ev) -> None:
+        """A person's trial movement is not the learner's: not drawn (the page animated it; the record keeps it)."""
+
+    def _on_TeachAnswer(self, ev) -> None:
+        what = f"a {ev.kind}" if ev.answer == "demonstration" else ev.answer
+        self._text(self._movements, f"the person answered request {ev.request_id}: {what} after {ev.response_time:g} s")
+
     def _on_RunFinished(self, ev) -> None:
         self._finish_shares(ev.movements)
         self._text(ev.movements, f"finished: {ev.movements} movements, final error {ev.final_mean_error:.4f}")

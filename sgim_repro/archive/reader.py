@@ -268,7 +268,7 @@ def _foreign_channel(ch: Channel, sch: Schema | None) -> tuple[str | None, int]:
         return f"the schema of its channel {ch.topic!r} has encoding {sch.encoding!r} (expected 'jsonschema')", 0
     if ch.topic not in _SCHEMA_FIELDS:
         shapes = {}
-        for version in _FORMS:
+        for version in _FORMS[-1:] if cls.ON_DEMAND else _FORMS:
             ours = json_schema(cls, version)
             shapes[version] = (ours["properties"], ours["required"])
         _SCHEMA_FIELDS[ch.topic] = shapes

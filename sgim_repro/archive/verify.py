@@ -21,6 +21,7 @@ from ..config import ConfigError, from_nested, to_dict
 from ..events import READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, Event, RunStarted
 from ..fingerprint import platform_fingerprint
 from ..sinks import Tee
+from ..teach.person import NoRecordedAnswer, TeachError
 from .reader import Archive, ArchiveError, read_archive
 from .writer import McapSink
 
@@ -220,6 +221,12 @@ def verify(
         raise ArchiveError(str(exc)) from None
     except ConfigError as exc:
         raise ArchiveError(f"{path}: cannot rebuild the world this run used: {exc}") from None
+    if cfg.person != "none":  # the person of a taught run: replayed from the record's answers (data, not code)
+        from ..experiment import with_person
+        from ..teach.person import PersonTeacher, RecordedPerson
+
+        person = RecordedPerson(*(arc.decoded(t) for t in ("teach_request", "teach_answer", "teach_preview")))
+        world = with_person(world, cfg, PersonTeacher(person))
     added = added_fields(arc.started().config, to_dict(cfg))
     version = arc.started().schema_version
     if version not in READABLE_SCHEMA_VERSIONS:
@@ -238,6 +245,19 @@ def verify(
             n = len(old)
             cmp.first = {"index": n, "topic": "(end)", "archived": f"{n} events", "rerun": f"the same {n}, then more"}
             new_sha = f"not computed (the re-run stopped after the archive's {n} events)"
+        except (NoRecordedAnswer, TeachError) as exc:  # a taught run: the record's answers end, or differ
+            sink.abandon()
+            n = len(old)
+            if cmp.first is None:
+                cmp.first = {"index": cmp.n, "topic": "teach_answer", "archived": f"{n} events", "rerun": str(exc)}
+                if cmp.prefix and isinstance(exc, NoRecordedAnswer) and cmp.n == n:
+                    cmp.first = {
+                        "index": n,
+                        "topic": "(end)",
+                        "archived": f"{n} events",
+                        "rerun": f"the same {n}, ending with the request the record left pending",
+                    }
+            new_sha = f"not computed (the re-run stopped: {exc})"
         else:
             sink.close()
             cmp.close()

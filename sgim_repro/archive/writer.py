@@ -30,7 +30,7 @@ from mcap.writer import CompressionType, Writer
 
 from ..config import canonical_json
 from ..events import (
-    EVENT_TYPES,
+    CORE_TYPES,
     NS_PER_MOVEMENT,
     PACKED_VECTORS,
     READABLE_SCHEMA_VERSIONS,
@@ -102,10 +102,8 @@ class McapSink:
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD, enable_data_crcs=True)
         self._w.start(profile=PROFILE, library=f"sgim-repro {versions()['sgim-repro']}")
         self._channels: dict[str, int] = {}
-        for cls in EVENT_TYPES:
-            schema = json_schema(cls, schema_version)
-            sid = self._w.register_schema(schema["title"], "jsonschema", canonical_json(schema).encode())
-            self._channels[cls.TOPIC] = self._w.register_channel(cls.TOPIC, "json", sid)
+        for cls in CORE_TYPES:
+            self._register(cls)
         self.flush_every = flush_every
         self._clock = 0
         self._seq = 0
@@ -120,6 +118,13 @@ class McapSink:
         self._counts = {Movement.TOPIC: 0, EpisodeCompetence.TOPIC: 0}
         self._pending: dict[str, list[Event]] = {t: [] for t in self._tables}
         self._frames: dict[str, list] = {t: [] for t in self._tables}
+
+    def _register(self, cls: type[Event]) -> int:
+        """The channel of ``cls``'s topic, with its schema (an on-demand type's: written with its first event)."""
+        schema = json_schema(cls, self.schema_version)
+        sid = self._w.register_schema(schema["title"], "jsonschema", canonical_json(schema).encode())
+        self._channels[cls.TOPIC] = cid = self._w.register_channel(cls.TOPIC, "json", sid)
+        return cid
 
     def annotate(self, name: str, fields: dict[str, str]) -> None:
         """Write a metadata record ``name`` (text values), e.g. ``environment`` for an import-path world."""
@@ -141,9 +146,10 @@ class McapSink:
             self._w.add_metadata("versions", versions())
         clock = (event.index if isinstance(event, Movement) else self._clock) * self._scale
         data = canonical_json(message_fields(event, self.schema_version)).encode()
-        self._w.add_message(
-            self._channels[event.TOPIC], log_time=clock, data=data, publish_time=clock, sequence=self._seq
-        )
+        channel = self._channels.get(event.TOPIC)
+        if channel is None:
+            channel = self._register(type(event))
+        self._w.add_message(channel, log_time=clock, data=data, publish_time=clock, sequence=self._seq)
         self._seq += 1
         if event.TOPIC in self._pending:
             self._pending[event.TOPIC].append(event)

@@ -161,6 +161,16 @@ class LearnerCore(Config):
         expect="positive costs",
     )
 
+    person_time_cost: float = option(
+        0.0,
+        "A person's time as a cost (sgim-repro teach, docs/teach.md): a strategy that asks the person costs 1 + this "
+        "x the person's mean response time so far, in minutes (times strategy_cost); 0: no cost, as the paper.",
+        "ours",
+        check=lambda v: v >= 0,
+        expect=">= 0",
+        sparse=True,
+    )
+
     def __post_init__(self) -> None:
         super().__post_init__()
         from ..config import ConfigError

@@ -54,8 +54,9 @@ class EpisodeContext(Protocol):
         *,
         rule: str | None = None,
         turn: int = 0,
-    ) -> Demo:
-        """Ask teacher ``teacher`` for a demonstration (logged as a ``demonstration`` event).
+    ) -> Demo | None:
+        """Ask teacher ``teacher`` for a demonstration (logged as a ``demonstration`` event); None when the teacher
+        gives none (a person who skips or does not answer in time: :mod:`sgim_repro.teach.person`).
 
         ``request``: ``"mimicry"`` (answered by ``config.mimicry_request``: nearest the goal by default),
         ``"emulation"`` (a random one) or ``"teacher"`` (the teacher's choice, by ``rule``: ``random`` or
@@ -131,6 +132,13 @@ def goal_directed(
     return outs, False
 
 
+def without_demonstration(ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int) -> EpisodeResult:
+    """A social episode whose teacher gave no demonstration (a person who skipped, or did not answer in time):
+    goal-directed exploration towards the chosen goal, credited to the strategy that asked (docs/teach.md)."""
+    outs, rnd = goal_directed(ctx, space, goal, n)
+    return EpisodeResult(tuple(outs), None, space.name, goal, rnd)
+
+
 @dataclass(frozen=True)
 class RandomPolicy:
     """Random policy exploration: the chosen goal is ignored."""
@@ -169,6 +177,8 @@ class Mimicry:
     def run(self, ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int) -> EpisodeResult:
         """Ask for the demonstration nearest the goal; replay it, then add noise of ``mimicry_noise``."""
         demo = ctx.ask(self.teacher, "mimicry", space, goal)
+        if demo is None:
+            return without_demonstration(ctx, space, goal, n)
         base = np.asarray(demo.policy, dtype=np.float64)
         sigma = ctx.config.mimicry_noise * 2.0
         outs = [ctx.move(base)]
@@ -188,6 +198,8 @@ class Emulation:
     def run(self, ctx: EpisodeContext, space: OutcomeSpace, goal: tuple[float, ...], n: int) -> EpisodeResult:
         """Ask for a random demonstration; goal-directed exploration towards its outcome."""
         demo = ctx.ask(self.teacher, "emulation", space, goal)
+        if demo is None:
+            return without_demonstration(ctx, space, goal, n)
         demo_space = ctx.memory.spaces[demo.kind]
         outs, rnd = goal_directed(ctx, demo_space, demo.outcome, n)
         return EpisodeResult(tuple(outs), demo, demo.kind, demo.outcome, rnd)

@@ -31,7 +31,7 @@ import numpy as np
 
 from ...config import option
 from ...env.base import OutcomeSpace
-from ..strategies import EpisodeContext, EpisodeResult, goal_directed
+from ..strategies import EpisodeContext, EpisodeResult, goal_directed, without_demonstration
 from .spec import AlgorithmSpec, Look
 
 
@@ -93,6 +93,8 @@ class SgimD:
         turn = ctx.episode // p.every
         teacher = p.teacher or 1 + turn % ctx.n_teachers
         demo = ctx.ask(teacher, "teacher", space, goal, rule=p.demo, turn=turn)
+        if demo is None:
+            return without_demonstration(ctx, space, goal, n)
         demo_space = ctx.memory.spaces[demo.kind]
         if p.imitation == "emulation":
             outs, rnd = goal_directed(ctx, demo_space, demo.outcome, n)
