@@ -441,7 +441,11 @@ def test_a_taught_run_through_the_page_is_recorded_and_replayed_identically(brow
     assert arc.complete and counts["teach_request"] == len(answers) == len(asked) >= 3
     assert answers[1] == "skip" and answers.count("demonstration") == len(answers) - 1
     assert counts["teach_preview"] == len(answers) - 1 and counts["demonstration"] == len(answers) - 1
-    assert {r.request for r in arc.decoded("teach_request")} <= {"mimicry", "emulation"}
+    assert {r.request for r in arc.decoded("teach_request")} == {"mimicry", "emulation"}  # a few of each kind
+    print(
+        f"taught through the page: {len(answers)} requests ({answers.count('demonstration')} answered, 1 skipped); "
+        f"events {counts}"
+    )
     assert f"{len(answers)} request(s) to the person: {len(answers) - 1} answered, 1 skipped" in out
     cli = Path(sys.executable).with_name("sgim-repro")
     res = subprocess.run([str(cli), "verify", str(run_dir)], capture_output=True, text=True)
