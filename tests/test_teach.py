@@ -360,3 +360,48 @@ def test_price_person_divides_the_persons_strategies_interest(world):
     meta = MetaLevel(learner, world.env.spaces, names)
     price_person(meta, [make_strategy(n, 4) for n in names], taught, learner, [60.0, 120.0])
     assert meta.costs == [1.0, 1.0, 2.0 * 1.75, 1.75]  # a mean of 1.5 minutes: 1 + 0.5 x 1.5, times strategy_cost
+
+
+def test_teach_command_errors_are_one_line(tmp_path):
+    """A world the page cannot draw, a busy port, an existing run directory: one line, exit 2, nothing run."""
+    import socket
+
+    from typer.testing import CliRunner
+
+    from sgim_repro.cli.app import app
+
+    def teach(*args: str):
+        base = ["teach", "--no-open", "--movements", "20", "--out", str(tmp_path / "runs"), "-q"]
+        return CliRunner().invoke(app, [*base, *args])
+
+    r = teach("--set", 'env="reach"')
+    assert r.exit_code == 2 and "teach runs on the tabletop world" in r.output and len(r.output.splitlines()) == 1
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        r = teach("--port", str(busy.getsockname()[1]))
+    assert r.exit_code == 2 and "cannot serve the teaching page on 127.0.0.1:" in r.output, r.output
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    from sgim_repro.run_dirs import run_dir_name
+
+    cfg = RunConfig(algorithm="sgim-acts", movements=20, person="beside")
+    (tmp_path / "runs" / run_dir_name(cfg, 0)).mkdir(parents=True)
+    r = teach()
+    assert r.exit_code == 2 and "pass --force" in r.output
+
+
+def test_figure_3_of_taught_runs(world, tmp_path):
+    """A taught run draws like any other (`figure 3 --runs DIR -a ...`); the paper's nine missing from a folder of
+    taught runs are to be taught, not run (`sgim-repro run` refuses a person's config)."""
+    from typer.testing import CliRunner
+
+    from sgim_repro.cli.app import app
+
+    taught = with_person(world, CFG, PersonTeacher(Scripted(world)))
+    run_to_dir(CFG, 0, tmp_path / "runs", world=taught)
+    r = CliRunner().invoke(app, ["figure", "3", "--runs", str(tmp_path / "runs"), "--out", str(tmp_path / "f")])
+    assert r.exit_code == 2 and "sgim-repro teach -a ALGORITHM" in r.output and "-a mimicry-4" in r.output
+    args = ["figure", "3", "--runs", str(tmp_path / "runs"), "-a", "mimicry-4", "--out", str(tmp_path / "g")]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert {line.split(",")[0] for line in (tmp_path / "g" / "fig3.csv").read_text().splitlines()[1:]} == {"mimicry-4"}

@@ -434,6 +434,13 @@ def check_selection(
                 check_selection(members, algorithms, folder)
     missing = [a for a in algorithms if a not in by_alg]
     seeds = set().union(*by_alg.values()) if by_alg else set()
+    if missing and any(r.config.person != "none" for r in runs):
+        present = ",".join(sorted(by_alg))
+        raise RunSelectionError(
+            f"missing algorithm(s) {', '.join(missing)}: these are taught runs (a person answered them, sgim-repro "
+            f"teach); teach the missing ones with `sgim-repro teach -a ALGORITHM --seed SEED{' --out ' + str(folder) if folder else ''}`"
+            f", or draw the ones present with -a {present}"
+        )
     if missing:
         s = seed_text(seeds)
         raise RunSelectionError(
