@@ -22,6 +22,7 @@ is executed: a policy is a list of numbers, checked (:func:`~sgim_repro.env.base
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -190,7 +191,7 @@ class Bridge:
                     p.answer = PersonAnswer("no answer", response_time=_seconds(self.answer_timeout))
                     break
                 self._cv.wait(timeout=0.2)
-            answer = PersonAnswer(**{**p.answer.__dict__, "previews": tuple(p.previews)})
+            answer = dataclasses.replace(p.answer, previews=tuple(p.previews))
             self._log.append({"request_id": req.request_id, "request": req.request, "answer": answer.answer})
             self._pending = None
             self._cv.notify_all()
