@@ -305,7 +305,9 @@ def browser():
     if executable is None:
         pytest.skip("no Chromium executable on PATH (apt-get install -y chromium, or set SGIM_REPRO_CHROMIUM)")
     with sync_playwright() as pw:
-        chrome = pw.chromium.launch(executable_path=executable, headless=True, args=["--no-sandbox", "--disable-dev-shm-usage"])
+        chrome = pw.chromium.launch(
+            executable_path=executable, headless=True, args=["--no-sandbox", "--disable-dev-shm-usage"]
+        )
         try:
             yield chrome
         finally:
