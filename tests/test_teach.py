@@ -405,3 +405,29 @@ def test_figure_3_of_taught_runs(world, tmp_path):
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 0, r.output
     assert {line.split(",")[0] for line in (tmp_path / "g" / "fig3.csv").read_text().splitlines()[1:]} == {"mimicry-4"}
+
+
+def test_verify_executes_the_persons_movements_again(world, tmp_path):
+    """The replay does not copy the record's outcomes: it executes each preview and demonstration again, so a
+    record whose demonstration outcome its policy does not reach (tampered, or another physics) is not identical,
+    and the first difference is that answer."""
+    import msgspec
+
+    from sgim_repro.archive.writer import McapSink
+
+    taught = with_person(world, CFG, PersonTeacher(Scripted(world)))
+    summary = run_to_dir(CFG, 8, tmp_path / "runs", world=taught)
+    events = read_archive(summary.path / "events.mcap").events()
+    i = next(k for k, e in enumerate(events) if e.TOPIC == "teach_answer" and e.answer == "demonstration")
+    moved = tuple(x + 0.01 for x in events[i].outcome)
+    events[i] = msgspec.structs.replace(events[i], outcome=moved)
+    forged = tmp_path / "forged"
+    forged.mkdir()
+    sink = McapSink(forged / "events.mcap")
+    for e in events:
+        sink.emit(e)
+    sink.close()
+    res = verify(forged)
+    assert not res.identical
+    assert res.first_difference["index"] == i and res.first_difference["topic"] == "teach_answer"
+    assert tuple(res.first_difference["archived"]["outcome"]) == moved

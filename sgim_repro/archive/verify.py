@@ -225,7 +225,8 @@ def verify(
         from ..experiment import with_person
         from ..teach.person import PersonTeacher, RecordedPerson
 
-        person = RecordedPerson(*(arc.decoded(t) for t in ("teach_request", "teach_answer", "teach_preview")))
+        events = (arc.decoded(t) for t in ("teach_request", "teach_answer", "teach_preview"))
+        person = RecordedPerson(*events, env=world.env)  # outcomes executed again: the physics is checked too
         world = with_person(world, cfg, PersonTeacher(person))
     added = added_fields(arc.started().config, to_dict(cfg))
     version = arc.started().schema_version

@@ -338,19 +338,30 @@ class RecordedPerson:
         answers: its ``teach_answer`` events, in order (one fewer than the requests if the run stopped with one
             pending).
         previews: its ``teach_preview`` events, in order.
+        env: the learner's environment: each preview's and demonstration's outcome is then executed again from its
+            policy (without noise, as the page's server did) instead of read from the record, so that a replay
+            checks the physics too (a record whose outcomes its policies do not reach replays differently).
 
     Raises (from :meth:`ask`):
         TeachError: the replay asks something else than the record's request of that number.
         NoRecordedAnswer: the record has no answer for the request (it ended with it pending).
     """
 
-    def __init__(self, requests: Sequence[Any], answers: Sequence[Any], previews: Sequence[Any]) -> None:
+    def __init__(
+        self, requests: Sequence[Any], answers: Sequence[Any], previews: Sequence[Any], env: Any | None = None
+    ) -> None:
         self.requests = list(requests)
         self.answers = list(answers)
-        by_request: dict[int, list[Preview]] = {}
+        self.env = env
+        self.previews: dict[int, list[Any]] = {}
         for e in previews:
-            by_request.setdefault(e.request_id, []).append(Preview(tuple(e.policy), e.kind, tuple(e.value), e.seconds))
-        self.previews = by_request
+            self.previews.setdefault(e.request_id, []).append(e)
+
+    def _outcome(self, policy: tuple[float, ...], kind: str, value: tuple[float, ...]) -> tuple[str, tuple[float, ...]]:
+        if self.env is None or not policy:
+            return kind, value
+        o = self.env.execute(np.asarray(policy, dtype=np.float64), None)
+        return o.kind, tuple(float(x) for x in o.value)
 
     def ask(self, req: PersonRequest) -> PersonAnswer:
         i = req.request_id
@@ -363,9 +374,12 @@ class RecordedPerson:
         if i >= len(self.answers):
             raise NoRecordedAnswer(f"the record ends with request {i} pending")
         a = self.answers[i]
-        return PersonAnswer(
-            a.answer, tuple(a.policy), a.kind, tuple(a.outcome), a.response_time, tuple(self.previews.get(i, ()))
+        previews = tuple(
+            Preview(tuple(e.policy), *self._outcome(tuple(e.policy), e.kind, tuple(e.value)), e.seconds)
+            for e in self.previews.get(i, ())
         )
+        kind, outcome = self._outcome(tuple(a.policy), a.kind, tuple(a.outcome))
+        return PersonAnswer(a.answer, tuple(a.policy), kind, outcome, a.response_time, previews)
 
 
 def teacher_from_answers(answers: Sequence[Any], name: str = "person") -> Any:
