@@ -133,6 +133,7 @@ def teach_command(
         except TeachingStopped as exc:
             bridge.finish("stopped")
             fail(f"{exc}; {target / 'events.mcap'} keeps every event before it, flagged incomplete")
+        bridge.told_page()  # the page says the run is over before the server goes
     finally:
         server.stop()
     asked = bridge.state()["requests"]

@@ -431,3 +431,16 @@ def test_verify_executes_the_persons_movements_again(world, tmp_path):
     assert not res.identical
     assert res.first_difference["index"] == i and res.first_difference["topic"] == "teach_answer"
     assert tuple(res.first_difference["archived"]["outcome"]) == moved
+
+
+def test_the_page_is_told_the_run_is_over_before_the_server_goes(world):
+    clock = Clock()
+    bridge = Bridge(world.env, clock=clock)
+    assert bridge.told_page(timeout=0.1)  # no page was ever open: nothing to wait for
+    bridge.state()  # a page polls at t = 0
+    clock.t = 5.0
+    bridge.finish("finished")
+    assert not bridge.told_page(timeout=0.2)  # it has not polled since
+    threading.Timer(0.1, bridge.state).start()
+    assert bridge.told_page(timeout=5.0)
+    assert bridge.state()["status"] == "finished"

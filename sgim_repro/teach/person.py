@@ -216,6 +216,15 @@ class Bridge:
             self._status = status
             self._cv.notify_all()
 
+    def told_page(self, timeout: float = 2.0) -> bool:
+        """Wait (at most ``timeout`` seconds) until a page that was open has polled since the run's status last
+        changed, so that it shows how the run ended before the server goes; True if it has (or none was open)."""
+        with self._cv:
+            since = self.clock()
+            if self._seen is None:
+                return True
+            return self._cv.wait_for(lambda: self._seen is not None and self._seen >= since, timeout=timeout)
+
     def stop(self) -> None:
         """Stop waiting: a pending or later request raises :class:`TeachingStopped` (the server is going down)."""
         with self._cv:
@@ -228,6 +237,7 @@ class Bridge:
         the page already has (only the newer ones are sent)."""
         with self._cv:
             self._seen = self.clock()
+            self._cv.notify_all()
             p = self._pending
             pending = None
             if p is not None and p.answer is None:
