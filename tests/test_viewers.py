@@ -384,3 +384,59 @@ def test_the_long_run_summaries_are_the_archives_numbers(run_dir, tmp_path):
             mine = int((bottom_up == rgb(STRATEGY_HEX[s])).all(axis=1).sum())
             assert abs(mine - share * rows) <= 1.0, (k, s, mine, share)
     assert t_last == 1200
+
+
+def test_the_interest_pane_is_a_rolling_mean_of_each_strategys_best(world, tmp_path, monkeypatch):
+    """At each change of a strategy's largest interest over the current regions, the mean of its last
+    INTEREST_VALUES such values (here 2), by hand: a change of a region that is not the best logs nothing."""
+    from sgim_repro.events import Decision, InterestUpdate, Movement, RunStarted
+    from sgim_repro.viewers import rerun_sink
+    from sgim_repro.viewers.blueprint import INTEREST_BY_STRATEGY
+    from sgim_repro.viewers.rerun_sink import RerunSink, recording
+
+    monkeypatch.setattr(rerun_sink, "INTEREST_VALUES", 2)
+    out = tmp_path / "i.rrd"
+    sink = RerunSink(recording("i", "save", out), world, trace="none", animate="none")
+    strategies = ("autonomous", "mimicry-1")
+    sink.emit(
+        RunStarted(
+            algorithm="x",
+            seed=0,
+            strategies=strategies,
+            config={},
+            config_hash="c",
+            world_key="w",
+            world_data_hash="d",
+            package_version="0",
+        )
+    )
+    # (movement, region, strategy, interest): regions 0 (throw) and 1 (place), the roots
+    updates = [
+        (10, 1, "autonomous", 0.4),
+        (20, 0, "autonomous", 0.2),
+        (30, 1, "autonomous", 0.1),
+        (30, 0, "mimicry-1", 0.6),
+        (40, 1, "autonomous", 0.8),
+    ]
+    for episode, (t, region, strategy, interest) in enumerate(updates):
+        sink.emit(Movement(index=t - 1, episode=episode, policy=(0.0,), kind="throw", value=(0.0, 0.5)))
+        sink.emit(InterestUpdate(episode=episode, region=region, strategy=strategy, interest=interest, n_episodes=1))
+        sink.emit(
+            Decision(
+                episode=episode + 1,
+                movements_before=t,
+                mode="p1",
+                region=0,
+                strategy=strategy,
+                method="autonomous",
+                teacher=None,
+                kind="throw",
+                goal=(0.0, 0.5),
+            )
+        )
+    sink.close()
+    logged = {s: column_rows(out, f"/{INTEREST_BY_STRATEGY}/{s}", "Scalars:scalars") for s in strategies}
+    # autonomous: best 0.4 (t 10), still 0.4 (t 20: no point), 0.2 (t 30), 0.8 (t 40; 0.4 left the window)
+    assert [t for t, _ in logged["autonomous"]] == [10, 30, 40]
+    assert [v[0] for _, v in logged["autonomous"]] == pytest.approx([0.4, (0.4 + 0.2) / 2, (0.2 + 0.8) / 2])
+    assert [(t, v[0]) for t, v in logged["mimicry-1"]] == [(30, pytest.approx(0.6))]  # its own window

@@ -16,8 +16,8 @@ Entity paths, relative to a run's prefix (``""`` for one run, ``runs/<label>/`` 
   (static), ``shares/cursor`` (the time cursor, moved at each evaluation).
 * ``regions/<type>/boxes``, ``regions/<type>/labels``: the region tree's leaves, normalised.
 * ``log10_error/<type>``, ``log10_error/mean``: log10 of the benchmark error; ``competence/<strategy>``: the
-  mean competence of the strategy's last 20 episodes;
-  ``interest/strategy/<strategy>``: the largest interest of the strategy over the current regions;
+  mean competence of the strategy's last 20 episodes; ``interest/strategy/<strategy>``: at each change of the
+  strategy's largest interest over the current regions, the mean of its last 20 such values;
   ``interest/map/...``: the strategy x region heat map with the top pairs (every pair's own series is in
   the archive's ``interest`` table: ~190 of them for 10k movements, too many to read as lines).
 * ``log``: splits, the run's start and end.
@@ -94,8 +94,9 @@ def _whole_timeline():
     )
 
 
-def series_view(origin: str | None, name: str, contents=None, overrides=None):
-    """A time-series view over the whole run, white background, legend at the top right."""
+def series_view(origin: str | None, name: str, contents=None, overrides=None, legend: str = "RightTop"):
+    """A time-series view over the whole run, white background, the legend in a corner (``legend``: the top
+    right by default)."""
     import rerun.blueprint.archetypes as rrba
 
     rrb = _rrb()
@@ -105,7 +106,7 @@ def series_view(origin: str | None, name: str, contents=None, overrides=None):
         name=name,
         axis_x=_whole_timeline(),
         background=rrba.PlotBackground(color=WHITE, show_grid=True),
-        plot_legend=rrb.PlotLegend(corner="RightTop", visible=True),
+        plot_legend=rrb.PlotLegend(corner=legend, visible=True),
         overrides=overrides,
         **kw,
     )
@@ -186,13 +187,21 @@ def text_log_view(origin: str, name: str, timeline: str = TIMELINE):
 
 def run_layout(run: RunView):
     """The layout of one run on the ``movement`` timeline: scene and choices | curves | interest, regions, log."""
+    from .shares import COMPETENCE_EPISODES, INTEREST_VALUES
+
     rrb = _rrb()
     return rrb.Horizontal(
         rrb.Vertical(table_view(run), shares_view(run), row_shares=[3, 2]),
         rrb.Vertical(
             series_view(run.path(ERROR), "log10 of the benchmark error (fraction of the diagonal): -2 is 0.01"),
-            series_view(run.path(COMPETENCE), "competence by strategy: mean of its last 20 episodes"),
-            series_view(run.path(INTEREST_BY_STRATEGY), "interest by strategy (max over regions)"),
+            series_view(
+                run.path(COMPETENCE), f"competence by strategy: mean of its last {COMPETENCE_EPISODES} episodes"
+            ),
+            series_view(
+                run.path(INTEREST_BY_STRATEGY),
+                f"interest by strategy: mean of its last {INTEREST_VALUES} values of the max over regions",
+                legend="LeftTop",  # the means rise through the run: the top left is empty, the top right is not
+            ),
         ),
         rrb.Vertical(
             interest_map_view(run),

@@ -40,7 +40,17 @@ from .palette import (
     rgb,
 )
 from .rows import Rows, send_static, u8
-from .shares import CHART_WIDTH, SHARE_WINDOWS, Rolling, Window, WindowShares, log10_error, share_image, share_window
+from .shares import (
+    CHART_WIDTH,
+    INTEREST_VALUES,
+    SHARE_WINDOWS,
+    Rolling,
+    Window,
+    WindowShares,
+    log10_error,
+    share_image,
+    share_window,
+)
 
 __all__ = ["APP_ID", "HANDLERS", "TIMELINE", "RerunSink", "recording", "serve_until_interrupted", "start_server"]
 
@@ -162,6 +172,7 @@ class RerunSink:
         self._windows: dict[str, list[Window]] = {"strategy": [], "kind": []}
         self._distance_styled: set[str] = set()
         self._competence = Rolling()
+        self._interest_mean = Rolling(INTEREST_VALUES)
         self._closed = False
 
     def _start_worker(self, env, given: tuple[str, Mapping[str, Any]] | None):
@@ -487,9 +498,10 @@ class RerunSink:
 
     # ----- interest: the heat map, the regions pane, the best interest of each strategy --------------
     def _snapshot_interest(self, *, force: bool = False) -> None:
-        """Log the interest as it is after the last change: each strategy's best (every change), and the
-        heat map and regions pane (after a split, and otherwise at most every :data:`PICTURE_EVERY` movements;
-        ``force``: now)."""
+        """Log the interest as it is after the last change: at each change of a strategy's best (its largest
+        interest over the current regions), the mean of its last :data:`~.shares.INTEREST_VALUES` bests; and
+        the heat map and regions pane (after a split, and otherwise at most every :data:`PICTURE_EVERY`
+        movements; ``force``: now)."""
         t, self._interest_dirty = self._interest_dirty, None
         if t is None:
             return
@@ -497,7 +509,8 @@ class RerunSink:
         for s, v in sorted(table.best_by_strategy().items()):
             if self._last_best.get(s) != v:
                 self._last_best[s] = v
-                self._point(t, f"{bp.INTEREST_BY_STRATEGY}/{s}", v, self.strategy_colour(s), width=2.0)
+                mean = self._interest_mean.add(s, v)
+                self._point(t, f"{bp.INTEREST_BY_STRATEGY}/{s}", mean, self.strategy_colour(s), width=2.0)
         if not (force or self._split_since or t - self._picture_at >= PICTURE_EVERY):
             self._picture_due = t
             return

@@ -1,6 +1,6 @@
 """Summaries of a long run that stay readable at 10,000 movements: the share of each choice per window of
-movements (what the paper's Fig. 4 shows), a rolling mean per strategy, and the geometry of the stacked
-share bars the viewer draws.
+movements (what the paper's Fig. 4 shows), rolling means per strategy (of its competence, of its largest
+interest), and the geometry of the stacked share bars the viewer draws.
 
 Rerun-free bookkeeping on event fields: the sink feeds it and turns what it returns into rows.
 """
@@ -18,6 +18,10 @@ import numpy as np
 SHARE_WINDOWS = 40
 #: episodes of one strategy in its rolling mean of competence
 COMPETENCE_EPISODES = 20
+#: values of one strategy's largest interest over the current regions (a new one at each change) in its
+#: rolling mean: 20 cuts the raw series' total variation ~7x and its crossings ~5x at 10,000 movements
+#: (SGIM-ACTS, seed 0); 40 adds little to that and lags twice as long
+INTEREST_VALUES = 20
 #: the smallest error drawn on the log10 axis (an error of 0 would be minus infinity)
 ERROR_FLOOR = 1e-6
 #: width of the share chart in scene units (its height is 1: a share of 100%)
@@ -87,7 +91,8 @@ class WindowShares:
 
 
 class Rolling:
-    """The mean of the last ``k`` values of each name (a strategy's competence over its last episodes)."""
+    """The mean of the last ``k`` values of each name (a strategy's competence over its last episodes, its
+    largest interest over its last changes)."""
 
     def __init__(self, k: int = COMPETENCE_EPISODES) -> None:
         if k < 1:
