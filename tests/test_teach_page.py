@@ -375,6 +375,93 @@ def test_a_person_teaches_through_the_page(env, browser):
         assert time.monotonic() - closed < 5
 
 
+#: Place goals (angle rad, distance m) spread over the place space, and how near the dragged place must stop.
+#: Measured (36 goals at 9 angles, -115..115 degrees, x 4 distances, 0.3..0.95 m; 8 for a mirrored body): the
+#: ball stops at most 4.6 mm from the goal (mean 2.3 mm). Of that, the sliders' grid (0.01) puts the end
+#: posture's hand up to 3.4 mm off the pointer, the servo still lags the end posture by up to 1.8 mm when the
+#: hand lets go at T, and the ball slides under 0.2 mm (it leaves the hand at under 0.04 m/s). 15 mm leaves room
+#: for a browser that rounds the pointer to whole pixels (0.7 px, 3.4 mm at this page's scale) and then some.
+PLACE_GOALS = ((-1.9, 0.4), (-0.7, 0.85), (0.3, 0.3), (1.2, 0.65), (2.0, 0.95))
+PLACE_TOLERANCE = 0.015
+CANVAS_ORIGIN = "el => { const r = el.getBoundingClientRect(); return [r.left + el.clientLeft, r.top + el.clientTop]; }"
+SLIDERS = "() => [...document.querySelectorAll('#sliders input[type=range]')].map((el) => Number(el.value))"
+
+
+def _table_point(goal: tuple[float, float]) -> np.ndarray:
+    return goal[1] * np.array([np.cos(goal[0]), np.sin(goal[0])])
+
+
+@pytest.mark.parametrize(
+    ("mirror", "goals"), [(False, PLACE_GOALS), (True, PLACE_GOALS[1::2])], ids=["learner", "mirrored"]
+)
+def test_dragging_the_hand_places_the_ball_at_the_goal(env, browser, mirror, goals):
+    """Drag on the table to a place goal's marker: the sliders become a place (end speeds 0, the release at the
+    end, mid-way angles half the end ones) whose hand ends there, the dashed arm following the pointer; Preview
+    stops the ball at the goal; Submit sends the sliders. Out of reach, the arm stretches towards the pointer."""
+    from sgim_repro.env.tabletop import ArmBody, TabletopArm
+
+    arm = TabletopArm(env.config, ArmBody(mirror=mirror)) if mirror else env
+    release = world_view(arm)["arm"]["release_at_end"]
+    with serving(arm, answer_timeout=60) as (bridge, server):
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        problems: list[str] = []
+        page.on("pageerror", lambda exc: problems.append(str(exc)))
+        page.on("console", lambda msg: problems.append(msg.text) if msg.type == "error" else None)
+        try:
+            page.goto(server.url)
+            table = page.locator("#table")
+            for i, goal in enumerate(goals):
+                asker = Asker(bridge, request(i, "mimicry", "place", goal))
+                page.locator(f"#request-words[data-request-id='{i}']").wait_for()
+                marked = _xy(page.locator("#table[data-goal]").get_attribute("data-goal"))
+                origin = np.array(table.evaluate(CANVAS_ORIGIN))
+                centre = np.full(2, table.evaluate("el => el.clientWidth") / 2)  # the shoulder
+                page.mouse.move(*(origin + centre + (marked - centre) / 2))  # half-way to the goal, the arm at rest
+                page.mouse.down()
+                page.mouse.move(*(origin + marked + [30, -20]), steps=4)
+                assert table.get_attribute("data-dragging") == "1"
+                hand = _xy(table.get_attribute("data-hand"))
+                assert np.abs(hand - marked - [30, -20]).max() < 2.0, hand  # the dashed arm follows the pointer
+                page.mouse.move(*(origin + marked), steps=4)
+                page.mouse.up()
+                assert table.get_attribute("data-dragging") == "0"
+                sliders = tuple(page.evaluate(SLIDERS))
+                assert sliders[2::3] == (0.0, 0.0, 0.0) and sliders[9] == release, sliders  # still, at the end
+                mids, ends = sliders[0:9:3], sliders[1:9:3]
+                assert all(abs(m - e / 2) <= 0.005 + 1e-9 for m, e in zip(mids, ends, strict=True)), sliders
+                page.click("#preview")
+                page.locator("#outcome", has_text="Preview: a place").wait_for()
+                page.click("#submit")
+                got = asker.result()
+                page.locator("#outcome.sent").wait_for()
+                (shown,) = got.previews
+                assert got.answer == "demonstration" and got.policy == shown.policy == sliders
+                assert got.kind == shown.kind == "place"
+                off = float(np.linalg.norm(_table_point(got.outcome) - _table_point(goal)))
+                print(
+                    f"dragged to {goal} ({'mirrored' if mirror else 'learner'}): the ball stops {off * 1000:.1f} mm away"
+                )
+                assert off < PLACE_TOLERANCE, (goal, got.outcome, off)
+
+            # out of reach, 1.6 m away at 40 degrees to the left: the arm stretches out towards the pointer
+            scale = np.linalg.norm(marked - centre) / goals[-1][1]  # px per m
+
+            def on_canvas(p: np.ndarray) -> np.ndarray:  # the page's canvasPoint()
+                return centre - scale * p[::-1]
+
+            assert np.abs(on_canvas(_table_point(goals[-1])) - marked).max() < 0.2
+            page.mouse.move(*(origin + marked))
+            page.mouse.down()
+            page.mouse.move(*(origin + on_canvas(_table_point((0.7, 1.6)))), steps=4)
+            hand = _xy(table.get_attribute("data-hand"))
+            page.mouse.up()
+            stretched = on_canvas(_table_point((0.7, sum(env.config.link_lengths))))
+            assert np.abs(hand - stretched).max() < 0.01 * scale, (hand, stretched)
+            assert page.locator("#error").inner_text() == "" and problems == []
+        finally:
+            page.close()
+
+
 # ----- a whole taught run: the command, the page in a browser, the record, the replay ---------------------------
 def _teach(tmp_path: Path, seed: int, movements: int) -> tuple[Any, str]:
     """``sgim-repro teach`` started as a person starts it (the SGIM-ACTS learner, the person its only teacher), and

@@ -81,11 +81,12 @@ def world_view(env: Any) -> dict:
 
     Returns:
         ``{"env", "policy_dim", "parameters": [{"index", "label", "group", "hint"}], "groups": [{"name",
-        "parameters"}], "spaces": [{"name", "labels", "low", "high"}], "arm": {"link_lengths", "joints"} or
-        None, "tips": [str]}``. With an arm (link lengths in m; the joints' angle limits in rad, each angle
-        relative to the previous link; whether the body is mirrored; the ball's radius), outcomes are polar
-        ``(angle_rad, distance_m)`` from the shoulder: the point ``(d cos a, d sin a)`` of the table, the arm at
-        rest along ``+x``.
+        "parameters"}], "spaces": [{"name", "labels", "low", "high"}], "arm": {"link_lengths", "joints",
+        "angle_limits", "mirror", "ball_radius", "release_at_end"} or None, "tips": [str]}``. With an arm (link
+        lengths in m; the joints' angle limits in rad, each angle relative to the previous link; whether the body
+        is mirrored; the ball's radius; the release parameter from which the hand lets the ball go at the end of
+        the movement, as a place needs), outcomes are polar ``(angle_rad, distance_m)`` from the shoulder: the
+        point ``(d cos a, d sin a)`` of the table, the arm at rest along ``+x``.
     """
     dim = int(env.policy_dim)
     spaces = [
@@ -149,6 +150,7 @@ def _tabletop_view(cfg: Any, links: list[float], body: Any) -> dict:
             "angle_limits": [math.radians(cfg.shoulder_limit_deg), float(cfg.elbow_limit), float(cfg.wrist_limit)],
             "mirror": bool(getattr(body, "mirror", False)),
             "ball_radius": float(cfg.ball_radius),
+            "release_at_end": round(float(full), 9),  # 0.6, not 1.6 - 1.0 = 0.6000000000000001
         },
         "tips": [
             f"A place: the hand lets go still (the ball moves under {cfg.v_place:g} m/s). Set the three end speeds "

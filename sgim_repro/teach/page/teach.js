@@ -9,6 +9,10 @@
  * of the table is (d cos a, d sin a): tablePoint(). The canvas puts the shoulder at its centre and turns the
  * table a quarter turn, so that straight ahead (+x) points up and +y (positive angles, counter-clockwise)
  * points left: canvasPoint(). A rotation, never a mirror: angles keep their sense on the screen.
+ *
+ * Dragging. Pressing on the table and dragging sets the sliders to a place whose hand ends at the pointer:
+ * solveArm() (the inverse of postureFromAngles() within the joints' limits), snapped to the sliders' grid by
+ * placePolicy(); the dashed end posture follows the pointer.
  */
 (() => {
   const POLL_MS = 700;
@@ -18,6 +22,11 @@
   const KIND_COLOURS = { throw: "#d9660b", place: "#1f6fb8" };
   const GOAL_COLOUR = "#c2185b";
   const ARM_COLOUR = "#2b2f36";
+  const GHOST_COLOUR = "#6d7480";
+  const SLIDER_GRID = 100; // slider positions per unit: a step of 0.01
+  const IK_DIRECTIONS = 180; // directions of the hand's link tried by solveArm (2 degrees apart)
+  const IK_CHANGE_COST = 1e-4; // m per rad of joint change: among the postures that reach, the nearest one
+  const OUT_OF_REACH = 0.01; // m between the hand and the pointer from which the page says so
 
   const $ = (id) => document.getElementById(id);
 
@@ -34,6 +43,8 @@
     anim: null,
     busy: false,
     lost: false,
+    view: null, // the last drawing's canvasPoint() view
+    drag: null, // while the hand is dragged: { id (the pointer), target (table point), miss (m) }
   };
 
   // ----- talking to the server ---------------------------------------------------------------------------
@@ -94,6 +105,11 @@
     return [view.cx - view.scale * p[1], view.cy - view.scale * p[0]];
   }
 
+  // the inverse of canvasPoint()
+  function tableFromCanvas(view, c) {
+    return [(view.cy - c[1]) / view.scale, (view.cx - c[0]) / view.scale];
+  }
+
   function reach() {
     return page.world.arm.link_lengths.reduce((a, b) => a + b, 0);
   }
@@ -115,10 +131,20 @@
     return pts;
   }
 
-  function endPosture(policy) {
+  // the joint angles (rad, each relative to the previous link) of the end posture of a policy, as the body
+  // executes it: a mirrored body turns each joint the other way
+  function endAngles(policy) {
     const arm = page.world.arm;
     const sign = arm.mirror ? -1 : 1;
-    return postureFromAngles(arm.angle_limits.map((lim, j) => sign * lim * policy[3 * j + 1]));
+    return arm.angle_limits.map((lim, j) => sign * lim * policy[3 * j + 1]);
+  }
+
+  function endPosture(policy) {
+    return postureFromAngles(endAngles(policy));
+  }
+
+  function handOf(posture) {
+    return posture[posture.length - 1];
   }
 
   function lerp(a, b, u) {
@@ -243,7 +269,8 @@
           ? param.label.slice(group.name.length + 1)
           : param.label;
         const input = document.createElement("input");
-        Object.assign(input, { type: "range", id: `slider-${index}`, min: "-1", max: "1", step: "0.01", value: "0" });
+        const step = String(1 / SLIDER_GRID);
+        Object.assign(input, { type: "range", id: `slider-${index}`, min: "-1", max: "1", step, value: "0" });
         input.setAttribute("aria-label", param.label);
         const out = document.createElement("output");
         out.id = `value-${index}`;
@@ -288,6 +315,109 @@
   function setBusy(busy) {
     page.busy = busy;
     renderButtons();
+  }
+
+  // ----- dragging the hand: a place where the pointer is -------------------------------------------------
+  const clamp = (v, lo, hi) => Math.min(Math.max(v, lo), hi);
+  const wrapAngle = (a) => Math.atan2(Math.sin(a), Math.cos(a));
+
+  function canDrag() {
+    const arm = page.world && page.world.arm;
+    return !!arm && arm.link_lengths.length === 3 && page.world.parameters.length === 10;
+  }
+
+  // Inverse kinematics: joint angles (rad, each relative to the previous link, within the limits) whose hand
+  // comes nearest `target`, and of those the nearest to `current`. The arm is redundant: the direction of the
+  // hand's link on the table is tried every 2 degrees; it puts the wrist one link short of the target, and the
+  // shoulder and elbow are the two-link solution to the wrist (both bends), stretched towards it when it is out
+  // of their reach. Angles beyond a limit are clamped and the hand recomputed with postureFromAngles(), so a
+  // posture that misses the target wins only when none reaches it (out of reach: the arm stretches towards it).
+  function solveArm(target, current) {
+    const [l1, l2, l3] = page.world.arm.link_lengths;
+    const limits = page.world.arm.angle_limits;
+    let best = null;
+    for (let i = 0; i < IK_DIRECTIONS; i++) {
+      const hand = -Math.PI + (2 * Math.PI * i) / IK_DIRECTIONS;
+      const wx = target[0] - l3 * Math.cos(hand);
+      const wy = target[1] - l3 * Math.sin(hand);
+      const r = clamp(Math.hypot(wx, wy), Math.abs(l1 - l2), l1 + l2);
+      const bend = Math.acos(clamp((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1, 1));
+      for (const elbow of [bend, -bend]) {
+        const shoulder = Math.atan2(wy, wx) - Math.atan2(l2 * Math.sin(elbow), l1 + l2 * Math.cos(elbow));
+        const angles = [shoulder, elbow, hand - shoulder - elbow].map((a, j) =>
+          clamp(wrapAngle(a), -limits[j], limits[j]),
+        );
+        const miss = distanceTo(handOf(postureFromAngles(angles)), target);
+        const change = angles.reduce((sum, a, j) => sum + Math.abs(a - current[j]), 0);
+        const cost = miss + IK_CHANGE_COST * change;
+        if (!best || cost < best.cost) best = { cost, angles };
+      }
+    }
+    return best.angles;
+  }
+
+  // half a number of slider steps, rounded away from 0 (the same for a joint and its mirror image)
+  function halfSteps(n) {
+    return Math.sign(n) * Math.round(Math.abs(n) / 2);
+  }
+
+  // The sliders of a place whose hand ends at `target` (or as near as the arm gets): the end angles of
+  // solveArm() on the sliders' grid (the best of the 27 grid postures around them, measured with endPosture(),
+  // the ghost arm's own geometry), each mid-way angle half its end angle, the end speeds 0 and the release at
+  // the end of the movement. Returns { policy, miss: the distance (m) from the hand to the target }.
+  function placePolicy(target) {
+    const arm = page.world.arm;
+    const sign = arm.mirror ? -1 : 1;
+    const angles = solveArm(target, endAngles(readPolicy()));
+    const near = angles.map((a, j) => Math.round((a / (sign * arm.angle_limits[j])) * SLIDER_GRID));
+    const release = clamp(Math.ceil(arm.release_at_end * SLIDER_GRID - 1e-9), -SLIDER_GRID, SLIDER_GRID) / SLIDER_GRID;
+    let best = null;
+    for (let k = 0; k < 27; k++) {
+      const steps = near.map((n, j) => clamp(n + (Math.floor(k / 3 ** j) % 3) - 1, -SLIDER_GRID, SLIDER_GRID));
+      const policy = [];
+      for (const n of steps) policy.push(halfSteps(n) / SLIDER_GRID, n / SLIDER_GRID, 0);
+      policy.push(release);
+      const miss = distanceTo(handOf(endPosture(policy)), target);
+      if (!best || miss < best.miss) best = { policy, miss };
+    }
+    return best;
+  }
+
+  // the pointer in the canvas's drawing coordinates (inside its border)
+  function pointerOnCanvas(event) {
+    const canvas = $("table");
+    const rect = canvas.getBoundingClientRect();
+    return [event.clientX - rect.left - canvas.clientLeft, event.clientY - rect.top - canvas.clientTop];
+  }
+
+  function dragTo(event) {
+    const target = tableFromCanvas(page.view, pointerOnCanvas(event));
+    const { policy, miss } = placePolicy(target);
+    page.drag.target = target;
+    page.drag.miss = miss;
+    setPolicy(policy);
+  }
+
+  function onPointerDown(event) {
+    if (!canDrag() || !page.view || page.drag || event.button !== 0) return;
+    event.preventDefault();
+    const canvas = $("table");
+    canvas.setPointerCapture(event.pointerId);
+    page.anim = null; // a preview's animation gives way: its last frame is drawn under the dragged arm
+    page.drag = { id: event.pointerId, target: null, miss: 0 };
+    canvas.dataset.dragging = "1";
+    dragTo(event);
+  }
+
+  function onPointerMove(event) {
+    if (page.drag && event.pointerId === page.drag.id) dragTo(event);
+  }
+
+  function onPointerUp(event) {
+    if (!page.drag || event.pointerId !== page.drag.id) return;
+    page.drag = null;
+    $("table").dataset.dragging = "0";
+    if (!page.anim) draw();
   }
 
   // ----- the state from the learner ----------------------------------------------------------------------
@@ -540,6 +670,7 @@
     }
     const radius = viewRadius();
     const view = { cx: size / 2, cy: size / 2, scale: (size / 2 - 26) / radius };
+    page.view = view;
     const p = page.pending;
 
     // distance rings and the straight-ahead line
@@ -608,8 +739,29 @@
     const policy = readPolicy();
     const preview = page.preview;
     const fresh = preview && samePolicy(preview.policy, policy);
-    if (!fresh) {
-      drawArm(ctx, view, endPosture(policy), { colour: "#6d7480", width: 2, dash: [6, 4], joints: true });
+    const ghost = endPosture(policy);
+    const [hx, hy] = canvasPoint(view, handOf(ghost));
+    canvas.dataset.hand = `${hx.toFixed(1)},${hy.toFixed(1)}`;
+    if (!fresh) drawArm(ctx, view, ghost, { colour: GHOST_COLOUR, width: 2, dash: [6, 4], joints: true });
+    if (page.drag && page.drag.target) {
+      const [px, py] = canvasPoint(view, page.drag.target);
+      ctx.save();
+      ctx.strokeStyle = GHOST_COLOUR;
+      ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      ctx.arc(px, py, 6, 0, 2 * Math.PI);
+      ctx.stroke();
+      if (page.drag.miss > OUT_OF_REACH) {
+        ctx.setLineDash([2, 3]);
+        ctx.beginPath();
+        ctx.moveTo(hx, hy);
+        ctx.lineTo(px, py);
+        ctx.stroke();
+      }
+      ctx.restore();
+      const words = page.drag.miss > OUT_OF_REACH ? "out of reach" : "a place";
+      const left = px > size / 2;
+      drawLabel(ctx, words, left ? px - 10 : px + 10, py + 14, GHOST_COLOUR, left ? "right" : "left");
     }
 
     // the goal
@@ -721,6 +873,7 @@
       return;
     }
     buildControls();
+    $("table").classList.toggle("draggable", canDrag());
     renderText();
     draw();
     poll();
@@ -732,6 +885,11 @@
   $("random").addEventListener("click", guarded(randomPolicy));
   $("reset").addEventListener("click", guarded(() => setPolicy(sliders().map(() => "0"))));
   $("whole-table").addEventListener("change", guarded(() => draw()));
+  $("table").addEventListener("pointerdown", guarded(onPointerDown));
+  $("table").addEventListener("pointermove", guarded(onPointerMove));
+  for (const type of ["pointerup", "pointercancel", "lostpointercapture"]) {
+    $("table").addEventListener(type, guarded(onPointerUp));
+  }
   window.addEventListener("resize", guarded(() => (page.anim ? null : draw())));
   window.addEventListener("error", (event) => showError(`page error: ${event.message}`));
   start();
