@@ -296,8 +296,10 @@ def _chromium() -> str | None:
 
 @pytest.fixture
 def browser():
-    """A headless Chromium driven by Playwright; the test is skipped without either."""
+    """A headless Chromium driven by Playwright; the test is skipped without either, or where the machine's
+    Chromium does not start (an environment's problem, named in the skip reason, not the page's)."""
     try:
+        from playwright.sync_api import Error as PlaywrightError
         from playwright.sync_api import sync_playwright
     except ImportError:
         pytest.skip("Playwright is not installed (pip install playwright; it drives the system Chromium)")
@@ -305,9 +307,12 @@ def browser():
     if executable is None:
         pytest.skip("no Chromium executable on PATH (apt-get install -y chromium, or set SGIM_REPRO_CHROMIUM)")
     with sync_playwright() as pw:
-        chrome = pw.chromium.launch(
-            executable_path=executable, headless=True, args=["--no-sandbox", "--disable-dev-shm-usage"]
-        )
+        try:
+            chrome = pw.chromium.launch(
+                executable_path=executable, headless=True, args=["--no-sandbox", "--disable-dev-shm-usage"]
+            )
+        except PlaywrightError as exc:
+            pytest.skip(f"{executable} does not start here: {str(exc).strip().splitlines()[0]}")
         try:
             yield chrome
         finally:
