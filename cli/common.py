@@ -203,6 +203,11 @@ def complete_world(incomplete: str) -> list[str]:
     return [n for n in world_names() if n.startswith(incomplete)]
 
 
+# ----- the options of a run's config, shared by ``run`` and ``teach`` -------------------------------------------
+ConfigOpt = Annotated[Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")]
+SetOpt = Annotated[list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")]
+
+
 # ----- the options of serving a Rerun view, shared by ``view --serve`` and ``run --viewer serve`` ----------------
 PortOpt = Annotated[
     int, typer.Option("--port", min=0, max=65535, help="Serving: the gRPC port recordings go to (0: any free one).")

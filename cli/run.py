@@ -13,8 +13,10 @@ from sgim_repro.learner.algorithms import listing
 from .common import (
     AnimateOpt,
     BindOpt,
+    ConfigOpt,
     Interrupted,
     PortOpt,
+    SetOpt,
     WebPortOpt,
     build_config,
     check_signals,
@@ -53,12 +55,8 @@ def run_command(
             autocompletion=complete_world,
         ),
     ] = None,
-    config: Annotated[
-        Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")
-    ] = None,
-    set_: Annotated[
-        list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")
-    ] = [],  # noqa: B006
+    config: ConfigOpt = None,
+    set_: SetOpt = [],  # noqa: B006
     out: Annotated[
         Path,
         typer.Option(

@@ -10,6 +10,8 @@ import typer
 from sgim_repro.config import MAX_MOVEMENTS
 
 from .common import (
+    ConfigOpt,
+    SetOpt,
     build_config,
     check_signals,
     complete_algorithm,
@@ -41,12 +43,8 @@ def teach_command(
     movements: Annotated[
         int, typer.Option(min=1, max=MAX_MOVEMENTS, help="Movement budget (a person answers a few requests a minute).")
     ] = 500,
-    config: Annotated[
-        Path | None, typer.Option("--config", help="A TOML config file (see `sgim-repro config show`).")
-    ] = None,
-    set_: Annotated[
-        list[str], typer.Option("--set", help="Override any field: --set learner.window=10 (repeatable).")
-    ] = [],  # noqa: B006
+    config: ConfigOpt = None,
+    set_: SetOpt = [],  # noqa: B006
     out: Annotated[Path, typer.Option(help="The folder to write the run directory into.")] = Path("runs"),
     force: Annotated[bool, typer.Option("--force", help="Overwrite an existing run directory.")] = False,
     port: Annotated[int, typer.Option(min=0, max=65535, help="The page's port (0: a free one).")] = 8765,

@@ -297,8 +297,11 @@ class _Run:
         if rule is None:
             rule = self.cfg.learner.mimicry_request if request == "mimicry" else "random"
         if getattr(t, "person", False):
-            return self._ask_person(t, teacher, request, space, goal)
-        d = t.answer(Request(request, space, goal, rule, self.cfg.learner.mimicry_k, turn), self.rng_teachers)
+            d = self._ask_person(t, teacher, request, space, goal)
+            if d is None:
+                return None
+        else:
+            d = t.answer(Request(request, space, goal, rule, self.cfg.learner.mimicry_k, turn), self.rng_teachers)
         policy = tuple(float(x) for x in d.policy)
         if len(policy) != self.env.policy_dim or d.kind not in self.spaces:
             raise ValueError(
@@ -321,7 +324,8 @@ class _Run:
 
     def _ask_person(self, t, teacher: int, request: str, space: OutcomeSpace, goal: tuple[float, ...]) -> Demo | None:
         """A request to a person (:mod:`sgim_repro.teach.person`): the request, the person's previews and answer as
-        events, then the demonstration's; None for a skip or no answer (the strategy goes on without one)."""
+        events; the demonstration (:meth:`ask` checks and logs it as any teacher's), or None for a skip or no
+        answer (the strategy goes on without one)."""
         req = PersonRequest(
             self.person_requests, self.episode, len(self.memory), teacher, request, space.name, tuple(goal)
         )
@@ -355,27 +359,7 @@ class _Run:
                 response_time=a.response_time,
             )
         )
-        if a.answer != "demonstration":
-            return None
-        if len(a.policy) != self.env.policy_dim or a.kind not in self.spaces:
-            raise ValueError(
-                f"the person (teacher {teacher}) answered a policy of {len(a.policy)} numbers of type {a.kind!r}; this "
-                f"environment takes {self.env.policy_dim} and has types {', '.join(self.spaces)}"
-            )
-        d = Demo(req.request_id, a.policy, a.kind, a.outcome)
-        self.sink.emit(
-            Demonstration(
-                episode=self.episode,
-                movements_before=len(self.memory),
-                teacher=teacher,
-                request=request,
-                index=d.index,
-                kind=d.kind,
-                outcome=d.outcome,
-                policy=d.policy,
-            )
-        )
-        return d
+        return Demo(req.request_id, a.policy, a.kind, a.outcome) if a.answer == "demonstration" else None
 
     def _executed_error(self, space: OutcomeSpace, point, i: int, by_rest: bool) -> float:
         """Error at a benchmark point when movement ``i`` is executed again (a noisy world): type-aware, or the
